@@ -1,0 +1,81 @@
+//! The moments a node returns for a Gaussian input.
+
+use crate::scalar::Scalar;
+use nalgebra::{DMatrix, DVector};
+
+/// Moments of y = f(x) for x ~ N(m, Σ): E[y], Cov[y] and the input-output term
+/// `C = Σ⁻¹ Cov[x, y]` (PILCO's `V`/`C`).
+///
+/// `C` is returned instead of Cov[x, y] because it never needs Σ⁻¹: for Gaussian x,
+/// Stein's lemma gives C = E[∂f/∂x]ᵀ, which every exact node computes directly, and the
+/// append rule only ever needs Cov[z, x]·C. Multiply by Σ to get Cov[x, y].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Moments<T: Scalar> {
+    /// E[y], length E.
+    pub mean: DVector<T>,
+    /// Cov[y], E×E.
+    pub cov: DMatrix<T>,
+    /// Σ⁻¹ Cov[x, y], D×E.
+    pub io: DMatrix<T>,
+}
+
+impl<T: Scalar> Moments<T> {
+    /// The flat vector `[mean; vec(cov); vec(io)]` (column-major), the row order of
+    /// every moment Jacobian in propel.
+    pub fn flatten(&self) -> Vec<T> {
+        self.mean
+            .iter()
+            .chain(self.cov.iter())
+            .chain(self.io.iter())
+            .copied()
+            .collect()
+    }
+
+    /// Inverse of [`flatten`](Self::flatten) for input dimension `d`, output `e`.
+    pub fn unflatten(flat: &[T], d: usize, e: usize) -> Self {
+        Moments {
+            mean: DVector::from_column_slice(&flat[..e]),
+            cov: DMatrix::from_column_slice(e, e, &flat[e..e + e * e]),
+            io: DMatrix::from_column_slice(d, e, &flat[e + e * e..e + e * e + d * e]),
+        }
+    }
+
+    /// Cov[x, y] = Σ C for the input covariance `s`.
+    pub fn cross_cov(&self, s: &DMatrix<T>) -> DMatrix<T> {
+        s * &self.io
+    }
+
+    /// Real parts.
+    pub fn re(&self) -> Moments<f64> {
+        Moments {
+            mean: self.mean.map(|x| x.re()),
+            cov: self.cov.map(|x| x.re()),
+            io: self.io.map(|x| x.re()),
+        }
+    }
+}
+
+/// The append rule over any scalar: the joint of z ~ N(`mean`, `cov`) and the outputs y
+/// of a node that read x = z[`indices`] and returned `y` for N(x): mean `[μ; M]`,
+/// covariance `[[Σ, Σ[:, idx] C], [·ᵀ, S]]`. Indices must be in range (checked by
+/// callers).
+pub fn append_moments<T: Scalar>(
+    mean: &DVector<T>,
+    cov: &DMatrix<T>,
+    indices: &[usize],
+    y: &Moments<T>,
+) -> (DVector<T>, DMatrix<T>) {
+    let d = mean.len();
+    let e = y.mean.len();
+    let cols = DMatrix::from_fn(d, indices.len(), |i, k| cov[(i, indices[k])]);
+    let cross = cols * &y.io;
+    let mut m = DVector::zeros(d + e);
+    m.rows_mut(0, d).copy_from(mean);
+    m.rows_mut(d, e).copy_from(&y.mean);
+    let mut s = DMatrix::zeros(d + e, d + e);
+    s.view_mut((0, 0), (d, d)).copy_from(cov);
+    s.view_mut((0, d), (d, e)).copy_from(&cross);
+    s.view_mut((d, 0), (e, d)).copy_from(&cross.transpose());
+    s.view_mut((d, d), (e, e)).copy_from(&y.cov);
+    (m, s)
+}

@@ -1,0 +1,152 @@
+//! Scenario costs on the pendulum tip: loss_cp (cart-pole) and loss_pendulum.
+
+use super::saturating::saturating_moments;
+use crate::belief::{Moments, append_moments};
+use crate::error::{Error, Result};
+use crate::linalg::check_finite;
+use crate::node::{ExactMoments, Node, check_input};
+use crate::scalar::Scalar;
+use crate::transforms::Trig;
+use nalgebra::{DMatrix, DVector};
+use serde::{Deserialize, Serialize};
+
+/// A saturating cost on a trig-augmented state, averaged over several widths
+/// (pilco-matlab's loss_cp and loss_pendulum).
+///
+/// 1. The state x (dimension D₀) is augmented with [sin θ, cos θ] of its angle
+///    ([`Trig`]) and moment matched to a Gaussian over x̃ = [x; sin θ; cos θ];
+/// 2. for each width w, a saturating cost with W = Q / w² and target
+///    z = [x*; sin θ*; cos θ*] is applied to x̃, where (x̃ − z)ᵀ Q (x̃ − z) is the
+///    squared distance of the pendulum tip to the target tip;
+/// 3. E[c], Var[c] and the input-output term are the averages over the widths (the
+///    variance too, as pilco-matlab: it is the mean of the per-width variances, not
+///    the variance of the mean cost).
+///
+/// No parameters.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrigSaturatingCost {
+    state_dim: usize,
+    angle: usize,
+    q: DMatrix<f64>,
+    target: DVector<f64>,
+    widths: Vec<f64>,
+}
+
+impl TrigSaturatingCost {
+    /// The general form: state dimension, the angle's index, the (D₀+2)² tip metric Q
+    /// on [x; sin θ; cos θ], the target state and the widths.
+    pub fn new(
+        angle: usize,
+        q: DMatrix<f64>,
+        target: DVector<f64>,
+        widths: Vec<f64>,
+    ) -> Result<Self> {
+        let d0 = target.len();
+        if angle >= d0 {
+            return Err(Error::invalid(
+                "angle",
+                format!("index {angle} outside a state of dimension {d0}"),
+            ));
+        }
+        if q.nrows() != d0 + 2 || q.ncols() != d0 + 2 {
+            return Err(Error::dims(
+                "TrigSaturatingCost Q (= state dimension + 2)",
+                d0 + 2,
+                q.nrows(),
+            ));
+        }
+        if widths.is_empty() || widths.iter().any(|w| !(*w > 0.0) || !w.is_finite()) {
+            return Err(Error::invalid(
+                "widths",
+                "need at least one finite positive width",
+            ));
+        }
+        check_finite("TrigSaturatingCost Q", q.as_slice())?;
+        check_finite("TrigSaturatingCost target", target.as_slice())?;
+        crate::linalg::check_symmetric("TrigSaturatingCost Q", &q)?;
+        Ok(TrigSaturatingCost {
+            state_dim: d0,
+            angle,
+            q,
+            target,
+            widths,
+        })
+    }
+
+    /// loss_cp: x = [cart position, cart velocity, angular velocity, angle], pendulum
+    /// length `l`; the tip is at (x_c − l sin θ, l cos θ) up to sign conventions, so
+    /// Q(1,1) = 1, Q(1,5) = Q(5,1) = l, Q(5,5) = Q(6,6) = l² (1-based).
+    pub fn cart_pole(l: f64, target: DVector<f64>, widths: Vec<f64>) -> Result<Self> {
+        let mut q = DMatrix::zeros(6, 6);
+        q[(0, 0)] = 1.0;
+        q[(0, 4)] = l;
+        q[(4, 0)] = l;
+        q[(4, 4)] = l * l;
+        q[(5, 5)] = l * l;
+        Self::new(3, q, target, widths)
+    }
+
+    /// loss_pendulum: x = [angular velocity, angle], pendulum length `l`;
+    /// Q(3,3) = Q(4,4) = l² (1-based).
+    pub fn pendulum(l: f64, target: DVector<f64>, widths: Vec<f64>) -> Result<Self> {
+        let mut q = DMatrix::zeros(4, 4);
+        q[(2, 2)] = l * l;
+        q[(3, 3)] = l * l;
+        Self::new(1, q, target, widths)
+    }
+}
+
+impl Node for TrigSaturatingCost {
+    fn name(&self) -> &'static str {
+        "TrigSaturatingCost"
+    }
+    fn input_dim(&self) -> usize {
+        self.state_dim
+    }
+    fn output_dim(&self) -> usize {
+        1
+    }
+    fn params(&self) -> Vec<f64> {
+        Vec::new()
+    }
+}
+
+impl ExactMoments for TrigSaturatingCost {
+    fn moments_with<T: Scalar>(
+        &self,
+        p: &[T],
+        m: &DVector<T>,
+        s: &DMatrix<T>,
+    ) -> Result<Moments<T>> {
+        check_input(self, Some(p), m, s)?;
+        let d0 = self.state_dim;
+        let trig = Trig::unit(d0, vec![self.angle])?;
+        let t = trig.moments_with(&[], m, s)?;
+        let idx: Vec<usize> = (0..d0).collect();
+        let (jm, js) = append_moments(m, s, &idx, &t);
+        let th = self.target[self.angle];
+        let mut z = DVector::zeros(d0 + 2);
+        z.rows_mut(0, d0).copy_from(&self.target);
+        z[d0] = th.sin();
+        z[d0 + 1] = th.cos();
+        let z = z.map(T::cst);
+        let k = T::cst(1.0 / self.widths.len() as f64);
+        let mut mean = T::zero();
+        let mut var = T::zero();
+        let mut io6 = DVector::zeros(d0 + 2);
+        for &w in &self.widths {
+            let wm = self.q.map(|x| T::cst(x / (w * w)));
+            let c = saturating_moments(&z, &wm, &jm, &js)?;
+            mean += c.mean[0] * k;
+            var += c.cov[(0, 0)] * k;
+            io6 += c.io.column(0) * k;
+        }
+        // C = [I, C_trig] C̃
+        let io = io6.rows(0, d0) + &t.io * io6.rows(d0, 2);
+        Ok(Moments {
+            mean: DVector::from_element(1, mean),
+            cov: DMatrix::from_element(1, 1, var),
+            io: DMatrix::from_column_slice(d0, 1, io.as_slice()),
+        })
+    }
+}

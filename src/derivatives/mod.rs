@@ -1,0 +1,15 @@
+//! Derivatives from dual numbers.
+//!
+//! [`jacobian`] differentiates any [`VectorFn`] (a function written over
+//! [`Scalar`](crate::scalar::Scalar)) in forward mode, eight directions per pass with
+//! num-dual's stack-allocated `DualSVec64<8>` (DEPENDENCIES.md: ≈ 1× an f64
+//! evaluation per direction at that width; heap duals are 100–300×).
+//! [`moment_jacobian`] applies it to a node's exact moments and returns the Jacobians
+//! with respect to the input mean, the input covariance and the node's parameters in
+//! pilco-matlab's flattened layout.
+
+mod jacobian;
+mod moment_jacobian;
+
+pub use jacobian::{VectorFn, jacobian};
+pub use moment_jacobian::{MomentJacobian, moment_jacobian};

@@ -1,0 +1,148 @@
+//! Jacobians of a node's exact moments in pilco-matlab's flattened layout.
+
+use super::{VectorFn, jacobian};
+use crate::belief::{Gaussian, Moments};
+use crate::error::Result;
+use crate::node::ExactMoments;
+use crate::scalar::Scalar;
+use nalgebra::{DMatrix, DMatrixView, DVector};
+
+/// Moments of a node and their derivatives.
+///
+/// Rows of every Jacobian follow [`Moments::flatten`]: `[M (E); vec(S) (E²);
+/// vec(C) (D·E)]`, column-major as pilco-matlab's `vec`. Columns:
+/// * `dm`: the input mean, D columns;
+/// * `ds`: the input covariance, D² columns with column `a + D b` for s(a, b). Only
+///   symmetric perturbations are meaningful, and the derivative is split equally
+///   between s(a, b) and s(b, a) (the symmetrised convention of the conformance
+///   README, §4.2);
+/// * `dp`: the node's parameters in [`Node::params`](crate::node::Node::params)
+///   order (zero columns when parameter derivatives were not asked for).
+#[derive(Debug, Clone)]
+pub struct MomentJacobian {
+    /// The moments themselves.
+    pub moments: Moments<f64>,
+    /// ∂/∂m.
+    pub dm: DMatrix<f64>,
+    /// ∂/∂s (symmetrised).
+    pub ds: DMatrix<f64>,
+    /// ∂/∂θ.
+    pub dp: DMatrix<f64>,
+}
+
+impl MomentJacobian {
+    fn e(&self) -> usize {
+        self.moments.mean.len()
+    }
+
+    /// Rows belonging to the mean M of a Jacobian block (`dm`, `ds` or `dp`).
+    pub fn mean_rows<'a>(&self, block: &'a DMatrix<f64>) -> DMatrixView<'a, f64> {
+        block.rows(0, self.e())
+    }
+
+    /// Rows belonging to vec(S).
+    pub fn cov_rows<'a>(&self, block: &'a DMatrix<f64>) -> DMatrixView<'a, f64> {
+        let e = self.e();
+        block.rows(e, e * e)
+    }
+
+    /// Rows belonging to vec(C).
+    pub fn io_rows<'a>(&self, block: &'a DMatrix<f64>) -> DMatrixView<'a, f64> {
+        let e = self.e();
+        block.rows(e + e * e, block.nrows() - e - e * e)
+    }
+}
+
+struct Adapter<'a, N> {
+    node: &'a N,
+    d: usize,
+    params: bool,
+}
+
+impl<N: ExactMoments> VectorFn for Adapter<'_, N> {
+    fn eval<T: Scalar>(&self, x: &[T]) -> Result<Vec<T>> {
+        let d = self.d;
+        let m = DVector::from_column_slice(&x[..d]);
+        let mut s = DMatrix::zeros(d, d);
+        let mut k = d;
+        for b in 0..d {
+            for a in b..d {
+                s[(a, b)] = x[k];
+                s[(b, a)] = x[k];
+                k += 1;
+            }
+        }
+        let moments = if self.params {
+            self.node.moments_with(&x[k..], &m, &s)?
+        } else {
+            self.node.moments(&m, &s)?
+        };
+        Ok(moments.flatten())
+    }
+}
+
+/// Moments of `node` at `input` and their Jacobians with respect to the input mean
+/// and covariance, and with respect to the node's parameters when `with_params`.
+///
+/// ```
+/// use nalgebra::{dmatrix, dvector};
+/// use propel::belief::Gaussian;
+/// use propel::derivatives::moment_jacobian;
+/// use propel::transforms::Sin;
+/// let sin = Sin::new(1, vec![0], vec![1.0]).unwrap();
+/// let g = Gaussian::new(dvector![0.3], dmatrix![0.2]).unwrap();
+/// let j = moment_jacobian(&sin, &g, false).unwrap();
+/// // dE[sin x]/dm = exp(-s/2) cos m
+/// assert!((j.dm[(0, 0)] - (-0.1f64).exp() * 0.3f64.cos()).abs() < 1e-14);
+/// ```
+pub fn moment_jacobian<N: ExactMoments>(
+    node: &N,
+    input: &Gaussian,
+    with_params: bool,
+) -> Result<MomentJacobian> {
+    let d = input.dim();
+    let mut x: Vec<f64> = input.mean().iter().copied().collect();
+    for b in 0..d {
+        for a in b..d {
+            x.push(input.cov()[(a, b)]);
+        }
+    }
+    let np = if with_params {
+        let p = node.params();
+        let n = p.len();
+        x.extend(p);
+        n
+    } else {
+        0
+    };
+    let adapter = Adapter {
+        node,
+        d,
+        params: with_params,
+    };
+    let (flat, jac) = jacobian(&adapter, &x)?;
+    let moments = Moments::unflatten(&flat, d, node.output_dim());
+    let rows = jac.nrows();
+    let dm = jac.columns(0, d).into_owned();
+    let mut ds = DMatrix::zeros(rows, d * d);
+    let mut k = d;
+    for b in 0..d {
+        for a in b..d {
+            if a == b {
+                ds.column_mut(a + d * a).copy_from(&jac.column(k));
+            } else {
+                let half = jac.column(k) * 0.5;
+                ds.column_mut(a + d * b).copy_from(&half);
+                ds.column_mut(b + d * a).copy_from(&half);
+            }
+            k += 1;
+        }
+    }
+    let dp = jac.columns(k, np).into_owned();
+    Ok(MomentJacobian {
+        moments,
+        dm,
+        ds,
+        dp,
+    })
+}

@@ -1,0 +1,103 @@
+//! The crate's one error type.
+//!
+//! Every fallible operation in propel returns [`Result<T>`](Result). Variants carry
+//! the numbers that went wrong so that a caller can act on them (raise the jitter,
+//! fix a dimension, drop a bad data point) without parsing a message.
+
+use thiserror::Error;
+
+/// The error type of every fallible propel operation.
+#[derive(Debug, Clone, PartialEq, Error)]
+#[non_exhaustive]
+pub enum Error {
+    /// Two objects that must agree in size do not.
+    #[error("dimension mismatch in {context}: expected {expected}, got {got}")]
+    DimensionMismatch {
+        /// What was being checked (a node, a matrix, a data set).
+        context: String,
+        /// The size that was required.
+        expected: usize,
+        /// The size that was supplied.
+        got: usize,
+    },
+    /// A number that must be finite is NaN or infinite.
+    #[error("non-finite value {value} in {context} at index {index}")]
+    NonFinite {
+        /// What held the value.
+        context: String,
+        /// The flat (column-major) index of the first offending entry.
+        index: usize,
+        /// The offending value.
+        value: f64,
+    },
+    /// A matrix that must be symmetric is not.
+    #[error("{context} is not symmetric: |A - A^T| reaches {max_asymmetry}")]
+    NotSymmetric {
+        /// What held the matrix.
+        context: String,
+        /// The largest absolute difference between mirrored entries.
+        max_asymmetry: f64,
+    },
+    /// A covariance has a negative eigenvalue beyond rounding.
+    #[error("{context} is not positive semi-definite: smallest eigenvalue {min_eigenvalue}")]
+    NotPositiveSemiDefinite {
+        /// What held the matrix.
+        context: String,
+        /// The smallest eigenvalue found.
+        min_eigenvalue: f64,
+    },
+    /// A Cholesky factorisation failed even after jitter escalation.
+    #[error("{context}: Cholesky failed at pivot {pivot} after adding jitter up to {jitter_tried}")]
+    NotPositiveDefinite {
+        /// What was being factorised.
+        context: String,
+        /// The index of the pivot that failed in the last attempt.
+        pivot: usize,
+        /// The largest diagonal jitter that was tried.
+        jitter_tried: f64,
+    },
+    /// An argument is outside the values the operation accepts.
+    #[error("invalid argument {name}: {reason}")]
+    InvalidArgument {
+        /// The argument.
+        name: String,
+        /// What is wrong with it.
+        reason: String,
+    },
+    /// An optimiser failed or produced unusable numbers.
+    #[error("optimisation failed: {reason}")]
+    Optimisation {
+        /// What went wrong.
+        reason: String,
+    },
+    /// A data file could not be read or parsed.
+    #[error("cannot load {path}: {reason}")]
+    Load {
+        /// The file.
+        path: String,
+        /// Why it failed.
+        reason: String,
+    },
+}
+
+/// The result type of every fallible propel operation.
+pub type Result<T> = std::result::Result<T, Error>;
+
+impl Error {
+    /// Shorthand for [`Error::DimensionMismatch`].
+    pub fn dims(context: impl Into<String>, expected: usize, got: usize) -> Self {
+        Error::DimensionMismatch {
+            context: context.into(),
+            expected,
+            got,
+        }
+    }
+
+    /// Shorthand for [`Error::InvalidArgument`].
+    pub fn invalid(name: impl Into<String>, reason: impl Into<String>) -> Self {
+        Error::InvalidArgument {
+            name: name.into(),
+            reason: reason.into(),
+        }
+    }
+}

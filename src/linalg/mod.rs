@@ -1,0 +1,21 @@
+//! Linear algebra split by size.
+//!
+//! * n×n Gram matrices (n ≥ 100 in practice) are factorised with faer
+//!   ([`JitteredCholesky`]), which escalates a diagonal jitter when a factorisation
+//!   fails and reports how much it added.
+//! * The same factorisation generic over [`Scalar`](crate::scalar::Scalar)
+//!   ([`cholesky_generic`]) serves the dual-number paths (derivatives with respect to
+//!   hyper-parameters and training data).
+//! * Small D×D belief blocks use nalgebra directly; [`checks`] validates covariances.
+
+mod checks;
+mod cholesky;
+mod generic;
+
+pub use checks::{check_finite, check_psd, check_symmetric, symmetrise};
+pub use cholesky::JitteredCholesky;
+pub use generic::{GenericCholesky, cholesky_generic};
+
+/// The jitter schedule shared by the f64 and generic factorisations: relative to the
+/// mean diagonal, tried in order after a plain attempt fails.
+pub(crate) const JITTER_SCHEDULE: [f64; 7] = [1e-12, 1e-11, 1e-10, 1e-9, 1e-8, 1e-7, 1e-6];

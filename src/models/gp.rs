@@ -1,0 +1,198 @@
+//! The full GP dynamics model: SE-ARD kernel, E independent outputs on shared inputs.
+
+use super::moment_matching::{GpSummary, VarianceTerm, gp_moments};
+use super::posterior::full_posterior;
+use crate::belief::Moments;
+use crate::error::{Error, Result};
+use crate::linalg::check_finite;
+use crate::node::{ExactMoments, Node, check_input};
+use crate::scalar::Scalar;
+use nalgebra::{DMatrix, DVector};
+use serde::{Deserialize, Serialize};
+
+/// Training data and log hyper-parameters: everything a [`Gp`] is rebuilt from.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GpData {
+    /// n×D training inputs (row i = x_i).
+    pub inputs: DMatrix<f64>,
+    /// n×E training targets.
+    pub targets: DMatrix<f64>,
+    /// (D+2)×E log hyper-parameters (see [`kernel`](super::kernel)).
+    pub log_hyp: DMatrix<f64>,
+}
+
+impl GpData {
+    /// Checks sizes and finiteness.
+    pub fn validate(&self) -> Result<()> {
+        let (n, d) = self.inputs.shape();
+        if n == 0 {
+            return Err(Error::invalid(
+                "inputs",
+                "a GP needs at least one training point",
+            ));
+        }
+        if self.targets.nrows() != n {
+            return Err(Error::dims(
+                "GP targets (rows = training points)",
+                n,
+                self.targets.nrows(),
+            ));
+        }
+        if self.log_hyp.nrows() != d + 2 {
+            return Err(Error::dims(
+                "GP log hyper-parameters (rows = D + 2)",
+                d + 2,
+                self.log_hyp.nrows(),
+            ));
+        }
+        if self.log_hyp.ncols() != self.targets.ncols() {
+            return Err(Error::dims(
+                "GP log hyper-parameters (columns = outputs)",
+                self.targets.ncols(),
+                self.log_hyp.ncols(),
+            ));
+        }
+        check_finite("GP training inputs", self.inputs.as_slice())?;
+        check_finite("GP training targets", self.targets.as_slice())?;
+        check_finite("GP log hyper-parameters", self.log_hyp.as_slice())
+    }
+}
+
+/// A full Gaussian process with the SE-ARD kernel and one independent GP per output,
+/// all on the same training inputs (pilco-matlab's `gp0`/`gp0d` model).
+///
+/// Parameters ([`Node::params`]): vec(log_hyp), column-major ((D+2)·E entries).
+/// Moments include the model uncertainty but not the noise σ_n².
+///
+/// ```
+/// use nalgebra::{DMatrix, dmatrix, dvector};
+/// use propel::models::Gp;
+/// use propel::node::ExactMoments;
+/// let x = DMatrix::from_fn(20, 1, |i, _| i as f64 / 4.0 - 2.5);
+/// let y = x.map(f64::sin);
+/// let gp = Gp::new(x, y, dmatrix![0.0; 0.0; -3.0]).unwrap();
+/// let m = gp.moments(&dvector![0.5], &dmatrix![0.01]).unwrap();
+/// assert!((m.mean[0] - 0.5f64.sin()).abs() < 0.05);
+/// ```
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(try_from = "GpData", into = "GpData")]
+pub struct Gp {
+    data: GpData,
+    summary: GpSummary<f64>,
+    jitter: f64,
+}
+
+impl TryFrom<GpData> for Gp {
+    type Error = Error;
+    fn try_from(data: GpData) -> Result<Self> {
+        data.validate()?;
+        let post = full_posterior(&data.inputs, &data.targets, &data.log_hyp)?;
+        Ok(Gp {
+            data,
+            summary: post.summary,
+            jitter: post.jitter,
+        })
+    }
+}
+
+impl From<Gp> for GpData {
+    fn from(gp: Gp) -> GpData {
+        gp.data
+    }
+}
+
+impl Gp {
+    /// Builds the posterior for training `inputs` (n×D), `targets` (n×E) and log
+    /// hyper-parameters `log_hyp` ((D+2)×E).
+    pub fn new(inputs: DMatrix<f64>, targets: DMatrix<f64>, log_hyp: DMatrix<f64>) -> Result<Self> {
+        Gp::try_from(GpData {
+            inputs,
+            targets,
+            log_hyp,
+        })
+    }
+
+    /// The training data and hyper-parameters.
+    pub fn data(&self) -> &GpData {
+        &self.data
+    }
+
+    /// Largest diagonal jitter the factorisations needed (0 when none).
+    pub fn jitter(&self) -> f64 {
+        self.jitter
+    }
+
+    /// The posterior summary used by moment matching.
+    pub fn summary(&self) -> &GpSummary<f64> {
+        &self.summary
+    }
+
+    /// Latent predictive mean and variance (without noise) at the point `x`.
+    pub fn predict(&self, x: &DVector<f64>) -> Result<(DVector<f64>, DVector<f64>)> {
+        predict_point(&self.summary, x)
+    }
+}
+
+/// Predictive mean and latent variance of a GP summary at one point.
+pub(crate) fn predict_point(
+    g: &GpSummary<f64>,
+    x: &DVector<f64>,
+) -> Result<(DVector<f64>, DVector<f64>)> {
+    let d = g.log_hyp.nrows() - 2;
+    if x.len() != d {
+        return Err(Error::dims("GP prediction point", d, x.len()));
+    }
+    let e = g.beta.len();
+    let xt = DMatrix::from_row_slice(1, d, x.as_slice());
+    let mut mean = DVector::zeros(e);
+    let mut var = DVector::zeros(e);
+    for a in 0..e {
+        let k = super::kernel::se_ard_cross(&g.centres[a], &xt, g.log_hyp.column(a));
+        mean[a] = k.column(0).dot(&g.beta[a]);
+        let sf2 = (2.0 * g.log_hyp[(d, a)]).exp();
+        var[a] = match &g.variance {
+            VarianceTerm::Model(w) => (sf2 - (k.transpose() * &w[a] * &k)[(0, 0)]).max(0.0),
+            VarianceTerm::MeanOnly(_) => 0.0,
+        };
+    }
+    Ok((mean, var))
+}
+
+impl Node for Gp {
+    fn name(&self) -> &'static str {
+        "Gp"
+    }
+    fn input_dim(&self) -> usize {
+        self.data.inputs.ncols()
+    }
+    fn output_dim(&self) -> usize {
+        self.data.targets.ncols()
+    }
+    fn params(&self) -> Vec<f64> {
+        self.data.log_hyp.as_slice().to_vec()
+    }
+}
+
+impl ExactMoments for Gp {
+    fn moments_with<T: Scalar>(
+        &self,
+        p: &[T],
+        m: &DVector<T>,
+        s: &DMatrix<T>,
+    ) -> Result<Moments<T>> {
+        check_input(self, Some(p), m, s)?;
+        let hyp =
+            DMatrix::from_column_slice(self.data.log_hyp.nrows(), self.data.log_hyp.ncols(), p);
+        let post = full_posterior(
+            &self.data.inputs.map(T::cst),
+            &self.data.targets.map(T::cst),
+            &hyp,
+        )?;
+        gp_moments(&post.summary, m, s)
+    }
+
+    fn moments<T: Scalar>(&self, m: &DVector<T>, s: &DMatrix<T>) -> Result<Moments<T>> {
+        check_input::<_, T>(self, None, m, s)?;
+        gp_moments(&self.summary.cast(), m, s)
+    }
+}

@@ -1,0 +1,115 @@
+//! The posterior mean of a GP as a deterministic function (pilco-matlab's gp2): the
+//! core of the RBF-network policy.
+
+use super::moment_matching::gp_moments;
+use super::posterior::mean_posterior;
+use crate::belief::Moments;
+use crate::error::{Error, Result};
+use crate::linalg::check_finite;
+use crate::node::{ExactMoments, Node, check_input};
+use crate::scalar::Scalar;
+use nalgebra::{DMatrix, DVector};
+use serde::{Deserialize, Serialize};
+
+/// pilco's fixed diagonal jitter on the covariance of the mean-only GP.
+pub const MEAN_ONLY_JITTER: f64 = 1e-6;
+
+/// y = μ(x) = Σ_i β_i k(x, x_i), the posterior mean of an SE-ARD GP treated as a
+/// deterministic regularised RBF network (no model uncertainty; Cov[y] gets a fixed
+/// 1e-6 on the diagonal, as pilco-matlab's gp2).
+///
+/// Parameters ([`Node::params`]): `[vec(log_hyp); vec(inputs); vec(targets)]`
+/// (pilco's alphabetical field order), so that training inputs and targets can be
+/// optimised like any parameter.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GpMean {
+    /// (D+2)×E log hyper-parameters.
+    pub log_hyp: DMatrix<f64>,
+    /// n×D centres.
+    pub inputs: DMatrix<f64>,
+    /// n×E targets.
+    pub targets: DMatrix<f64>,
+}
+
+impl GpMean {
+    /// Validates shapes and finiteness.
+    pub fn new(log_hyp: DMatrix<f64>, inputs: DMatrix<f64>, targets: DMatrix<f64>) -> Result<Self> {
+        let (n, d) = inputs.shape();
+        if targets.nrows() != n {
+            return Err(Error::dims("GpMean targets (rows)", n, targets.nrows()));
+        }
+        if log_hyp.nrows() != d + 2 || log_hyp.ncols() != targets.ncols() {
+            return Err(Error::dims(
+                "GpMean log hyper-parameters (rows = D + 2)",
+                d + 2,
+                log_hyp.nrows(),
+            ));
+        }
+        check_finite("GpMean log hyper-parameters", log_hyp.as_slice())?;
+        check_finite("GpMean inputs", inputs.as_slice())?;
+        check_finite("GpMean targets", targets.as_slice())?;
+        Ok(GpMean {
+            log_hyp,
+            inputs,
+            targets,
+        })
+    }
+}
+
+/// Splits `[vec(hyp); vec(inputs); vec(targets)]` into matrices of the given shapes.
+pub(crate) fn split_params<T: Scalar>(
+    p: &[T],
+    d: usize,
+    n: usize,
+    e: usize,
+) -> (DMatrix<T>, DMatrix<T>, DMatrix<T>) {
+    let h = (d + 2) * e;
+    let hyp = DMatrix::from_column_slice(d + 2, e, &p[..h]);
+    let inputs = DMatrix::from_column_slice(n, d, &p[h..h + n * d]);
+    let targets = DMatrix::from_column_slice(n, e, &p[h + n * d..h + n * d + n * e]);
+    (hyp, inputs, targets)
+}
+
+/// Moments of the mean-only GP given its parameters as matrices.
+pub(crate) fn mean_gp_moments<T: Scalar>(
+    hyp: &DMatrix<T>,
+    inputs: &DMatrix<T>,
+    targets: &DMatrix<T>,
+    m: &DVector<T>,
+    s: &DMatrix<T>,
+) -> Result<Moments<T>> {
+    let summary = mean_posterior(inputs, targets, hyp, MEAN_ONLY_JITTER)?;
+    gp_moments(&summary, m, s)
+}
+
+impl Node for GpMean {
+    fn name(&self) -> &'static str {
+        "GpMean"
+    }
+    fn input_dim(&self) -> usize {
+        self.inputs.ncols()
+    }
+    fn output_dim(&self) -> usize {
+        self.targets.ncols()
+    }
+    fn params(&self) -> Vec<f64> {
+        let mut p = self.log_hyp.as_slice().to_vec();
+        p.extend_from_slice(self.inputs.as_slice());
+        p.extend_from_slice(self.targets.as_slice());
+        p
+    }
+}
+
+impl ExactMoments for GpMean {
+    fn moments_with<T: Scalar>(
+        &self,
+        p: &[T],
+        m: &DVector<T>,
+        s: &DMatrix<T>,
+    ) -> Result<Moments<T>> {
+        check_input(self, Some(p), m, s)?;
+        let (n, d) = self.inputs.shape();
+        let (hyp, inputs, targets) = split_params(p, d, n, self.targets.ncols());
+        mean_gp_moments(&hyp, &inputs, &targets, m, s)
+    }
+}

@@ -1,0 +1,15 @@
+//! Learned models: the full [`Gp`], the FITC [`SparseGp`] and the mean-only
+//! [`GpMean`], all with the SE-ARD [`kernel`] and exact moment matching
+//! ([`moment_matching`]).
+
+pub mod kernel;
+pub mod moment_matching;
+pub mod posterior;
+
+mod gp;
+pub(crate) mod gp_mean;
+mod sparse_gp;
+
+pub use gp::{Gp, GpData};
+pub use gp_mean::{GpMean, MEAN_ONLY_JITTER};
+pub use sparse_gp::{SparseGp, SparseGpData};

@@ -1,0 +1,86 @@
+//! Nodes and their capabilities.
+//!
+//! A node is a typed map with a fixed input and output dimension and a flat parameter
+//! vector (its order is documented on each node; it follows pilco-matlab wherever
+//! pilco-matlab has one). Capabilities are separate traits: [`ExactMoments`] is the
+//! one every node of this crate implements so far — the exact E[y], Cov[y] and
+//! Σ⁻¹Cov[x, y] of y = f(x) for a Gaussian x, written once over any
+//! [`Scalar`], so that [`moment_jacobian`](crate::derivatives::moment_jacobian) gets
+//! every derivative from dual numbers.
+
+use crate::belief::{Gaussian, Moments};
+use crate::error::{Error, Result};
+use crate::scalar::Scalar;
+use nalgebra::{DMatrix, DVector};
+
+/// Shape and parameters of a node.
+pub trait Node {
+    /// A short name for messages (`"Gp"`, `"Trig"`, …).
+    fn name(&self) -> &'static str;
+    /// Dimension D of the input the node reads.
+    fn input_dim(&self) -> usize;
+    /// Dimension E of the output it produces.
+    fn output_dim(&self) -> usize;
+    /// The flat parameter vector (possibly empty).
+    fn params(&self) -> Vec<f64>;
+}
+
+/// Exact moments under a Gaussian input.
+pub trait ExactMoments: Node {
+    /// Moments for x ~ N(m, s) with the parameter vector `params` (same layout as
+    /// [`Node::params`]), generic over the scalar so that dual numbers differentiate
+    /// with respect to the input and the parameters alike.
+    fn moments_with<T: Scalar>(
+        &self,
+        params: &[T],
+        m: &DVector<T>,
+        s: &DMatrix<T>,
+    ) -> Result<Moments<T>>;
+
+    /// Moments with the node's own parameters. Nodes with cached state (a GP's
+    /// factorised Gram matrix) override this to avoid recomputing it.
+    fn moments<T: Scalar>(&self, m: &DVector<T>, s: &DMatrix<T>) -> Result<Moments<T>> {
+        let p: Vec<T> = self.params().into_iter().map(T::cst).collect();
+        self.moments_with(&p, m, s)
+    }
+
+    /// Moments for a validated [`Gaussian`] in f64.
+    fn propagate(&self, input: &Gaussian) -> Result<Moments<f64>> {
+        self.moments(input.mean(), input.cov())
+    }
+}
+
+/// Checks that (m, s) and `params` have the sizes `node` expects.
+pub fn check_input<N: Node + ?Sized, T: Scalar>(
+    node: &N,
+    params: Option<&[T]>,
+    m: &DVector<T>,
+    s: &DMatrix<T>,
+) -> Result<()> {
+    let d = node.input_dim();
+    if m.len() != d {
+        return Err(Error::dims(
+            format!("{} input mean", node.name()),
+            d,
+            m.len(),
+        ));
+    }
+    if s.nrows() != d || s.ncols() != d {
+        return Err(Error::dims(
+            format!("{} input covariance", node.name()),
+            d,
+            if s.nrows() != d { s.nrows() } else { s.ncols() },
+        ));
+    }
+    if let Some(p) = params {
+        let want = node.params().len();
+        if p.len() != want {
+            return Err(Error::dims(
+                format!("{} parameters", node.name()),
+                want,
+                p.len(),
+            ));
+        }
+    }
+    Ok(())
+}

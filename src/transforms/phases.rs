@@ -1,0 +1,60 @@
+//! The shared kernel: moments of amplitude-weighted sines of affine phases.
+//!
+//! For u_k = a_k x_{i_k} + b_k (a Gaussian vector when x is) and y_k = e_k sin u_k:
+//!
+//! * E[y_k] = e_k exp(−σ_kk/2) sin μ_k
+//! * Cov[y_j, y_k] = e_j e_k/2 · [q(e^{σ_jk} − 1) cos(μ_j − μ_k) − q(e^{−σ_jk} − 1) cos(μ_j + μ_k)],
+//!   q = exp(−(σ_jj + σ_kk)/2)
+//! * Σx⁻¹Cov[x, y_k] = a_k e_k exp(−σ_kk/2) cos μ_k · unit(i_k)   (Stein's lemma)
+
+use crate::belief::Moments;
+use crate::scalar::Scalar;
+use nalgebra::{DMatrix, DVector};
+
+/// One phase u = scale·x[index] + shift with amplitude e: the term e·sin(u).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Phase {
+    /// Index of the input variable.
+    pub index: usize,
+    /// Multiplier a of the variable.
+    pub scale: f64,
+    /// Offset b (π/2 turns a sine into a cosine).
+    pub shift: f64,
+    /// Amplitude e.
+    pub amplitude: f64,
+}
+
+/// Moments of y = (e_k sin u_k)_k for x ~ N(m, s), with input dimension `m.len()`.
+pub fn phase_moments<T: Scalar>(phases: &[Phase], m: &DVector<T>, s: &DMatrix<T>) -> Moments<T> {
+    let k = phases.len();
+    let d = m.len();
+    let half = T::cst(0.5);
+    let mu: Vec<T> = phases
+        .iter()
+        .map(|p| m[p.index] * T::cst(p.scale) + T::cst(p.shift))
+        .collect();
+    let sig = DMatrix::from_fn(k, k, |a, b| {
+        s[(phases[a].index, phases[b].index)] * T::cst(phases[a].scale * phases[b].scale)
+    });
+    let damp: Vec<T> = (0..k).map(|j| (-sig[(j, j)] * half).exp()).collect();
+    let mean = DVector::from_fn(k, |j, _| {
+        damp[j] * mu[j].sin() * T::cst(phases[j].amplitude)
+    });
+    let mut cov = DMatrix::zeros(k, k);
+    for j in 0..k {
+        for l in 0..=j {
+            let q = damp[j] * damp[l];
+            let v = sig[(j, l)];
+            let c = (q * (v.exp() - T::one()) * (mu[j] - mu[l]).cos()
+                - q * ((-v).exp() - T::one()) * (mu[j] + mu[l]).cos())
+                * T::cst(0.5 * phases[j].amplitude * phases[l].amplitude);
+            cov[(j, l)] = c;
+            cov[(l, j)] = c;
+        }
+    }
+    let mut io = DMatrix::zeros(d, k);
+    for (j, p) in phases.iter().enumerate() {
+        io[(p.index, j)] = damp[j] * mu[j].cos() * T::cst(p.amplitude * p.scale);
+    }
+    Moments { mean, cov, io }
+}

@@ -1,0 +1,96 @@
+//! gSat: y_j = e_j (9 sin x_{i_j} + sin 3x_{i_j}) / 8.
+
+use super::phases::{Phase, phase_moments};
+use crate::belief::Moments;
+use crate::error::Result;
+use crate::node::{ExactMoments, Node, check_input};
+use crate::scalar::Scalar;
+use nalgebra::{DMatrix, DVector};
+use serde::{Deserialize, Serialize};
+
+/// Smooth saturation to [−e_j, e_j] (pilco's gSat): y_j = e_j (9 sin x + sin 3x)/8 of
+/// x = x_{i_j}, the third-order Fourier approximation of a hard clip. No parameters.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SinSat {
+    input_dim: usize,
+    indices: Vec<usize>,
+    amplitudes: Vec<f64>,
+}
+
+impl SinSat {
+    /// Saturation of `x[indices]` to `±amplitudes`, inputs of dimension `input_dim`.
+    pub fn new(input_dim: usize, indices: Vec<usize>, amplitudes: Vec<f64>) -> Result<Self> {
+        super::check_indices("SinSat", input_dim, &indices, &amplitudes)?;
+        Ok(SinSat {
+            input_dim,
+            indices,
+            amplitudes,
+        })
+    }
+
+    /// The bounds e_j.
+    pub fn amplitudes(&self) -> &[f64] {
+        &self.amplitudes
+    }
+
+    /// The point function, for tests and simulation.
+    pub fn eval(&self, x: &[f64]) -> Vec<f64> {
+        self.indices
+            .iter()
+            .zip(&self.amplitudes)
+            .map(|(&i, &e)| e * (9.0 * x[i].sin() + (3.0 * x[i]).sin()) / 8.0)
+            .collect()
+    }
+}
+
+impl Node for SinSat {
+    fn name(&self) -> &'static str {
+        "SinSat"
+    }
+    fn input_dim(&self) -> usize {
+        self.input_dim
+    }
+    fn output_dim(&self) -> usize {
+        self.indices.len()
+    }
+    fn params(&self) -> Vec<f64> {
+        Vec::new()
+    }
+}
+
+impl ExactMoments for SinSat {
+    fn moments_with<T: Scalar>(
+        &self,
+        p: &[T],
+        m: &DVector<T>,
+        s: &DMatrix<T>,
+    ) -> Result<Moments<T>> {
+        check_input(self, Some(p), m, s)?;
+        // Phases 2j and 2j+1 are the two harmonics of output j; sum them.
+        let phases: Vec<Phase> = self
+            .indices
+            .iter()
+            .zip(&self.amplitudes)
+            .flat_map(|(&index, &e)| {
+                [(1.0, 9.0 * e / 8.0), (3.0, e / 8.0)].map(|(scale, amplitude)| Phase {
+                    index,
+                    scale,
+                    shift: 0.0,
+                    amplitude,
+                })
+            })
+            .collect();
+        let h = phase_moments(&phases, m, s);
+        let k = self.indices.len();
+        let sum = DMatrix::from_fn(
+            k,
+            2 * k,
+            |j, c| if c / 2 == j { T::one() } else { T::zero() },
+        );
+        Ok(Moments {
+            mean: &sum * &h.mean,
+            cov: &sum * &h.cov * sum.transpose(),
+            io: &h.io * sum.transpose(),
+        })
+    }
+}
