@@ -1,0 +1,578 @@
+//! Conformance against pilco-matlab: every case of every `*.json` fixture in a
+//! directory (the copied fixtures by default, or `PROPEL_CONFORMANCE_DIR`) is computed
+//! with propel and compared output by output at the tolerances the fixture README
+//! recommends (§7). Unknown functions, unloadable cases and outputs that are not
+//! computed are failures, never skips. With `PROPEL_CONFORMANCE_OUT=DIR` every
+//! computed output is also written to `DIR/<file>.json` in the fixture's encoding.
+
+use nalgebra::{DMatrix, DVector};
+use propel::belief::Gaussian;
+use propel::costs::{QuadraticCost, SaturatingCost, TrigSaturatingCost};
+use propel::derivatives::{MomentJacobian, moment_jacobian};
+use propel::models::{Gp, GpMean, SparseGp};
+use propel::node::ExactMoments;
+use propel::policies::{LinearPolicy, RbfPolicy, Squashed};
+use propel::transforms::{Sin, SinSat, Trig};
+use serde_json::{Map, Value, json};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+type Outputs = BTreeMap<String, DMatrix<f64>>;
+type Res<T> = std::result::Result<T, String>;
+
+// ---------------------------------------------------------------- loading
+
+fn field<'a>(v: &'a Value, path: &str) -> Res<&'a Value> {
+    let mut cur = v;
+    for key in path.split('.') {
+        cur = cur
+            .get(key)
+            .ok_or_else(|| format!("missing field {path}"))?;
+    }
+    Ok(cur)
+}
+
+/// (shape, row-major data) of an {"shape", "data"} object.
+fn array(v: &Value) -> Res<(Vec<usize>, Vec<f64>)> {
+    let shape: Vec<usize> = v
+        .get("shape")
+        .and_then(Value::as_array)
+        .ok_or("array without shape")?
+        .iter()
+        .map(|x| x.as_u64().map(|u| u as usize).ok_or("bad shape entry"))
+        .collect::<std::result::Result<_, _>>()?;
+    fn flat(v: &Value, out: &mut Vec<f64>) -> Res<()> {
+        match v {
+            Value::Array(a) => a.iter().try_for_each(|x| flat(x, out)),
+            Value::Number(n) => {
+                out.push(n.as_f64().ok_or("bad number")?);
+                Ok(())
+            }
+            _ => Err("non-numeric array entry".into()),
+        }
+    }
+    let mut data = Vec::new();
+    flat(v.get("data").ok_or("array without data")?, &mut data)?;
+    if data.len() != shape.iter().product::<usize>() {
+        return Err(format!(
+            "array data length {} does not match shape {shape:?}",
+            data.len()
+        ));
+    }
+    Ok((shape, data))
+}
+
+fn matrix(v: &Value) -> Res<DMatrix<f64>> {
+    let (s, d) = array(v)?;
+    if s.len() != 2 {
+        return Err(format!("expected a 2-D array, got shape {s:?}"));
+    }
+    Ok(DMatrix::from_row_slice(s[0], s[1], &d))
+}
+
+fn mat(case: &Value, path: &str) -> Res<DMatrix<f64>> {
+    matrix(field(case, path)?)
+}
+
+fn vector(case: &Value, path: &str) -> Res<DVector<f64>> {
+    let m = mat(case, path)?;
+    Ok(DVector::from_column_slice(m.as_slice()))
+}
+
+fn number(case: &Value, path: &str) -> Res<f64> {
+    field(case, path)?
+        .as_f64()
+        .ok_or_else(|| format!("{path} is not a number"))
+}
+
+/// 1-based MATLAB indices → 0-based.
+fn indices(case: &Value, path: &str) -> Res<Vec<usize>> {
+    mat(case, path)?
+        .iter()
+        .map(|&x| {
+            if x >= 1.0 && x.fract() == 0.0 {
+                Ok(x as usize - 1)
+            } else {
+                Err(format!("{path}: {x} is not a 1-based index"))
+            }
+        })
+        .collect()
+}
+
+/// Inducing inputs: `[np, D]` shared or `[np, D, E]` per output.
+fn inducing(v: &Value) -> Res<Vec<DMatrix<f64>>> {
+    let (s, d) = array(v)?;
+    match s.len() {
+        2 => Ok(vec![DMatrix::from_row_slice(s[0], s[1], &d)]),
+        3 => Ok((0..s[2])
+            .map(|k| DMatrix::from_fn(s[0], s[1], |i, j| d[(i * s[1] + j) * s[2] + k]))
+            .collect()),
+        _ => Err(format!("inducing inputs of shape {s:?}")),
+    }
+}
+
+fn gaussian(case: &Value, m: &str, s: &str) -> Res<Gaussian> {
+    Gaussian::new(vector(case, m)?, mat(case, s)?).map_err(|e| e.to_string())
+}
+
+fn err<E: std::fmt::Display>(e: E) -> String {
+    e.to_string()
+}
+
+// ---------------------------------------------------------------- layouts
+
+fn row_block(j: &MomentJacobian, block: &DMatrix<f64>, part: usize) -> DMatrix<f64> {
+    match part {
+        0 => j.mean_rows(block).into_owned(),
+        1 => j.cov_rows(block).into_owned(),
+        _ => j.io_rows(block).into_owned(),
+    }
+}
+
+/// The nine outputs `[M, S, V] × [-, dm, ds]` under the given names.
+fn moment_outputs(j: &MomentJacobian, names: [&str; 3], wrt: [&str; 2]) -> Outputs {
+    let mut o = Outputs::new();
+    let m = &j.moments;
+    o.insert(
+        names[0].into(),
+        DMatrix::from_column_slice(m.mean.len(), 1, m.mean.as_slice()),
+    );
+    o.insert(names[1].into(), m.cov.clone());
+    o.insert(names[2].into(), m.io.clone());
+    for (part, name) in names.iter().enumerate() {
+        o.insert(format!("d{name}d{}", wrt[0]), row_block(j, &j.dm, part));
+        o.insert(format!("d{name}d{}", wrt[1]), row_block(j, &j.ds, part));
+    }
+    o
+}
+
+fn moments_only(j: &MomentJacobian, names: [&str; 3]) -> Outputs {
+    let mut o = moment_outputs(j, names, ["m", "s"]);
+    o.retain(|k, _| names.contains(&k.as_str()));
+    o
+}
+
+fn param_outputs(
+    o: &mut Outputs,
+    j: &MomentJacobian,
+    names: [&str; 3],
+    cols: (usize, usize),
+    suffix: &str,
+) {
+    for (part, name) in names.iter().enumerate() {
+        let b = row_block(j, &j.dp, part);
+        o.insert(
+            format!("d{name}d{suffix}"),
+            b.columns(cols.0, cols.1).into_owned(),
+        );
+    }
+}
+
+// ---------------------------------------------------------------- functions
+
+fn run_gp(case: &Value, derivs: bool, sparse: bool) -> Res<Outputs> {
+    let inputs = mat(case, "inputs.gpmodel.inputs")?;
+    let targets = mat(case, "inputs.gpmodel.targets")?;
+    let hyp = mat(case, "inputs.gpmodel.hyp")?;
+    let g = gaussian(case, "inputs.m", "inputs.s")?;
+    let j = if sparse {
+        let z = inducing(field(case, "inputs.gpmodel.induce")?)?;
+        let gp = SparseGp::new(inputs, targets, hyp, z).map_err(err)?;
+        moment_jacobian(&gp, &g, false).map_err(err)?
+    } else {
+        let gp = Gp::new(inputs, targets, hyp).map_err(err)?;
+        moment_jacobian(&gp, &g, false).map_err(err)?
+    };
+    Ok(if derivs {
+        moment_outputs(&j, ["M", "S", "V"], ["m", "s"])
+    } else {
+        moments_only(&j, ["M", "S", "V"])
+    })
+}
+
+fn run_gp2(case: &Value, derivs: bool) -> Res<Outputs> {
+    let inputs = mat(case, "inputs.gpmodel.inputs")?;
+    let targets = mat(case, "inputs.gpmodel.targets")?;
+    let hyp = mat(case, "inputs.gpmodel.hyp")?;
+    let g = gaussian(case, "inputs.m", "inputs.s")?;
+    let (n, d) = inputs.shape();
+    let e = targets.ncols();
+    let gp = GpMean::new(hyp, inputs, targets).map_err(err)?;
+    let j = moment_jacobian(&gp, &g, derivs).map_err(err)?;
+    if !derivs {
+        return Ok(moments_only(&j, ["M", "S", "V"]));
+    }
+    let mut o = moment_outputs(&j, ["M", "S", "V"], ["m", "s"]);
+    let h = (d + 2) * e;
+    param_outputs(&mut o, &j, ["M", "S", "V"], (0, h), "X");
+    param_outputs(&mut o, &j, ["M", "S", "V"], (h, n * d), "i");
+    param_outputs(&mut o, &j, ["M", "S", "V"], (h + n * d, n * e), "t");
+    Ok(o)
+}
+
+fn run_trig(case: &Value, kind: &str) -> Res<Outputs> {
+    let g = gaussian(case, "inputs.m", "inputs.v")?;
+    let i = indices(case, "inputs.i")?;
+    let e = mat(case, "inputs.e")?.as_slice().to_vec();
+    let d = g.dim();
+    let j = match kind {
+        "gSin" => moment_jacobian(&Sin::new(d, i, e).map_err(err)?, &g, false),
+        "gTrig" => moment_jacobian(&Trig::new(d, i, e).map_err(err)?, &g, false),
+        _ => moment_jacobian(&SinSat::new(d, i, e).map_err(err)?, &g, false),
+    }
+    .map_err(err)?;
+    Ok(moment_outputs(&j, ["M", "V", "C"], ["m", "v"]))
+}
+
+fn policy_outputs<P: ExactMoments>(p: &P, case: &Value) -> Res<Outputs> {
+    let g = gaussian(case, "inputs.m", "inputs.s")?;
+    let want = vector(case, "inputs.p_vector")?;
+    if want.as_slice() != p.params().as_slice() {
+        return Err("policy parameter vector differs from inputs.p_vector".into());
+    }
+    let j = moment_jacobian(p, &g, true).map_err(err)?;
+    let mut o = moment_outputs(&j, ["M", "S", "C"], ["m", "s"]);
+    param_outputs(&mut o, &j, ["M", "S", "C"], (0, j.dp.ncols()), "p");
+    Ok(o)
+}
+
+fn linear(case: &Value) -> Res<LinearPolicy> {
+    LinearPolicy::new(
+        mat(case, "inputs.policy.p.w")?,
+        vector(case, "inputs.policy.p.b")?,
+    )
+    .map_err(err)
+}
+
+fn rbf(case: &Value) -> Res<RbfPolicy> {
+    RbfPolicy::new(
+        mat(case, "inputs.policy.p.hyp")?,
+        mat(case, "inputs.policy.p.inputs")?,
+        mat(case, "inputs.policy.p.targets")?,
+    )
+    .map_err(err)
+}
+
+fn max_u(case: &Value) -> Res<Vec<f64>> {
+    Ok(mat(case, "inputs.policy.maxU")?.as_slice().to_vec())
+}
+
+fn run_cost<C: ExactMoments>(c: &C, case: &Value) -> Res<Outputs> {
+    let g = gaussian(case, "inputs.m", "inputs.s")?;
+    let d = g.dim();
+    let j = moment_jacobian(c, &g, false).map_err(err)?;
+    let mut o = Outputs::new();
+    let as_dd = |row: DMatrix<f64>| DMatrix::from_column_slice(d, d, row.as_slice());
+    o.insert("L".into(), DMatrix::from_element(1, 1, j.moments.mean[0]));
+    o.insert("dLdm".into(), row_block(&j, &j.dm, 0));
+    o.insert("dLds".into(), as_dd(row_block(&j, &j.ds, 0)));
+    o.insert("S".into(), j.moments.cov.clone());
+    o.insert("dSdm".into(), row_block(&j, &j.dm, 1));
+    o.insert("dSds".into(), as_dd(row_block(&j, &j.ds, 1)));
+    o.insert("C".into(), j.moments.io.clone());
+    o.insert("dCdm".into(), row_block(&j, &j.dm, 2));
+    o.insert("dCds".into(), row_block(&j, &j.ds, 2));
+    Ok(o)
+}
+
+fn run_scenario_cost(case: &Value, cartpole: bool) -> Res<Outputs> {
+    let l = number(case, "inputs.cost.p")?;
+    let widths = mat(case, "inputs.cost.width")?.as_slice().to_vec();
+    let target = vector(case, "inputs.cost.target")?;
+    if number(case, "inputs.cost.expl")? != 0.0 {
+        return Err("exploration bonus (cost.expl ≠ 0) is not supported".into());
+    }
+    let angle = indices(case, "inputs.cost.angle")?;
+    let cost = if cartpole {
+        TrigSaturatingCost::cart_pole(l, target, widths)
+    } else {
+        TrigSaturatingCost::pendulum(l, target, widths)
+    }
+    .map_err(err)?;
+    let expected_angle = if cartpole { 3 } else { 1 };
+    if angle != [expected_angle] {
+        return Err(format!("cost.angle {angle:?} differs from the scenario's"));
+    }
+    let g = gaussian(case, "inputs.m", "inputs.s")?;
+    let j = moment_jacobian(&cost, &g, false).map_err(err)?;
+    let mut o = Outputs::new();
+    o.insert("L".into(), DMatrix::from_element(1, 1, j.moments.mean[0]));
+    o.insert("dLdm".into(), row_block(&j, &j.dm, 0));
+    o.insert("dLds".into(), row_block(&j, &j.ds, 0));
+    o.insert("S2".into(), j.moments.cov.clone());
+    Ok(o)
+}
+
+fn run(function: &str, case: &Value) -> Res<Outputs> {
+    match function {
+        "gp0" => run_gp(case, false, false),
+        "gp0d" => run_gp(case, true, false),
+        "gp1" => run_gp(case, false, true),
+        "gp1d" => run_gp(case, true, true),
+        "gp2" => run_gp2(case, false),
+        "gp2d" => run_gp2(case, true),
+        "gSin" | "gTrig" | "gSat" => run_trig(case, function),
+        "conlin" => policy_outputs(&linear(case)?, case),
+        "congp" => policy_outputs(&rbf(case)?, case),
+        "conCat_conlin_gSat" => policy_outputs(
+            &Squashed::new(linear(case)?, max_u(case)?).map_err(err)?,
+            case,
+        ),
+        "conCat_congp_gSat" => {
+            policy_outputs(&Squashed::new(rbf(case)?, max_u(case)?).map_err(err)?, case)
+        }
+        "lossSat" => run_cost(
+            &SaturatingCost::new(vector(case, "inputs.cost.z")?, mat(case, "inputs.cost.W")?)
+                .map_err(err)?,
+            case,
+        ),
+        "lossQuad" => run_cost(
+            &QuadraticCost::new(vector(case, "inputs.cost.z")?, mat(case, "inputs.cost.W")?)
+                .map_err(err)?,
+            case,
+        ),
+        "loss_cp" => run_scenario_cost(case, true),
+        "loss_pendulum" => run_scenario_cost(case, false),
+        other => Err(format!("unknown function {other}")),
+    }
+}
+
+// ---------------------------------------------------------------- comparison
+
+/// Tolerance for an output of a function (fixture README §7).
+fn tolerance(function: &str, output: &str) -> f64 {
+    match function {
+        "gp0" | "gp0d" | "gp1" | "gp1d" | "gp2" | "gp2d" | "congp" | "conCat_congp_gSat" => {
+            if output.starts_with('S') || output.starts_with("dS") {
+                1e-7
+            } else {
+                1e-9
+            }
+        }
+        "propagated" => 1e-9,
+        "value" => {
+            if output.starts_with("dJdp") {
+                1e-6
+            } else {
+                1e-7
+            }
+        }
+        _ => 1e-11,
+    }
+}
+
+/// Is this output a derivative with respect to a covariance (compare symmetrised)?
+fn wrt_covariance(name: &str) -> bool {
+    name.starts_with('d') && (name.ends_with("ds") || name.ends_with("dv"))
+}
+
+/// Gsym of §4.2: a [D, D] matrix is symmetrised itself; a [r, D²] matrix row by row
+/// over (a, b) with column a + D b.
+fn gsym(m: &DMatrix<f64>, d: usize) -> DMatrix<f64> {
+    if m.nrows() == d && m.ncols() == d {
+        return (m + m.transpose()) * 0.5;
+    }
+    let mut out = m.clone();
+    for r in 0..m.nrows() {
+        for a in 0..d {
+            for b in 0..d {
+                out[(r, a + d * b)] = 0.5 * (m[(r, a + d * b)] + m[(r, b + d * a)]);
+            }
+        }
+    }
+    out
+}
+
+fn input_dim(case: &Value) -> Option<usize> {
+    ["inputs.s", "inputs.v"]
+        .iter()
+        .find_map(|p| mat(case, p).ok())
+        .map(|m| m.nrows())
+}
+
+/// err(Y) of §7 after Gsym for covariance derivatives, and the limit it must meet:
+/// `tol` relative, or an absolute 1e-12 where the fixture array is identically zero.
+fn compare(
+    name: &str,
+    ours: &DMatrix<f64>,
+    want: &DMatrix<f64>,
+    d: Option<usize>,
+    tol: f64,
+) -> Res<(f64, f64)> {
+    if ours.shape() != want.shape() {
+        return Err(format!(
+            "{name}: shape {:?}, fixture {:?}",
+            ours.shape(),
+            want.shape()
+        ));
+    }
+    let (a, b) = match (wrt_covariance(name), d) {
+        (true, Some(d)) => (gsym(ours, d), gsym(want, d)),
+        _ => (ours.clone(), want.clone()),
+    };
+    if a.iter().any(|x| !x.is_finite()) {
+        return Err(format!("{name}: non-finite output"));
+    }
+    let diff = (a - &b).amax();
+    let scale = b.amax();
+    Ok(if scale == 0.0 {
+        (diff, 1e-12)
+    } else {
+        (diff / scale, tol)
+    })
+}
+
+/// The reference for an output: the fixture's, or its `corrected` value where given.
+fn reference<'a>(case: &'a Value, name: &str) -> Option<&'a Value> {
+    case.get("corrected")
+        .and_then(|c| c.get(name))
+        .or_else(|| case.get("outputs").and_then(|o| o.get(name)))
+}
+
+fn encode(m: &DMatrix<f64>) -> Value {
+    let rows: Vec<Value> = (0..m.nrows())
+        .map(|i| Value::Array((0..m.ncols()).map(|j| json!(m[(i, j)])).collect()))
+        .collect();
+    json!({"shape": [m.nrows(), m.ncols()], "data": rows})
+}
+
+struct Summary {
+    function: String,
+    cases: usize,
+    passed: usize,
+    max_err: f64,
+    messages: Vec<String>,
+    written: Value,
+}
+
+fn check_file(path: &Path) -> Summary {
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().to_string())
+        .unwrap_or_default();
+    let mut s = Summary {
+        function: name.trim_end_matches(".json").to_string(),
+        cases: 0,
+        passed: 0,
+        max_err: 0.0,
+        messages: Vec::new(),
+        written: Value::Null,
+    };
+    let parsed: Res<Value> = std::fs::read_to_string(path)
+        .map_err(err)
+        .and_then(|t| serde_json::from_str(&t).map_err(err));
+    let file = match parsed {
+        Ok(f) => f,
+        Err(e) => {
+            s.cases = 1;
+            s.messages.push(format!("{name}: cannot load: {e}"));
+            return s;
+        }
+    };
+    if let Some(f) = file.get("function").and_then(Value::as_str) {
+        s.function = f.to_string();
+    } else {
+        s.messages.push(format!("{name}: no function field"));
+    }
+    let cases = file
+        .get("cases")
+        .and_then(Value::as_array)
+        .cloned()
+        .unwrap_or_default();
+    if cases.is_empty() {
+        s.cases = 1;
+        s.messages.push(format!("{name}: no cases"));
+    }
+    let mut out_cases = Vec::new();
+    for case in &cases {
+        s.cases += 1;
+        let id = case
+            .get("id")
+            .and_then(Value::as_str)
+            .unwrap_or("?")
+            .to_string();
+        let result = run(&s.function, case).and_then(|ours| {
+            let expected = case
+                .get("outputs")
+                .and_then(Value::as_object)
+                .ok_or("case without outputs")?;
+            let d = input_dim(case);
+            let mut worst = 0.0f64;
+            let mut bad = Vec::new();
+            for key in expected.keys() {
+                let computed = ours
+                    .get(key)
+                    .ok_or(format!("output {key} is not computed"))?;
+                let want = matrix(reference(case, key).ok_or("missing reference")?)?;
+                let (e, limit) = compare(key, computed, &want, d, tolerance(&s.function, key))?;
+                worst = worst.max(e);
+                if !(e <= limit) {
+                    bad.push(format!("{key} err {e:.3e}"));
+                }
+            }
+            Ok((ours, worst, bad))
+        });
+        match result {
+            Ok((ours, worst, bad)) => {
+                s.max_err = s.max_err.max(worst);
+                if bad.is_empty() {
+                    s.passed += 1;
+                } else {
+                    s.messages.push(format!("{id}: {}", bad.join(", ")));
+                }
+                let outputs: Map<String, Value> =
+                    ours.iter().map(|(k, v)| (k.clone(), encode(v))).collect();
+                out_cases.push(json!({"id": id, "outputs": outputs}));
+            }
+            Err(e) => {
+                s.max_err = f64::INFINITY;
+                s.messages.push(format!("{id}: {e}"));
+            }
+        }
+    }
+    s.written = json!({"function": s.function, "cases": out_cases});
+    s
+}
+
+#[test]
+fn conformance() {
+    let dir = std::env::var_os("PROPEL_CONFORMANCE_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| {
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/conformance")
+        });
+    let out = std::env::var_os("PROPEL_CONFORMANCE_OUT").map(PathBuf::from);
+    let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .unwrap_or_else(|e| panic!("cannot read {}: {e}", dir.display()))
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "json"))
+        .collect();
+    files.sort();
+    assert!(!files.is_empty(), "no fixture files in {}", dir.display());
+    if let Some(o) = &out {
+        std::fs::create_dir_all(o).expect("create PROPEL_CONFORMANCE_OUT");
+    }
+    let mut failures = Vec::new();
+    for path in &files {
+        let s = check_file(path);
+        println!(
+            "conformance {}: {} cases, {} passed, {} failed, max rel err {:.3e}",
+            s.function,
+            s.cases,
+            s.passed,
+            s.cases - s.passed,
+            s.max_err
+        );
+        if let Some(o) = &out {
+            let target = o.join(path.file_name().expect("file name"));
+            std::fs::write(&target, serde_json::to_string(&s.written).expect("encode"))
+                .unwrap_or_else(|e| panic!("cannot write {}: {e}", target.display()));
+        }
+        failures.extend(s.messages);
+    }
+    assert!(
+        failures.is_empty(),
+        "conformance failures:\n{}",
+        failures.join("\n")
+    );
+}
