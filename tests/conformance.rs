@@ -7,11 +7,16 @@
 
 use nalgebra::{DMatrix, DVector};
 use propel::belief::Gaussian;
+use propel::belief::{Moments, append_moments};
 use propel::costs::{QuadraticCost, SaturatingCost, TrigSaturatingCost};
-use propel::derivatives::{MomentJacobian, moment_jacobian};
+use propel::derivatives::{
+    MomentJacobian, VectorFn, jacobian, moment_jacobian, pack_lower, packed_to_full_columns,
+    unpack_lower,
+};
 use propel::models::{Gp, GpMean, SparseGp};
-use propel::node::ExactMoments;
+use propel::node::{ExactMoments, Node};
 use propel::policies::{LinearPolicy, RbfPolicy, Squashed};
+use propel::scalar::Scalar;
 use propel::transforms::{Sin, SinSat, Trig};
 use serde_json::{Map, Value, json};
 use std::collections::BTreeMap;
@@ -303,6 +308,252 @@ fn run_scenario_cost(case: &Value, cartpole: bool) -> Res<Outputs> {
     Ok(o)
 }
 
+// ---------------------------------------------------------------- PILCO step
+
+/// One moment-matching step of pilco-matlab's `propagated` (README §5.8), composed
+/// from propel's nodes with the append rule: trig augmentation, squashed RBF policy,
+/// GP on [selected augmented state; action], next state = P · joint.
+struct PilcoStep<G> {
+    d0: usize,
+    angi: Vec<usize>,
+    poli: Vec<usize>,
+    dyni: Vec<usize>,
+    difi: Vec<usize>,
+    policy: Squashed<RbfPolicy>,
+    gp: G,
+}
+
+impl<G: ExactMoments> PilcoStep<G> {
+    fn step<T: Scalar>(
+        &self,
+        p: &[T],
+        m: &DVector<T>,
+        s: &DMatrix<T>,
+    ) -> propel::Result<(DVector<T>, DMatrix<T>)> {
+        let d0 = self.d0;
+        let all: Vec<usize> = (0..d0).collect();
+        let trig = Trig::unit(d0, self.angi.clone())?.moments_with(&[], m, s)?;
+        let (jm, js) = append_moments(m, s, &all, &trig);
+        let d1 = jm.len();
+        let sub = |idx: &[usize], mm: &DVector<T>, ss: &DMatrix<T>| {
+            (
+                DVector::from_fn(idx.len(), |i, _| mm[idx[i]]),
+                DMatrix::from_fn(idx.len(), idx.len(), |i, j| ss[(idx[i], idx[j])]),
+            )
+        };
+        let (pm, ps) = sub(&self.poli, &jm, &js);
+        let u: Moments<T> = self.policy.moments_with(p, &pm, &ps)?;
+        let (jm, js) = append_moments(&jm, &js, &self.poli, &u);
+        let d2 = jm.len();
+        let ii: Vec<usize> = self.dyni.iter().copied().chain(d1..d2).collect();
+        let (gm, gs) = sub(&ii, &jm, &js);
+        let delta = self.gp.moments(&gm, &gs)?;
+        let (jm, js) = append_moments(&jm, &js, &ii, &delta);
+        let mut pmat = DMatrix::<T>::zeros(d0, d2 + d0);
+        for k in 0..d0 {
+            pmat[(k, d2 + k)] = T::one();
+        }
+        for &k in &self.difi {
+            pmat[(k, k)] = T::one();
+        }
+        let mn = &pmat * jm;
+        let sn = &pmat * js * pmat.transpose();
+        let sn = (&sn + sn.transpose()) * T::cst(0.5);
+        Ok((mn, sn))
+    }
+}
+
+enum Dynamics {
+    Full(Gp),
+    Sparse(SparseGp),
+}
+
+fn pilco_step(case: &Value, policy_path: &str, d0: usize) -> Res<PilcoStep<Dynamics>> {
+    let inputs = mat(case, "inputs.dynmodel.inputs")?;
+    let targets = mat(case, "inputs.dynmodel.targets")?;
+    let hyp = mat(case, "inputs.dynmodel.hyp")?;
+    let fcn = field(case, "inputs.dynmodel.fcn")?.as_str().unwrap_or("");
+    let gp = match (fcn, case.pointer("/inputs/dynmodel/induce")) {
+        ("gp1d", Some(z)) => {
+            Dynamics::Sparse(SparseGp::new(inputs, targets, hyp, inducing(z)?).map_err(err)?)
+        }
+        ("gp0d", _) | ("gp1d", None) => Dynamics::Full(Gp::new(inputs, targets, hyp).map_err(err)?),
+        (other, _) => return Err(format!("dynamics model {other} is not supported")),
+    };
+    let rbf = RbfPolicy::new(
+        mat(case, &format!("{policy_path}.hyp"))?,
+        mat(case, &format!("{policy_path}.inputs"))?,
+        mat(case, &format!("{policy_path}.targets"))?,
+    )
+    .map_err(err)?;
+    let policy = Squashed::new(rbf, max_u(case)?).map_err(err)?;
+    let want = vector(case, "inputs.p_vector")?;
+    if want.as_slice() != policy.params().as_slice() {
+        return Err("policy parameter vector differs from inputs.p_vector".into());
+    }
+    Ok(PilcoStep {
+        d0,
+        angi: indices(case, "inputs.plant.angi")?,
+        poli: indices(case, "inputs.plant.poli")?,
+        dyni: indices(case, "inputs.plant.dyni")?,
+        difi: indices(case, "inputs.plant.difi")?,
+        policy,
+        gp,
+    })
+}
+
+impl ExactMoments for Dynamics {
+    fn moments_with<T: Scalar>(
+        &self,
+        p: &[T],
+        m: &DVector<T>,
+        s: &DMatrix<T>,
+    ) -> propel::Result<Moments<T>> {
+        match self {
+            Dynamics::Full(g) => g.moments_with(p, m, s),
+            Dynamics::Sparse(g) => g.moments_with(p, m, s),
+        }
+    }
+    fn moments<T: Scalar>(&self, m: &DVector<T>, s: &DMatrix<T>) -> propel::Result<Moments<T>> {
+        match self {
+            Dynamics::Full(g) => g.moments(m, s),
+            Dynamics::Sparse(g) => g.moments(m, s),
+        }
+    }
+}
+
+impl propel::node::Node for Dynamics {
+    fn name(&self) -> &'static str {
+        "Dynamics"
+    }
+    fn input_dim(&self) -> usize {
+        match self {
+            Dynamics::Full(g) => g.input_dim(),
+            Dynamics::Sparse(g) => g.input_dim(),
+        }
+    }
+    fn output_dim(&self) -> usize {
+        match self {
+            Dynamics::Full(g) => g.output_dim(),
+            Dynamics::Sparse(g) => g.output_dim(),
+        }
+    }
+    fn params(&self) -> Vec<f64> {
+        match self {
+            Dynamics::Full(g) => g.params(),
+            Dynamics::Sparse(g) => g.params(),
+        }
+    }
+}
+
+/// [m; packed s; θ] ↦ [M_next; vec(S_next)].
+struct PropagatedFn<'a>(&'a PilcoStep<Dynamics>);
+
+impl VectorFn for PropagatedFn<'_> {
+    fn eval<T: Scalar>(&self, x: &[T]) -> propel::Result<Vec<T>> {
+        let d = self.0.d0;
+        let m = DVector::from_column_slice(&x[..d]);
+        let s = unpack_lower(&x[d..], d);
+        let (mn, sn) = self.0.step(&x[d + d * (d + 1) / 2..], &m, &s)?;
+        Ok(mn.iter().chain(sn.iter()).copied().collect())
+    }
+}
+
+fn run_propagated(case: &Value) -> Res<Outputs> {
+    let g = gaussian(case, "inputs.m", "inputs.s")?;
+    let d = g.dim();
+    let step = pilco_step(case, "inputs.policy.p", d)?;
+    let mut x: Vec<f64> = g.mean().iter().copied().collect();
+    x.extend(pack_lower(g.cov()));
+    let np = step.policy.params().len();
+    x.extend(step.policy.params());
+    let (y, j) = jacobian(&PropagatedFn(&step), &x).map_err(err)?;
+    let mut o = Outputs::new();
+    o.insert("Mnext".into(), DMatrix::from_column_slice(d, 1, &y[..d]));
+    o.insert("Snext".into(), DMatrix::from_column_slice(d, d, &y[d..]));
+    let ds = packed_to_full_columns(&j, d, d);
+    let p0 = d + d * (d + 1) / 2;
+    o.insert("dMdm".into(), j.view((0, 0), (d, d)).into_owned());
+    o.insert("dSdm".into(), j.view((d, 0), (d * d, d)).into_owned());
+    o.insert("dMds".into(), ds.rows(0, d).into_owned());
+    o.insert("dSds".into(), ds.rows(d, d * d).into_owned());
+    o.insert("dMdp".into(), j.view((0, p0), (d, np)).into_owned());
+    o.insert("dSdp".into(), j.view((d, p0), (d * d, np)).into_owned());
+    Ok(o)
+}
+
+/// θ ↦ J(θ) = Σ_{t=1..H} γ^t E[c(x_t)].
+struct ValueFn<'a> {
+    step: &'a PilcoStep<Dynamics>,
+    cost: &'a TrigSaturatingCost,
+    x0: &'a Gaussian,
+    horizon: usize,
+    gamma: f64,
+}
+
+impl VectorFn for ValueFn<'_> {
+    fn eval<T: Scalar>(&self, p: &[T]) -> propel::Result<Vec<T>> {
+        let mut m = self.x0.mean().map(T::cst);
+        let mut s = self.x0.cov().map(T::cst);
+        let mut j = T::zero();
+        for t in 1..=self.horizon {
+            (m, s) = self.step.step(p, &m, &s)?;
+            j += self.cost.moments(&m, &s)?.mean[0] * T::cst(self.gamma.powi(t as i32));
+        }
+        Ok(vec![j])
+    }
+}
+
+fn run_value(case: &Value) -> Res<Outputs> {
+    let x0 = gaussian(case, "inputs.m0", "inputs.S0")?;
+    let step = pilco_step(case, "inputs.p", x0.dim())?;
+    let l = number(case, "inputs.cost.p")?;
+    let widths = mat(case, "inputs.cost.width")?.as_slice().to_vec();
+    let target = vector(case, "inputs.cost.target")?;
+    if number(case, "inputs.cost.expl")? != 0.0 {
+        return Err("exploration bonus (cost.expl ≠ 0) is not supported".into());
+    }
+    let cost = match field(case, "inputs.cost.fcn")?.as_str() {
+        Some("loss_cp") => TrigSaturatingCost::cart_pole(l, target, widths),
+        Some("loss_pendulum") => TrigSaturatingCost::pendulum(l, target, widths),
+        other => return Err(format!("cost {other:?} is not supported")),
+    }
+    .map_err(err)?;
+    let f = ValueFn {
+        step: &step,
+        cost: &cost,
+        x0: &x0,
+        horizon: number(case, "inputs.H")? as usize,
+        gamma: number(case, "inputs.cost.gamma")?,
+    };
+    let p = step.policy.params();
+    let (y, j) = jacobian(&f, &p).map_err(err)?;
+    let grad = j.row(0).transpose();
+    let mut o = Outputs::new();
+    o.insert("J".into(), DMatrix::from_element(1, 1, y[0]));
+    o.insert(
+        "dJdp".into(),
+        DMatrix::from_column_slice(p.len(), 1, grad.as_slice()),
+    );
+    let rbf = step.policy.inner().gp();
+    let (n, d) = rbf.inputs.shape();
+    let u = rbf.targets.ncols();
+    let h = (d + 2) * u;
+    o.insert(
+        "dJdp_struct.hyp".into(),
+        DMatrix::from_column_slice(d + 2, u, &grad.as_slice()[..h]),
+    );
+    o.insert(
+        "dJdp_struct.inputs".into(),
+        DMatrix::from_column_slice(n, d, &grad.as_slice()[h..h + n * d]),
+    );
+    o.insert(
+        "dJdp_struct.targets".into(),
+        DMatrix::from_column_slice(n, u, &grad.as_slice()[h + n * d..]),
+    );
+    Ok(o)
+}
+
 fn run(function: &str, case: &Value) -> Res<Outputs> {
     match function {
         "gp0" => run_gp(case, false, false),
@@ -333,6 +584,8 @@ fn run(function: &str, case: &Value) -> Res<Outputs> {
         ),
         "loss_cp" => run_scenario_cost(case, true),
         "loss_pendulum" => run_scenario_cost(case, false),
+        "propagated" => run_propagated(case),
+        "value" => run_value(case),
         other => Err(format!("unknown function {other}")),
     }
 }
@@ -422,11 +675,49 @@ fn compare(
     })
 }
 
+/// The output names of a case; nested objects (value's `dJdp_struct`) give dotted
+/// names such as `dJdp_struct.hyp`.
+fn output_names(v: &Value, prefix: &str, out: &mut Vec<String>) {
+    if let Some(obj) = v.as_object() {
+        for (k, x) in obj {
+            let name = if prefix.is_empty() {
+                k.clone()
+            } else {
+                format!("{prefix}.{k}")
+            };
+            if x.get("shape").is_some() {
+                out.push(name);
+            } else {
+                output_names(x, &name, out);
+            }
+        }
+    }
+}
+
 /// The reference for an output: the fixture's, or its `corrected` value where given.
 fn reference<'a>(case: &'a Value, name: &str) -> Option<&'a Value> {
+    let pointer = format!("/{}", name.replace('.', "/"));
     case.get("corrected")
-        .and_then(|c| c.get(name))
-        .or_else(|| case.get("outputs").and_then(|o| o.get(name)))
+        .and_then(|c| c.pointer(&pointer))
+        .or_else(|| case.get("outputs").and_then(|o| o.pointer(&pointer)))
+}
+
+/// Outputs in the fixture's encoding, dotted names nested again.
+fn encode_outputs(ours: &Outputs) -> Value {
+    let mut root = Map::new();
+    for (k, v) in ours {
+        let parts: Vec<&str> = k.split('.').collect();
+        let mut cur = &mut root;
+        for part in &parts[..parts.len() - 1] {
+            cur = cur
+                .entry(part.to_string())
+                .or_insert_with(|| Value::Object(Map::new()))
+                .as_object_mut()
+                .expect("nested output object");
+        }
+        cur.insert(parts[parts.len() - 1].to_string(), encode(v));
+    }
+    Value::Object(root)
 }
 
 fn encode(m: &DMatrix<f64>) -> Value {
@@ -492,14 +783,19 @@ fn check_file(path: &Path) -> Summary {
             .unwrap_or("?")
             .to_string();
         let result = run(&s.function, case).and_then(|ours| {
-            let expected = case
-                .get("outputs")
-                .and_then(Value::as_object)
-                .ok_or("case without outputs")?;
+            let mut expected = Vec::new();
+            output_names(
+                case.get("outputs").ok_or("case without outputs")?,
+                "",
+                &mut expected,
+            );
+            if expected.is_empty() {
+                return Err("case without outputs".into());
+            }
             let d = input_dim(case);
             let mut worst = 0.0f64;
             let mut bad = Vec::new();
-            for key in expected.keys() {
+            for key in &expected {
                 let computed = ours
                     .get(key)
                     .ok_or(format!("output {key} is not computed"))?;
@@ -520,9 +816,7 @@ fn check_file(path: &Path) -> Summary {
                 } else {
                     s.messages.push(format!("{id}: {}", bad.join(", ")));
                 }
-                let outputs: Map<String, Value> =
-                    ours.iter().map(|(k, v)| (k.clone(), encode(v))).collect();
-                out_cases.push(json!({"id": id, "outputs": outputs}));
+                out_cases.push(json!({"id": id, "outputs": encode_outputs(&ours)}));
             }
             Err(e) => {
                 s.max_err = f64::INFINITY;

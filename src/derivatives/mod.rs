@@ -12,4 +12,6 @@ mod jacobian;
 mod moment_jacobian;
 
 pub use jacobian::{VectorFn, jacobian};
-pub use moment_jacobian::{MomentJacobian, moment_jacobian};
+pub use moment_jacobian::{
+    MomentJacobian, moment_jacobian, pack_lower, packed_to_full_columns, unpack_lower,
+};

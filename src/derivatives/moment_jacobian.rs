@@ -63,15 +63,8 @@ impl<N: ExactMoments> VectorFn for Adapter<'_, N> {
     fn eval<T: Scalar>(&self, x: &[T]) -> Result<Vec<T>> {
         let d = self.d;
         let m = DVector::from_column_slice(&x[..d]);
-        let mut s = DMatrix::zeros(d, d);
-        let mut k = d;
-        for b in 0..d {
-            for a in b..d {
-                s[(a, b)] = x[k];
-                s[(b, a)] = x[k];
-                k += 1;
-            }
-        }
+        let s = unpack_lower(&x[d..], d);
+        let k = d + d * (d + 1) / 2;
         let moments = if self.params {
             self.node.moments_with(&x[k..], &m, &s)?
         } else {
@@ -102,11 +95,7 @@ pub fn moment_jacobian<N: ExactMoments>(
 ) -> Result<MomentJacobian> {
     let d = input.dim();
     let mut x: Vec<f64> = input.mean().iter().copied().collect();
-    for b in 0..d {
-        for a in b..d {
-            x.push(input.cov()[(a, b)]);
-        }
-    }
+    x.extend(pack_lower(input.cov()));
     let np = if with_params {
         let p = node.params();
         let n = p.len();
@@ -122,10 +111,52 @@ pub fn moment_jacobian<N: ExactMoments>(
     };
     let (flat, jac) = jacobian(&adapter, &x)?;
     let moments = Moments::unflatten(&flat, d, node.output_dim());
-    let rows = jac.nrows();
     let dm = jac.columns(0, d).into_owned();
-    let mut ds = DMatrix::zeros(rows, d * d);
-    let mut k = d;
+    let ds = packed_to_full_columns(&jac, d, d);
+    let k = d + d * (d + 1) / 2;
+    let dp = jac.columns(k, np).into_owned();
+    Ok(MomentJacobian {
+        moments,
+        dm,
+        ds,
+        dp,
+    })
+}
+
+/// The lower triangle of a symmetric matrix, column by column: the independent
+/// entries that dual numbers perturb (one direction moves s(a, b) and s(b, a) at once).
+pub fn pack_lower<T: Scalar>(s: &DMatrix<T>) -> Vec<T> {
+    let d = s.nrows();
+    let mut out = Vec::with_capacity(d * (d + 1) / 2);
+    for b in 0..d {
+        for a in b..d {
+            out.push(s[(a, b)]);
+        }
+    }
+    out
+}
+
+/// Inverse of [`pack_lower`]: the symmetric d×d matrix from its packed lower triangle
+/// (the first d(d+1)/2 entries of `x`).
+pub fn unpack_lower<T: Scalar>(x: &[T], d: usize) -> DMatrix<T> {
+    let mut s = DMatrix::zeros(d, d);
+    let mut k = 0;
+    for b in 0..d {
+        for a in b..d {
+            s[(a, b)] = x[k];
+            s[(b, a)] = x[k];
+            k += 1;
+        }
+    }
+    s
+}
+
+/// Converts the d(d+1)/2 Jacobian columns of a packed covariance, starting at column
+/// `offset`, to the d² columns of the full matrix (column a + d b for s(a, b)),
+/// splitting each off-diagonal derivative equally between s(a, b) and s(b, a).
+pub fn packed_to_full_columns(jac: &DMatrix<f64>, offset: usize, d: usize) -> DMatrix<f64> {
+    let mut ds = DMatrix::zeros(jac.nrows(), d * d);
+    let mut k = offset;
     for b in 0..d {
         for a in b..d {
             if a == b {
@@ -138,11 +169,5 @@ pub fn moment_jacobian<N: ExactMoments>(
             k += 1;
         }
     }
-    let dp = jac.columns(k, np).into_owned();
-    Ok(MomentJacobian {
-        moments,
-        dm,
-        ds,
-        dp,
-    })
+    ds
 }
