@@ -13,7 +13,7 @@ use propel::derivatives::{
     MomentJacobian, VectorFn, jacobian, moment_jacobian, pack_lower, packed_to_full_columns,
     unpack_lower,
 };
-use propel::models::{Gp, GpMean, SparseGp};
+use propel::models::{Gp, GpMean, MomentWorkspace, SparseGp};
 use propel::node::{ExactMoments, Node};
 use propel::policies::{LinearPolicy, RbfPolicy, Squashed};
 use propel::scalar::Scalar;
@@ -180,13 +180,15 @@ fn run_gp(case: &Value, derivs: bool, sparse: bool) -> Res<Outputs> {
     let targets = mat(case, "inputs.gpmodel.targets")?;
     let hyp = mat(case, "inputs.gpmodel.hyp")?;
     let g = gaussian(case, "inputs.m", "inputs.s")?;
+    // The hand-derived fast path; a property test checks it against the duals.
+    let mut ws = MomentWorkspace::new();
     let j = if sparse {
         let z = inducing(field(case, "inputs.gpmodel.induce")?)?;
         let gp = SparseGp::new(inputs, targets, hyp, z).map_err(err)?;
-        moment_jacobian(&gp, &g, false).map_err(err)?
+        gp.moment_jacobian(&g, &mut ws).map_err(err)?
     } else {
         let gp = Gp::new(inputs, targets, hyp).map_err(err)?;
-        moment_jacobian(&gp, &g, false).map_err(err)?
+        gp.moment_jacobian(&g, &mut ws).map_err(err)?
     };
     Ok(if derivs {
         moment_outputs(&j, ["M", "S", "V"], ["m", "s"])

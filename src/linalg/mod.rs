@@ -11,6 +11,7 @@
 mod checks;
 mod cholesky;
 mod generic;
+pub mod vexp;
 
 pub use checks::{check_finite, check_psd, check_symmetric, symmetrise};
 pub use cholesky::JitteredCholesky;

@@ -1,8 +1,10 @@
 //! The full GP dynamics model: SE-ARD kernel, E independent outputs on shared inputs.
 
+use super::fast_moments::{MomentMatcher, MomentWorkspace};
 use super::moment_matching::{GpSummary, VarianceTerm, gp_moments};
 use super::posterior::full_posterior;
-use crate::belief::Moments;
+use crate::belief::{Gaussian, Moments};
+use crate::derivatives::MomentJacobian;
 use crate::error::{Error, Result};
 use crate::linalg::check_finite;
 use crate::node::{ExactMoments, Node, check_input};
@@ -79,6 +81,7 @@ impl GpData {
 pub struct Gp {
     data: GpData,
     summary: GpSummary<f64>,
+    matcher: MomentMatcher,
     jitter: f64,
 }
 
@@ -89,6 +92,7 @@ impl TryFrom<GpData> for Gp {
         let post = full_posterior(&data.inputs, &data.targets, &data.log_hyp)?;
         Ok(Gp {
             data,
+            matcher: MomentMatcher::new(&post.summary),
             summary: post.summary,
             jitter: post.jitter,
         })
@@ -125,6 +129,24 @@ impl Gp {
     /// The posterior summary used by moment matching.
     pub fn summary(&self) -> &GpSummary<f64> {
         &self.summary
+    }
+
+    /// Exact moments by the hand-derived fast path ([`MomentMatcher`]), reusing the
+    /// scratch memory in `ws`.
+    pub fn moments_fast(&self, input: &Gaussian, ws: &mut MomentWorkspace) -> Result<Moments<f64>> {
+        self.matcher.moments(input.mean(), input.cov(), ws)
+    }
+
+    /// Exact moments and their Jacobians with respect to the input mean and
+    /// covariance by the hand-derived fast path (the dual-number path,
+    /// [`moment_jacobian`](crate::derivatives::moment_jacobian), gives the same
+    /// numbers and also parameter derivatives).
+    pub fn moment_jacobian(
+        &self,
+        input: &Gaussian,
+        ws: &mut MomentWorkspace,
+    ) -> Result<MomentJacobian> {
+        self.matcher.jacobian(input.mean(), input.cov(), ws)
     }
 
     /// Latent predictive mean and variance (without noise) at the point `x`.
@@ -194,5 +216,9 @@ impl ExactMoments for Gp {
     fn moments<T: Scalar>(&self, m: &DVector<T>, s: &DMatrix<T>) -> Result<Moments<T>> {
         check_input::<_, T>(self, None, m, s)?;
         gp_moments(&self.summary.cast(), m, s)
+    }
+
+    fn propagate(&self, input: &Gaussian) -> Result<Moments<f64>> {
+        self.moments_fast(input, &mut MomentWorkspace::new())
     }
 }

@@ -2,6 +2,7 @@
 //! [`GpMean`], all with the SE-ARD [`kernel`] and exact moment matching
 //! ([`moment_matching`]).
 
+pub mod fast_moments;
 pub mod kernel;
 pub mod moment_matching;
 pub mod posterior;
@@ -10,6 +11,7 @@ mod gp;
 pub(crate) mod gp_mean;
 mod sparse_gp;
 
+pub use fast_moments::{MomentMatcher, MomentWorkspace};
 pub use gp::{Gp, GpData};
 pub use gp_mean::{GpMean, MEAN_ONLY_JITTER};
 pub use sparse_gp::{SparseGp, SparseGpData};

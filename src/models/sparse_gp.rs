@@ -1,9 +1,11 @@
 //! The sparse GP (FITC with inducing inputs), pilco-matlab's `gp1`/`gp1d` model.
 
+use super::fast_moments::{MomentMatcher, MomentWorkspace};
 use super::gp::{GpData, predict_point};
 use super::moment_matching::{GpSummary, gp_moments};
 use super::posterior::fitc_posterior;
-use crate::belief::Moments;
+use crate::belief::{Gaussian, Moments};
+use crate::derivatives::MomentJacobian;
 use crate::error::{Error, Result};
 use crate::linalg::check_finite;
 use crate::node::{ExactMoments, Node, check_input};
@@ -31,6 +33,7 @@ pub struct SparseGpData {
 pub struct SparseGp {
     data: SparseGpData,
     summary: GpSummary<f64>,
+    matcher: MomentMatcher,
     jitter: f64,
 }
 
@@ -57,6 +60,7 @@ impl TryFrom<SparseGpData> for SparseGp {
         )?;
         Ok(SparseGp {
             data,
+            matcher: MomentMatcher::new(&post.summary),
             summary: post.summary,
             jitter: post.jitter,
         })
@@ -109,6 +113,24 @@ impl SparseGp {
     /// The posterior summary used by moment matching.
     pub fn summary(&self) -> &GpSummary<f64> {
         &self.summary
+    }
+
+    /// Exact moments by the hand-derived fast path ([`MomentMatcher`]), reusing the
+    /// scratch memory in `ws`.
+    pub fn moments_fast(&self, input: &Gaussian, ws: &mut MomentWorkspace) -> Result<Moments<f64>> {
+        self.matcher.moments(input.mean(), input.cov(), ws)
+    }
+
+    /// Exact moments and their Jacobians with respect to the input mean and
+    /// covariance by the hand-derived fast path (the dual-number path,
+    /// [`moment_jacobian`](crate::derivatives::moment_jacobian), gives the same
+    /// numbers and also parameter derivatives).
+    pub fn moment_jacobian(
+        &self,
+        input: &Gaussian,
+        ws: &mut MomentWorkspace,
+    ) -> Result<MomentJacobian> {
+        self.matcher.jacobian(input.mean(), input.cov(), ws)
     }
 
     /// Latent predictive mean and variance at the point `x`.
@@ -170,5 +192,9 @@ impl ExactMoments for SparseGp {
     fn moments<T: Scalar>(&self, m: &DVector<T>, s: &DMatrix<T>) -> Result<Moments<T>> {
         check_input::<_, T>(self, None, m, s)?;
         gp_moments(&self.summary.cast(), m, s)
+    }
+
+    fn propagate(&self, input: &Gaussian) -> Result<Moments<f64>> {
+        self.moments_fast(input, &mut MomentWorkspace::new())
     }
 }

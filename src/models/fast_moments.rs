@@ -1,0 +1,641 @@
+//! Hand-derived exact GP moment matching in f64, with the Jacobians with respect to
+//! the input mean and covariance.
+//!
+//! This is the hot path of every PILCO step. It computes the same numbers as the
+//! generic [`gp_moments`](super::moment_matching::gp_moments) (a test checks the
+//! values and the dual-number Jacobians against it), organised for speed:
+//!
+//! * the E(E+1)/2 n×n matrices Q_ab are never stored: with ζ_i = Λ_a⁻¹ν_i and
+//!   T = (I + sΛ_ab)⁻¹s, log Q_ab(i, j) = α_i + γ_j + (Tζ_a,i)·ζ_b,j, a rank-D product
+//!   plus one exponential per entry, evaluated row by row with a vectorised exp
+//!   ([`exp_slice`]) and folded at once into the sums the moments and derivatives need;
+//! * for the derivatives, each pair needs only the row sums r, column sums c and the
+//!   n×D product (ΩQ)ζ_b of the weighted matrix ΩQ (Ω = β_aβ_bᵀ, minus W on the
+//!   diagonal pairs), accumulated in the same pass:
+//!   ∂E_ab/∂m = (I − Λ_ab T)(Σ r_i ζ_a,i + Σ c_j ζ_b,j),
+//!   ∂E_ab/∂s = −½ E_ab R⁻ᵀΛ_ab + ½ R⁻ᵀ Ξ R⁻¹ with Ξ = Σ ω_ij z_ij z_ijᵀ;
+//! * the row loop is compiled twice, plainly and for AVX2, and chosen at run time;
+//! * all scratch lives in a reusable [`MomentWorkspace`]: no allocation per step once
+//!   it has grown to the model's size.
+
+use super::moment_matching::{GpSummary, VarianceTerm};
+use crate::belief::Moments;
+use crate::derivatives::MomentJacobian;
+use crate::error::{Error, Result};
+use crate::linalg::vexp::exp_slice;
+use nalgebra::{DMatrix, DVector};
+
+/// A GP summary laid out for the fast path (built once per fitted model).
+#[derive(Debug, Clone)]
+pub struct MomentMatcher {
+    d: usize,
+    n: Vec<usize>,
+    /// Per output, the centres transposed: D×n_a, row k contiguous over i.
+    xt: Vec<Vec<f64>>,
+    beta: Vec<Vec<f64>>,
+    /// Per output, Ω_aa = β_aβ_aᵀ − W_a (row-major n_a×n_a) for models with variance.
+    omega: Vec<Option<Vec<f64>>>,
+    log_hyp: DMatrix<f64>,
+    /// Diagonal jitter of mean-only models (None for full models).
+    mean_only_jitter: Option<f64>,
+}
+
+/// Reusable scratch memory for [`MomentMatcher`]; grows to the model's size once.
+#[derive(Debug, Clone, Default)]
+pub struct MomentWorkspace {
+    nu: Vec<Vec<f64>>,
+    zeta: Vec<Vec<f64>>,
+    logk: Vec<Vec<f64>>,
+    ya: Vec<f64>,
+    yb: Vec<f64>,
+    alpha: Vec<f64>,
+    gamma: Vec<f64>,
+    row: Vec<f64>,
+    rsum: Vec<f64>,
+    csum: Vec<f64>,
+    acc: Vec<f64>,
+}
+
+impl MomentWorkspace {
+    /// An empty workspace.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    fn fit(&mut self, e: usize, d: usize, n: &[usize]) {
+        let nmax = n.iter().copied().max().unwrap_or(0);
+        for v in [&mut self.nu, &mut self.zeta, &mut self.logk] {
+            v.resize_with(e, Vec::new);
+        }
+        for a in 0..e {
+            self.nu[a].resize(d * n[a], 0.0);
+            self.zeta[a].resize(d * n[a], 0.0);
+            self.logk[a].resize(n[a], 0.0);
+        }
+        for v in [&mut self.ya, &mut self.yb, &mut self.acc] {
+            v.resize(d * nmax, 0.0);
+        }
+        for v in [
+            &mut self.alpha,
+            &mut self.gamma,
+            &mut self.row,
+            &mut self.rsum,
+            &mut self.csum,
+        ] {
+            v.resize(nmax, 0.0);
+        }
+    }
+}
+
+/// Per-output results: M_a, V_a and (optionally) their derivatives.
+struct OutputPart {
+    mean: f64,
+    v: DVector<f64>,
+    dm_dm: DVector<f64>,
+    dm_ds: DMatrix<f64>,
+    dv_dm: DMatrix<f64>,
+    /// dV_c/ds_kl at [c][k + D l].
+    dv_ds: DMatrix<f64>,
+}
+
+/// Sums over one pair's weighted n_a×n_b matrix ΩQ.
+struct PairSums<'a> {
+    total: f64,
+    rsum: &'a [f64],
+    csum: &'a [f64],
+    acc: &'a [f64],
+}
+
+impl MomentMatcher {
+    /// Lays out a summary for the fast path.
+    pub fn new(g: &GpSummary<f64>) -> Self {
+        let d = g.log_hyp.nrows() - 2;
+        let e = g.beta.len();
+        let n: Vec<usize> = g.centres.iter().map(|c| c.nrows()).collect();
+        let xt = g
+            .centres
+            .iter()
+            .map(|c| {
+                let mut t = vec![0.0; c.len()];
+                for k in 0..d {
+                    for i in 0..c.nrows() {
+                        t[k * c.nrows() + i] = c[(i, k)];
+                    }
+                }
+                t
+            })
+            .collect();
+        let beta: Vec<Vec<f64>> = g.beta.iter().map(|b| b.as_slice().to_vec()).collect();
+        let (omega, mean_only_jitter) = match &g.variance {
+            VarianceTerm::Model(w) => (
+                (0..e)
+                    .map(|a| {
+                        let na = n[a];
+                        let mut o = vec![0.0; na * na];
+                        for i in 0..na {
+                            for j in 0..na {
+                                o[i * na + j] = beta[a][i] * beta[a][j] - w[a][(i, j)];
+                            }
+                        }
+                        Some(o)
+                    })
+                    .collect(),
+                None,
+            ),
+            VarianceTerm::MeanOnly(j) => (vec![None; e], Some(*j)),
+        };
+        MomentMatcher {
+            d,
+            n,
+            xt,
+            beta,
+            omega,
+            log_hyp: g.log_hyp.clone(),
+            mean_only_jitter,
+        }
+    }
+
+    /// Input dimension D.
+    pub fn input_dim(&self) -> usize {
+        self.d
+    }
+
+    /// Number of outputs E.
+    pub fn output_dim(&self) -> usize {
+        self.beta.len()
+    }
+
+    fn check(&self, m: &DVector<f64>, s: &DMatrix<f64>) -> Result<()> {
+        if m.len() != self.d {
+            return Err(Error::dims("GP input mean", self.d, m.len()));
+        }
+        if s.nrows() != self.d || s.ncols() != self.d {
+            return Err(Error::dims("GP input covariance", self.d, s.nrows()));
+        }
+        Ok(())
+    }
+
+    /// Exact moments for x ~ N(m, s).
+    pub fn moments(
+        &self,
+        m: &DVector<f64>,
+        s: &DMatrix<f64>,
+        ws: &mut MomentWorkspace,
+    ) -> Result<Moments<f64>> {
+        Ok(self.run(m, s, ws, false)?.moments)
+    }
+
+    /// Exact moments and their Jacobians with respect to m and s (layout of
+    /// [`MomentJacobian`]; `dp` is empty).
+    pub fn jacobian(
+        &self,
+        m: &DVector<f64>,
+        s: &DMatrix<f64>,
+        ws: &mut MomentWorkspace,
+    ) -> Result<MomentJacobian> {
+        self.run(m, s, ws, true)
+    }
+
+    fn run(
+        &self,
+        m: &DVector<f64>,
+        s: &DMatrix<f64>,
+        ws: &mut MomentWorkspace,
+        derivs: bool,
+    ) -> Result<MomentJacobian> {
+        self.check(m, s)?;
+        let d = self.d;
+        let e = self.output_dim();
+        ws.fit(e, d, &self.n);
+        let mut parts = Vec::with_capacity(e);
+        for a in 0..e {
+            parts.push(self.output_part(a, m, s, ws, derivs)?);
+        }
+        let rows = e + e * e + d * e;
+        let (mut dm, mut ds) = if derivs {
+            (DMatrix::zeros(rows, d), DMatrix::zeros(rows, d * d))
+        } else {
+            (DMatrix::zeros(0, 0), DMatrix::zeros(0, 0))
+        };
+        let mean = DVector::from_fn(e, |a, _| parts[a].mean);
+        let mut io = DMatrix::zeros(d, e);
+        for a in 0..e {
+            io.column_mut(a).copy_from(&parts[a].v);
+            if derivs {
+                dm.row_mut(a).copy_from(&parts[a].dm_dm.transpose());
+                ds.row_mut(a)
+                    .copy_from(&DVector::from_column_slice(parts[a].dm_ds.as_slice()).transpose());
+                for c in 0..d {
+                    let r = e + e * e + c + d * a;
+                    dm.row_mut(r).copy_from(&parts[a].dv_dm.row(c));
+                    ds.row_mut(r).copy_from(&parts[a].dv_ds.row(c));
+                }
+            }
+        }
+        let mut cov = DMatrix::zeros(e, e);
+        for a in 0..e {
+            for b in 0..=a {
+                let (sab, dsdm, dsds) = self.pair(a, b, s, ws, &parts, derivs)?;
+                cov[(a, b)] = sab;
+                cov[(b, a)] = sab;
+                if derivs {
+                    for r in [e + a + e * b, e + b + e * a] {
+                        dm.row_mut(r).copy_from(&dsdm.transpose());
+                        ds.row_mut(r)
+                            .copy_from(&DVector::from_column_slice(dsds.as_slice()).transpose());
+                    }
+                }
+            }
+        }
+        Ok(MomentJacobian {
+            moments: Moments { mean, cov, io },
+            dm,
+            ds,
+            dp: DMatrix::zeros(rows, 0),
+        })
+    }
+
+    /// M_a, V_a and their derivatives; fills ν, ζ and log k for output a.
+    fn output_part(
+        &self,
+        a: usize,
+        m: &DVector<f64>,
+        s: &DMatrix<f64>,
+        ws: &mut MomentWorkspace,
+        derivs: bool,
+    ) -> Result<OutputPart> {
+        let d = self.d;
+        let n = self.n[a];
+        let ell2: Vec<f64> = (0..d).map(|k| (2.0 * self.log_hyp[(k, a)]).exp()).collect();
+        let log_sf2 = 2.0 * self.log_hyp[(d, a)];
+        let mut spl = s.clone();
+        for k in 0..d {
+            spl[(k, k)] += ell2[k];
+        }
+        let chol = spl
+            .cholesky()
+            .ok_or_else(|| Error::invalid("input covariance", "s + Λ is not positive definite"))?;
+        let p = chol.inverse();
+        let log_det_spl: f64 = 2.0
+            * chol
+                .l_dirty()
+                .diagonal()
+                .iter()
+                .map(|x| x.ln())
+                .sum::<f64>();
+        let log_c = log_sf2 + 0.5 * (ell2.iter().map(|x| x.ln()).sum::<f64>() - log_det_spl);
+        let xt = &self.xt[a];
+        let (nu, zeta, logk) = (&mut ws.nu[a], &mut ws.zeta[a], &mut ws.logk[a]);
+        for k in 0..d {
+            for i in 0..n {
+                let v = xt[k * n + i] - m[k];
+                nu[k * n + i] = v;
+                zeta[k * n + i] = v / ell2[k];
+            }
+        }
+        let mut mean = 0.0;
+        let mut u = DVector::zeros(d);
+        let mut g = DMatrix::zeros(d, d);
+        let mut h = if derivs {
+            vec![0.0; d * d * d]
+        } else {
+            Vec::new()
+        };
+        let mut w = vec![0.0; d];
+        let mut nv = vec![0.0; d];
+        for i in 0..n {
+            let mut quad = 0.0;
+            let mut kq = 0.0;
+            for k in 0..d {
+                nv[k] = nu[k * n + i];
+                kq += nv[k] * zeta[k * n + i];
+            }
+            logk[i] = log_sf2 - 0.5 * kq;
+            for k in 0..d {
+                let mut acc = 0.0;
+                for l in 0..d {
+                    acc += p[(k, l)] * nv[l];
+                }
+                w[k] = acc;
+                quad += nv[k] * acc;
+            }
+            let bq = self.beta[a][i] * (log_c - 0.5 * quad).exp();
+            mean += bq;
+            for k in 0..d {
+                u[k] += bq * nv[k];
+            }
+            if derivs {
+                for k in 0..d {
+                    for l in 0..d {
+                        g[(k, l)] += bq * nv[k] * nv[l];
+                    }
+                }
+                for c in 0..d {
+                    let bc = bq * w[c];
+                    for k in 0..d {
+                        let bck = bc * w[k];
+                        for l in 0..d {
+                            h[(c * d + k) * d + l] += bck * w[l];
+                        }
+                    }
+                }
+            }
+        }
+        let v = &p * &u;
+        if !derivs {
+            return Ok(OutputPart {
+                mean,
+                v,
+                dm_dm: DVector::zeros(0),
+                dm_ds: DMatrix::zeros(0, 0),
+                dv_dm: DMatrix::zeros(0, 0),
+                dv_ds: DMatrix::zeros(0, 0),
+            });
+        }
+        let pgp = &p * &g * &p;
+        let dv_dm = &pgp - &p * mean;
+        let dm_ds = &dv_dm * 0.5;
+        let mut dv_ds = DMatrix::zeros(d, d * d);
+        for c in 0..d {
+            for k in 0..d {
+                for l in 0..d {
+                    dv_ds[(c, k + d * l)] = -0.5 * (p[(c, k)] * v[l] + p[(c, l)] * v[k])
+                        + 0.5 * h[(c * d + k) * d + l]
+                        - 0.5 * v[c] * p[(k, l)];
+                }
+            }
+        }
+        Ok(OutputPart {
+            mean,
+            dm_dm: v.clone(),
+            v,
+            dm_ds,
+            dv_dm,
+            dv_ds,
+        })
+    }
+
+    /// S_ab and (optionally) its derivatives with respect to m and s.
+    fn pair(
+        &self,
+        a: usize,
+        b: usize,
+        s: &DMatrix<f64>,
+        ws: &mut MomentWorkspace,
+        parts: &[OutputPart],
+        derivs: bool,
+    ) -> Result<(f64, DVector<f64>, DMatrix<f64>)> {
+        let d = self.d;
+        let (na, nb) = (self.n[a], self.n[b]);
+        let lam = DVector::from_fn(d, |k, _| {
+            (-2.0 * self.log_hyp[(k, a)]).exp() + (-2.0 * self.log_hyp[(k, b)]).exp()
+        });
+        let r = s * DMatrix::from_diagonal(&lam) + DMatrix::identity(d, d);
+        let lu = r.clone().lu();
+        let det = lu.determinant();
+        if !(det > 0.0) {
+            return Err(Error::invalid(
+                "input covariance",
+                "I + s(Λa⁻¹ + Λb⁻¹) is singular",
+            ));
+        }
+        let rinv = lu
+            .try_inverse()
+            .ok_or_else(|| Error::invalid("input covariance", "I + s(Λa⁻¹ + Λb⁻¹) is singular"))?;
+        let mut t = &rinv * s;
+        crate::linalg::symmetrise(&mut t);
+        let half_log_det = 0.5 * det.ln();
+        // y = T ζ for both outputs, α and γ.
+        let za = &ws.zeta[a];
+        let zb = &ws.zeta[b];
+        for (y, z, nn, out, lk) in [
+            (&mut ws.ya, za, na, &mut ws.alpha, &ws.logk[a]),
+            (&mut ws.yb, zb, nb, &mut ws.gamma, &ws.logk[b]),
+        ] {
+            for k in 0..d {
+                for i in 0..nn {
+                    let mut acc = 0.0;
+                    for l in 0..d {
+                        acc += t[(k, l)] * z[l * nn + i];
+                    }
+                    y[k * nn + i] = acc;
+                }
+            }
+            for i in 0..nn {
+                let mut q = 0.0;
+                for k in 0..d {
+                    q += z[k * nn + i] * y[k * nn + i];
+                }
+                out[i] = lk[i] + 0.5 * q;
+            }
+        }
+        for i in 0..na {
+            ws.alpha[i] -= half_log_det;
+        }
+        let weights = match (a == b, &self.omega[a]) {
+            (true, Some(o)) => Weights::Matrix(o),
+            _ => Weights::Outer(&self.beta[a], &self.beta[b]),
+        };
+        let sums = pair_rows(
+            PairArgs {
+                d,
+                na,
+                nb,
+                ya: &ws.ya,
+                zb,
+                alpha: &ws.alpha,
+                gamma: &ws.gamma,
+                weights,
+                derivs,
+            },
+            &mut ws.row,
+            &mut ws.rsum,
+            &mut ws.csum,
+            &mut ws.acc,
+        );
+        let (ma, mb) = (parts[a].mean, parts[b].mean);
+        let mut sab = sums.total - ma * mb;
+        if a == b {
+            sab += match self.mean_only_jitter {
+                Some(j) => j,
+                None => (2.0 * self.log_hyp[(d, a)]).exp(),
+            };
+        }
+        if !derivs {
+            return Ok((sab, DVector::zeros(0), DMatrix::zeros(0, 0)));
+        }
+        let mut zsum = DVector::zeros(d);
+        let mut xi = DMatrix::zeros(d, d);
+        for k in 0..d {
+            for i in 0..na {
+                zsum[k] += sums.rsum[i] * za[k * na + i];
+            }
+            for j in 0..nb {
+                zsum[k] += sums.csum[j] * zb[k * nb + j];
+            }
+        }
+        for k in 0..d {
+            for l in 0..=k {
+                let mut x = 0.0;
+                for i in 0..na {
+                    x += sums.rsum[i] * za[k * na + i] * za[l * na + i];
+                    x += za[k * na + i] * sums.acc[l * na + i]
+                        + za[l * na + i] * sums.acc[k * na + i];
+                }
+                for j in 0..nb {
+                    x += sums.csum[j] * zb[k * nb + j] * zb[l * nb + j];
+                }
+                xi[(k, l)] = x;
+                xi[(l, k)] = x;
+            }
+        }
+        let lt = DMatrix::from_diagonal(&lam) * &t;
+        let de_dm = (DMatrix::identity(d, d) - lt) * zsum;
+        let rinv_t = rinv.transpose();
+        let mut de_ds = (&rinv_t * xi * &rinv) * 0.5
+            - (&rinv_t * DMatrix::from_diagonal(&lam)) * (0.5 * sums.total);
+        crate::linalg::symmetrise(&mut de_ds);
+        let dsdm = de_dm - &parts[b].dm_dm * ma - &parts[a].dm_dm * mb;
+        let dsds = de_ds - &parts[b].dm_ds * ma - &parts[a].dm_ds * mb;
+        Ok((sab, dsdm, dsds))
+    }
+}
+
+/// The weights Ω of a pair.
+#[derive(Clone, Copy)]
+enum Weights<'a> {
+    /// Ω_ij = β_a,i β_b,j.
+    Outer(&'a [f64], &'a [f64]),
+    /// Ω_ij from a precomputed row-major matrix (diagonal pairs of full models).
+    Matrix(&'a [f64]),
+}
+
+#[derive(Clone, Copy)]
+struct PairArgs<'a> {
+    d: usize,
+    na: usize,
+    nb: usize,
+    ya: &'a [f64],
+    zb: &'a [f64],
+    alpha: &'a [f64],
+    gamma: &'a [f64],
+    weights: Weights<'a>,
+    derivs: bool,
+}
+
+/// The n_a × n_b pass, AVX2 where the processor has it.
+fn pair_rows<'w>(
+    args: PairArgs<'_>,
+    row: &'w mut [f64],
+    rsum: &'w mut [f64],
+    csum: &'w mut [f64],
+    acc: &'w mut [f64],
+) -> PairSums<'w> {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the processor supports AVX2, checked just above.
+            let total = unsafe { pair_rows_avx2(args, row, rsum, csum, acc) };
+            return PairSums {
+                total,
+                rsum,
+                csum,
+                acc,
+            };
+        }
+    }
+    let total = pair_rows_body(args, row, rsum, csum, acc);
+    PairSums {
+        total,
+        rsum,
+        csum,
+        acc,
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn pair_rows_avx2(
+    args: PairArgs<'_>,
+    row: &mut [f64],
+    rsum: &mut [f64],
+    csum: &mut [f64],
+    acc: &mut [f64],
+) -> f64 {
+    pair_rows_body(args, row, rsum, csum, acc)
+}
+
+#[inline(always)]
+fn pair_rows_body(
+    args: PairArgs<'_>,
+    row: &mut [f64],
+    rsum: &mut [f64],
+    csum: &mut [f64],
+    acc: &mut [f64],
+) -> f64 {
+    let PairArgs {
+        d,
+        na,
+        nb,
+        ya,
+        zb,
+        alpha,
+        gamma,
+        weights,
+        derivs,
+    } = args;
+    let row = &mut row[..nb];
+    let gamma = &gamma[..nb];
+    let csum = &mut csum[..nb];
+    if derivs {
+        csum.fill(0.0);
+    }
+    let mut total = 0.0;
+    for i in 0..na {
+        let ai = alpha[i];
+        for (r, g) in row.iter_mut().zip(gamma) {
+            *r = ai + g;
+        }
+        for k in 0..d {
+            let y = ya[k * na + i];
+            let z = &zb[k * nb..(k + 1) * nb];
+            for (r, zz) in row.iter_mut().zip(z) {
+                *r += y * zz;
+            }
+        }
+        exp_slice(row);
+        match weights {
+            Weights::Outer(ba, bb) => {
+                let bi = ba[i];
+                for (r, b) in row.iter_mut().zip(&bb[..nb]) {
+                    *r *= bi * b;
+                }
+            }
+            Weights::Matrix(o) => {
+                for (r, w) in row.iter_mut().zip(&o[i * nb..(i + 1) * nb]) {
+                    *r *= w;
+                }
+            }
+        }
+        let mut rs = 0.0;
+        for r in row.iter() {
+            rs += r;
+        }
+        total += rs;
+        if derivs {
+            rsum[i] = rs;
+            for (c, r) in csum.iter_mut().zip(row.iter()) {
+                *c += r;
+            }
+            for k in 0..d {
+                let z = &zb[k * nb..(k + 1) * nb];
+                let mut x = 0.0;
+                for (r, zz) in row.iter().zip(z) {
+                    x += r * zz;
+                }
+                acc[k * na + i] = x;
+            }
+        }
+    }
+    total
+}
