@@ -1,14 +1,15 @@
-//! A branch-free exp that compilers vectorise, for the n×n exponentials of GP moment
-//! matching.
+//! Vectorisable kernels for the n×n exponentials of GP moment matching: a branch-free
+//! exp and reductions with independent accumulators.
 //!
-//! `f64::exp` is a library call that no compiler vectorises. [`exp_slice`] evaluates
-//! exp over a slice with Cody–Waite range reduction (x = r ln 2 + f, |f| ≤ ln 2 / 2)
-//! and a degree-13 Taylor polynomial (truncation error < 1e-17 relative), assembling
-//! 2^r from the bits, so that the loop compiles to SIMD. The kernel is
-//! `#[inline(always)]`, so it takes the instruction set of its caller: callers compile
-//! their loops once plainly and once under `#[target_feature(enable = "avx2")]`,
+//! `f64::exp` is a library call that no compiler vectorises. [`exp_approx`] uses
+//! Cody–Waite range reduction (x = r ln 2 + f, |f| ≤ ln 2 / 2), a degree-13 Taylor
+//! polynomial evaluated by Estrin's scheme (truncation error < 1e-17 relative; short
+//! dependency chains) and assembles 2^r from the bits, so that loops over it compile to
+//! SIMD. Results agree with `f64::exp` to a few ulp on [−708, 709]; below −708 they
+//! are 0. Every kernel is `#[inline(always)]` and generic over [`Arith`], so it takes the
+//! instruction set of its caller: callers compile their loops once plainly
+//! ([`Unfused`]) and once under `#[target_feature(enable = "avx2,fma")]` ([`Fused`]),
 //! chosen at run time.
-//! Results agree with `f64::exp` to a few ulp on [−708, 709]; below −708 they are 0.
 
 const LOG2_E: f64 = std::f64::consts::LOG2_E;
 const LN2_HI: f64 = 0.693_145_751_953_125;
@@ -16,27 +17,58 @@ const LN2_LO: f64 = 1.428_606_820_309_417_2e-6;
 /// 1.5·2⁵²: adding it rounds to an integer held in the low mantissa bits.
 const SHIFTER: f64 = 6_755_399_441_055_744.0;
 
+/// How a·b + c is evaluated.
+pub trait Arith: Copy {
+    /// a·b + c.
+    fn mul_add(a: f64, b: f64, c: f64) -> f64;
+}
+
+/// Fused multiply-add (only for code compiled with the `fma` target feature).
+#[derive(Debug, Clone, Copy)]
+pub struct Fused;
+
+/// Separate multiply and add (any processor).
+#[derive(Debug, Clone, Copy)]
+pub struct Unfused;
+
+impl Arith for Fused {
+    #[inline(always)]
+    fn mul_add(a: f64, b: f64, c: f64) -> f64 {
+        a.mul_add(b, c)
+    }
+}
+
+impl Arith for Unfused {
+    #[inline(always)]
+    fn mul_add(a: f64, b: f64, c: f64) -> f64 {
+        a * b + c
+    }
+}
+
 /// exp(x) for one value, written to vectorise when inlined into a loop.
 #[inline(always)]
-pub fn exp_approx(x: f64) -> f64 {
+pub fn exp_approx<A: Arith>(x: f64) -> f64 {
     let xc = x.clamp(-708.0, 709.0);
-    let t = xc * LOG2_E + SHIFTER;
+    let t = A::mul_add(xc, LOG2_E, SHIFTER);
     let r = t - SHIFTER;
-    let f = xc - r * LN2_HI - r * LN2_LO;
-    let mut p = 1.0 / 6_227_020_800.0;
-    p = p * f + 1.0 / 479_001_600.0;
-    p = p * f + 1.0 / 39_916_800.0;
-    p = p * f + 1.0 / 3_628_800.0;
-    p = p * f + 1.0 / 362_880.0;
-    p = p * f + 1.0 / 40_320.0;
-    p = p * f + 1.0 / 5_040.0;
-    p = p * f + 1.0 / 720.0;
-    p = p * f + 1.0 / 120.0;
-    p = p * f + 1.0 / 24.0;
-    p = p * f + 1.0 / 6.0;
-    p = p * f + 0.5;
-    p = p * f + 1.0;
-    p = p * f + 1.0;
+    let f = A::mul_add(-r, LN2_LO, A::mul_add(-r, LN2_HI, xc));
+    // Estrin: Σ f^k / k!, k = 0..13, in pairs.
+    let f2 = f * f;
+    let f4 = f2 * f2;
+    let f8 = f4 * f4;
+    let p01 = f + 1.0;
+    let p23 = A::mul_add(f, 1.0 / 6.0, 0.5);
+    let p45 = A::mul_add(f, 1.0 / 120.0, 1.0 / 24.0);
+    let p67 = A::mul_add(f, 1.0 / 5_040.0, 1.0 / 720.0);
+    let p89 = A::mul_add(f, 1.0 / 362_880.0, 1.0 / 40_320.0);
+    let p1011 = A::mul_add(f, 1.0 / 39_916_800.0, 1.0 / 3_628_800.0);
+    let p1213 = A::mul_add(f, 1.0 / 6_227_020_800.0, 1.0 / 479_001_600.0);
+    let p03 = A::mul_add(f2, p23, p01);
+    let p47 = A::mul_add(f2, p67, p45);
+    let p811 = A::mul_add(f2, p1011, p89);
+    let p07 = A::mul_add(f4, p47, p03);
+    let p813 = A::mul_add(f4, p1213, p811);
+    let p = A::mul_add(f8, p813, p07);
     let scale = f64::from_bits(t.to_bits().wrapping_add(1023) << 52);
     let y = p * scale;
     if x < -708.0 { 0.0 } else { y }
@@ -44,10 +76,48 @@ pub fn exp_approx(x: f64) -> f64 {
 
 /// Replaces every entry of `xs` by its exponential.
 #[inline(always)]
-pub fn exp_slice(xs: &mut [f64]) {
+pub fn exp_slice<A: Arith>(xs: &mut [f64]) {
     for x in xs.iter_mut() {
-        *x = exp_approx(*x);
+        *x = exp_approx::<A>(*x);
     }
+}
+
+/// Σ xs, with eight independent accumulators so that the loop vectorises.
+#[inline(always)]
+pub fn sum(xs: &[f64]) -> f64 {
+    let mut acc = [0.0; 8];
+    let chunks = xs.chunks_exact(8);
+    let rest = chunks.remainder();
+    for c in chunks {
+        for k in 0..8 {
+            acc[k] += c[k];
+        }
+    }
+    let mut s = acc.iter().sum::<f64>();
+    for x in rest {
+        s += x;
+    }
+    s
+}
+
+/// Σ xs·ys over the common length, eight accumulators.
+#[inline(always)]
+pub fn dot<A: Arith>(xs: &[f64], ys: &[f64]) -> f64 {
+    let n = xs.len().min(ys.len());
+    let (xs, ys) = (&xs[..n], &ys[..n]);
+    let mut acc = [0.0; 8];
+    let (xc, yc) = (xs.chunks_exact(8), ys.chunks_exact(8));
+    let (xr, yr) = (xc.remainder(), yc.remainder());
+    for (a, b) in xc.zip(yc) {
+        for k in 0..8 {
+            acc[k] = A::mul_add(a[k], b[k], acc[k]);
+        }
+    }
+    let mut s = acc.iter().sum::<f64>();
+    for (a, b) in xr.iter().zip(yr) {
+        s += a * b;
+    }
+    s
 }
 
 #[cfg(test)]
@@ -59,12 +129,19 @@ mod tests {
         let mut worst = 0.0f64;
         let mut x = -707.9;
         while x < 708.0 {
-            let rel = (exp_approx(x) - x.exp()).abs() / x.exp();
+            let rel = (exp_approx::<Unfused>(x) - x.exp()).abs() / x.exp();
             worst = worst.max(rel);
             x += 0.0137;
         }
         assert!(worst < 4e-16, "worst relative error {worst}");
-        assert_eq!(exp_approx(-1000.0), 0.0);
-        assert_eq!(exp_approx(0.0), 1.0);
+        assert_eq!(exp_approx::<Unfused>(-1000.0), 0.0);
+        assert_eq!(exp_approx::<Unfused>(0.0), 1.0);
+    }
+
+    #[test]
+    fn reductions() {
+        let x: Vec<f64> = (0..29).map(|i| i as f64).collect();
+        assert_eq!(sum(&x), 406.0);
+        assert_eq!(dot::<Unfused>(&x, &x), (0..29).map(|i| (i * i) as f64).sum::<f64>());
     }
 }

@@ -22,7 +22,7 @@ use super::moment_matching::{GpSummary, VarianceTerm};
 use crate::belief::Moments;
 use crate::derivatives::MomentJacobian;
 use crate::error::{Error, Result};
-use crate::linalg::vexp::exp_slice;
+use crate::linalg::vexp::{dot, exp_slice, sum, Arith, Fused, Unfused};
 use nalgebra::{DMatrix, DVector};
 
 /// A GP summary laid out for the fast path (built once per fitted model).
@@ -533,8 +533,8 @@ fn pair_rows<'w>(
 ) -> PairSums<'w> {
     #[cfg(target_arch = "x86_64")]
     {
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the processor supports AVX2, checked just above.
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
+            // SAFETY: the processor supports AVX2 and FMA, checked just above.
             let total = unsafe { pair_rows_avx2(args, row, rsum, csum, acc) };
             return PairSums {
                 total,
@@ -544,7 +544,7 @@ fn pair_rows<'w>(
             };
         }
     }
-    let total = pair_rows_body(args, row, rsum, csum, acc);
+    let total = pair_rows_body::<Unfused>(args, row, rsum, csum, acc);
     PairSums {
         total,
         rsum,
@@ -554,7 +554,7 @@ fn pair_rows<'w>(
 }
 
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
+#[target_feature(enable = "avx2,fma")]
 fn pair_rows_avx2(
     args: PairArgs<'_>,
     row: &mut [f64],
@@ -562,11 +562,11 @@ fn pair_rows_avx2(
     csum: &mut [f64],
     acc: &mut [f64],
 ) -> f64 {
-    pair_rows_body(args, row, rsum, csum, acc)
+    pair_rows_body::<Fused>(args, row, rsum, csum, acc)
 }
 
 #[inline(always)]
-fn pair_rows_body(
+fn pair_rows_body<A: Arith>(
     args: PairArgs<'_>,
     row: &mut [f64],
     rsum: &mut [f64],
@@ -600,10 +600,10 @@ fn pair_rows_body(
             let y = ya[k * na + i];
             let z = &zb[k * nb..(k + 1) * nb];
             for (r, zz) in row.iter_mut().zip(z) {
-                *r += y * zz;
+                *r = A::mul_add(y, *zz, *r);
             }
         }
-        exp_slice(row);
+        exp_slice::<A>(row);
         match weights {
             Weights::Outer(ba, bb) => {
                 let bi = ba[i];
@@ -617,10 +617,7 @@ fn pair_rows_body(
                 }
             }
         }
-        let mut rs = 0.0;
-        for r in row.iter() {
-            rs += r;
-        }
+        let rs = sum(row);
         total += rs;
         if derivs {
             rsum[i] = rs;
@@ -628,12 +625,7 @@ fn pair_rows_body(
                 *c += r;
             }
             for k in 0..d {
-                let z = &zb[k * nb..(k + 1) * nb];
-                let mut x = 0.0;
-                for (r, zz) in row.iter().zip(z) {
-                    x += r * zz;
-                }
-                acc[k * na + i] = x;
+                acc[k * na + i] = dot::<A>(row, &zb[k * nb..(k + 1) * nb]);
             }
         }
     }
