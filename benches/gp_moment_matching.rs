@@ -43,11 +43,25 @@ fn bench(c: &mut Criterion) {
         let (gp, input) = model(n);
         let mut ws = MomentWorkspace::new();
         group.bench_with_input(BenchmarkId::new("forward", n), &n, |b, _| {
-            b.iter(|| black_box(gp.moments_fast(black_box(&input), &mut ws).expect("moments")))
+            b.iter(|| {
+                black_box(
+                    gp.moments_fast(black_box(&input), &mut ws)
+                        .expect("moments"),
+                )
+            })
         });
-        group.bench_with_input(BenchmarkId::new("forward_with_derivatives", n), &n, |b, _| {
-            b.iter(|| black_box(gp.moment_jacobian(black_box(&input), &mut ws).expect("jacobian")))
-        });
+        group.bench_with_input(
+            BenchmarkId::new("forward_with_derivatives", n),
+            &n,
+            |b, _| {
+                b.iter(|| {
+                    black_box(
+                        gp.moment_jacobian(black_box(&input), &mut ws)
+                            .expect("jacobian"),
+                    )
+                })
+            },
+        );
     }
     group.finish();
 }

@@ -142,6 +142,9 @@ mod tests {
     fn reductions() {
         let x: Vec<f64> = (0..29).map(|i| i as f64).collect();
         assert_eq!(sum(&x), 406.0);
-        assert_eq!(dot::<Unfused>(&x, &x), (0..29).map(|i| (i * i) as f64).sum::<f64>());
+        assert_eq!(
+            dot::<Unfused>(&x, &x),
+            (0..29).map(|i| (i * i) as f64).sum::<f64>()
+        );
     }
 }

@@ -22,7 +22,7 @@ use super::moment_matching::{GpSummary, VarianceTerm};
 use crate::belief::Moments;
 use crate::derivatives::MomentJacobian;
 use crate::error::{Error, Result};
-use crate::linalg::vexp::{dot, exp_slice, sum, Arith, Fused, Unfused};
+use crate::linalg::vexp::{Arith, Fused, Unfused, exp_approx};
 use nalgebra::{DMatrix, DVector};
 
 /// A GP summary laid out for the fast path (built once per fitted model).
@@ -50,10 +50,12 @@ pub struct MomentWorkspace {
     yb: Vec<f64>,
     alpha: Vec<f64>,
     gamma: Vec<f64>,
-    row: Vec<f64>,
     rsum: Vec<f64>,
     csum: Vec<f64>,
     acc: Vec<f64>,
+    colacc: Vec<f64>,
+    kacc: Vec<[f64; LANES]>,
+    ksum: Vec<f64>,
 }
 
 impl MomentWorkspace {
@@ -72,18 +74,19 @@ impl MomentWorkspace {
             self.zeta[a].resize(d * n[a], 0.0);
             self.logk[a].resize(n[a], 0.0);
         }
-        for v in [&mut self.ya, &mut self.yb, &mut self.acc] {
+        for v in [&mut self.ya, &mut self.yb, &mut self.acc, &mut self.colacc] {
             v.resize(d * nmax, 0.0);
         }
         for v in [
             &mut self.alpha,
             &mut self.gamma,
-            &mut self.row,
             &mut self.rsum,
             &mut self.csum,
         ] {
             v.resize(nmax, 0.0);
         }
+        self.kacc.resize(d, [0.0; LANES]);
+        self.ksum.resize(d, 0.0);
     }
 }
 
@@ -412,21 +415,21 @@ impl MomentMatcher {
             (&mut ws.ya, za, na, &mut ws.alpha, &ws.logk[a]),
             (&mut ws.yb, zb, nb, &mut ws.gamma, &ws.logk[b]),
         ] {
+            // y_k = Σ_l T_kl z_l and α = log k + ½ Σ_k z_k y_k, as contiguous axpys.
+            let out = &mut out[..nn];
+            out.copy_from_slice(&lk[..nn]);
             for k in 0..d {
-                for i in 0..nn {
-                    let mut acc = 0.0;
-                    for l in 0..d {
-                        acc += t[(k, l)] * z[l * nn + i];
+                let yk = &mut y[k * nn..(k + 1) * nn];
+                yk.fill(0.0);
+                for l in 0..d {
+                    let tkl = t[(k, l)];
+                    for (yy, zz) in yk.iter_mut().zip(&z[l * nn..(l + 1) * nn]) {
+                        *yy += tkl * zz;
                     }
-                    y[k * nn + i] = acc;
                 }
-            }
-            for i in 0..nn {
-                let mut q = 0.0;
-                for k in 0..d {
-                    q += z[k * nn + i] * y[k * nn + i];
+                for ((o, yy), zz) in out.iter_mut().zip(yk.iter()).zip(&z[k * nn..(k + 1) * nn]) {
+                    *o += 0.5 * yy * zz;
                 }
-                out[i] = lk[i] + 0.5 * q;
             }
         }
         for i in 0..na {
@@ -447,11 +450,16 @@ impl MomentMatcher {
                 gamma: &ws.gamma,
                 weights,
                 derivs,
+                symmetric: a == b,
             },
-            &mut ws.row,
-            &mut ws.rsum,
-            &mut ws.csum,
-            &mut ws.acc,
+            PairScratch {
+                rsum: &mut ws.rsum,
+                csum: &mut ws.csum,
+                acc: &mut ws.acc,
+                colacc: &mut ws.colacc,
+                kacc: &mut ws.kacc,
+                ksum: &mut ws.ksum,
+            },
         );
         let (ma, mb) = (parts[a].mean, parts[b].mean);
         let mut sab = sums.total - ma * mb;
@@ -521,112 +529,199 @@ struct PairArgs<'a> {
     gamma: &'a [f64],
     weights: Weights<'a>,
     derivs: bool,
+    /// a = b: Q and Ω are symmetric, evaluate j ≤ i only.
+    symmetric: bool,
 }
 
-/// The n_a × n_b pass, AVX2 where the processor has it.
-fn pair_rows<'w>(
-    args: PairArgs<'_>,
-    row: &'w mut [f64],
+/// Mutable sums of one pair pass (rows of ws).
+struct PairScratch<'w> {
     rsum: &'w mut [f64],
     csum: &'w mut [f64],
     acc: &'w mut [f64],
-) -> PairSums<'w> {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
-            // SAFETY: the processor supports AVX2 and FMA, checked just above.
-            let total = unsafe { pair_rows_avx2(args, row, rsum, csum, acc) };
-            return PairSums {
-                total,
-                rsum,
-                csum,
-                acc,
-            };
-        }
-    }
-    let total = pair_rows_body::<Unfused>(args, row, rsum, csum, acc);
+    colacc: &'w mut [f64],
+    kacc: &'w mut [[f64; LANES]],
+    ksum: &'w mut [f64],
+}
+
+/// Width of the explicitly unrolled chunks the compiler turns into SIMD.
+const LANES: usize = 8;
+
+/// The n_a × n_b pass, AVX2 + FMA where the processor has them.
+fn pair_rows<'w>(args: PairArgs<'_>, mut sc: PairScratch<'w>) -> PairSums<'w> {
+    let total = dispatch(args, &mut sc);
     PairSums {
         total,
-        rsum,
-        csum,
-        acc,
+        rsum: sc.rsum,
+        csum: sc.csum,
+        acc: sc.acc,
     }
+}
+
+fn dispatch(args: PairArgs<'_>, sc: &mut PairScratch<'_>) -> f64 {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+        {
+            // SAFETY: the processor supports AVX2 and FMA, checked just above.
+            return unsafe { pair_rows_avx2(args, sc) };
+        }
+    }
+    pair_rows_body::<Unfused>(args, sc)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-fn pair_rows_avx2(
-    args: PairArgs<'_>,
-    row: &mut [f64],
-    rsum: &mut [f64],
-    csum: &mut [f64],
-    acc: &mut [f64],
-) -> f64 {
-    pair_rows_body::<Fused>(args, row, rsum, csum, acc)
+fn pair_rows_avx2(args: PairArgs<'_>, sc: &mut PairScratch<'_>) -> f64 {
+    pair_rows_body::<Fused>(args, sc)
 }
 
+/// Weighted ω_ij = Ω_ij exp(α_i + γ_j + y_i·z_j) for j in [j0, j0 + LANES).
 #[inline(always)]
-fn pair_rows_body<A: Arith>(
-    args: PairArgs<'_>,
-    row: &mut [f64],
-    rsum: &mut [f64],
-    csum: &mut [f64],
-    acc: &mut [f64],
-) -> f64 {
-    let PairArgs {
-        d,
-        na,
-        nb,
-        ya,
-        zb,
-        alpha,
-        gamma,
-        weights,
-        derivs,
-    } = args;
-    let row = &mut row[..nb];
-    let gamma = &gamma[..nb];
-    let csum = &mut csum[..nb];
+fn chunk<A: Arith>(args: &PairArgs<'_>, i: usize, j0: usize, w: &mut [f64; LANES]) {
+    let (na, nb) = (args.na, args.nb);
+    let ai = args.alpha[i];
+    let g = &args.gamma[j0..j0 + LANES];
+    for l in 0..LANES {
+        w[l] = ai + g[l];
+    }
+    for k in 0..args.d {
+        let y = args.ya[k * na + i];
+        let z = &args.zb[k * nb + j0..k * nb + j0 + LANES];
+        for l in 0..LANES {
+            w[l] = A::mul_add(y, z[l], w[l]);
+        }
+    }
+    for v in w.iter_mut() {
+        *v = exp_approx::<A>(*v);
+    }
+    match args.weights {
+        Weights::Outer(ba, bb) => {
+            let bi = ba[i];
+            let b = &bb[j0..j0 + LANES];
+            for l in 0..LANES {
+                w[l] *= bi * b[l];
+            }
+        }
+        Weights::Matrix(o) => {
+            let o = &o[i * nb + j0..i * nb + j0 + LANES];
+            for l in 0..LANES {
+                w[l] *= o[l];
+            }
+        }
+    }
+}
+
+/// One weighted entry ω_ij.
+#[inline(always)]
+fn entry<A: Arith>(args: &PairArgs<'_>, i: usize, j: usize) -> f64 {
+    let (na, nb) = (args.na, args.nb);
+    let mut e = args.alpha[i] + args.gamma[j];
+    for k in 0..args.d {
+        e = A::mul_add(args.ya[k * na + i], args.zb[k * nb + j], e);
+    }
+    let q = exp_approx::<A>(e);
+    match args.weights {
+        Weights::Outer(ba, bb) => q * ba[i] * bb[j],
+        Weights::Matrix(o) => q * o[i * nb + j],
+    }
+}
+
+/// Sums Σ ω, row sums, column sums and (ΩQ)ζ_b over the pair. On diagonal pairs
+/// (`args.symmetric`) only j ≤ i is evaluated and the rest follows by symmetry.
+#[inline(always)]
+fn pair_rows_body<A: Arith>(args: PairArgs<'_>, sc: &mut PairScratch<'_>) -> f64 {
+    let (d, na, nb, derivs, sym) = (args.d, args.na, args.nb, args.derivs, args.symmetric);
     if derivs {
-        csum.fill(0.0);
+        sc.csum[..nb].fill(0.0);
+        if sym {
+            sc.colacc[..d * na].fill(0.0);
+        }
     }
     let mut total = 0.0;
+    let mut w = [0.0; LANES];
     for i in 0..na {
-        let ai = alpha[i];
-        for (r, g) in row.iter_mut().zip(gamma) {
-            *r = ai + g;
-        }
-        for k in 0..d {
-            let y = ya[k * na + i];
-            let z = &zb[k * nb..(k + 1) * nb];
-            for (r, zz) in row.iter_mut().zip(z) {
-                *r = A::mul_add(y, *zz, *r);
-            }
-        }
-        exp_slice::<A>(row);
-        match weights {
-            Weights::Outer(ba, bb) => {
-                let bi = ba[i];
-                for (r, b) in row.iter_mut().zip(&bb[..nb]) {
-                    *r *= bi * b;
-                }
-            }
-            Weights::Matrix(o) => {
-                for (r, w) in row.iter_mut().zip(&o[i * nb..(i + 1) * nb]) {
-                    *r *= w;
-                }
-            }
-        }
-        let rs = sum(row);
-        total += rs;
+        let len = if sym { i } else { nb };
+        let mut rs = [0.0; LANES];
         if derivs {
-            rsum[i] = rs;
-            for (c, r) in csum.iter_mut().zip(row.iter()) {
-                *c += r;
+            for ka in sc.kacc[..d].iter_mut() {
+                *ka = [0.0; LANES];
             }
+        }
+        let full = len / LANES * LANES;
+        let mut j0 = 0;
+        while j0 < full {
+            chunk::<A>(&args, i, j0, &mut w);
+            for l in 0..LANES {
+                rs[l] += w[l];
+            }
+            if derivs {
+                let cs = &mut sc.csum[j0..j0 + LANES];
+                for l in 0..LANES {
+                    cs[l] += w[l];
+                }
+                for k in 0..d {
+                    let z = &args.zb[k * nb + j0..k * nb + j0 + LANES];
+                    let ka = &mut sc.kacc[k];
+                    for l in 0..LANES {
+                        ka[l] = A::mul_add(w[l], z[l], ka[l]);
+                    }
+                    if sym {
+                        let zi = args.zb[k * nb + i];
+                        let ca = &mut sc.colacc[k * na + j0..k * na + j0 + LANES];
+                        for l in 0..LANES {
+                            ca[l] = A::mul_add(w[l], zi, ca[l]);
+                        }
+                    }
+                }
+            }
+            j0 += LANES;
+        }
+        let mut row_sum: f64 = rs.iter().sum();
+        if derivs {
             for k in 0..d {
-                acc[k * na + i] = dot::<A>(row, &zb[k * nb..(k + 1) * nb]);
+                sc.ksum[k] = sc.kacc[k].iter().sum();
             }
+        }
+        for j in full..len {
+            let v = entry::<A>(&args, i, j);
+            row_sum += v;
+            if derivs {
+                sc.csum[j] += v;
+                for k in 0..d {
+                    sc.ksum[k] += v * args.zb[k * nb + j];
+                    if sym {
+                        sc.colacc[k * na + j] += v * args.zb[k * nb + i];
+                    }
+                }
+            }
+        }
+        if sym {
+            total += 2.0 * row_sum;
+            let v = entry::<A>(&args, i, i);
+            total += v;
+            row_sum += v;
+            if derivs {
+                for k in 0..d {
+                    sc.ksum[k] += v * args.zb[k * nb + i];
+                }
+            }
+        } else {
+            total += row_sum;
+        }
+        if derivs {
+            sc.rsum[i] = row_sum;
+            for k in 0..d {
+                sc.acc[k * na + i] = sc.ksum[k];
+            }
+        }
+    }
+    if derivs && sym {
+        for i in 0..na {
+            sc.rsum[i] += sc.csum[i];
+            sc.csum[i] = sc.rsum[i];
+        }
+        for k in 0..d * na {
+            sc.acc[k] += sc.colacc[k];
         }
     }
     total
