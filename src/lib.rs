@@ -6,6 +6,7 @@ pub mod error;
 pub mod linalg;
 pub mod models;
 pub mod node;
+pub mod optim;
 pub mod policies;
 pub mod scalar;
 pub mod transforms;

@@ -3,6 +3,7 @@
 use super::fast_moments::{MomentMatcher, MomentWorkspace};
 use super::moment_matching::{GpSummary, VarianceTerm, gp_moments};
 use super::posterior::full_posterior;
+use super::training::{FitReport, TrainingOptions};
 use crate::belief::{Gaussian, Moments};
 use crate::derivatives::MomentJacobian;
 use crate::error::{Error, Result};
@@ -220,5 +221,39 @@ impl ExactMoments for Gp {
 
     fn propagate(&self, input: &Gaussian) -> Result<Moments<f64>> {
         self.moments_fast(input, &mut MomentWorkspace::new())
+    }
+}
+
+impl Gp {
+    /// Trains the hyper-parameters on (`inputs`, `targets`) from pilco-matlab's
+    /// starting point ([`initial_log_hyp`](super::training::initial_log_hyp)) and
+    /// builds the posterior.
+    ///
+    /// ```
+    /// use nalgebra::DMatrix;
+    /// use propel::models::{Gp, TrainingOptions};
+    /// let x = DMatrix::from_fn(30, 1, |i, _| i as f64 / 5.0 - 3.0);
+    /// let y = x.map(|v| v.sin());
+    /// let (gp, report) = Gp::fit(x, y, &TrainingOptions::default()).unwrap();
+    /// assert!(report.outputs[0].iterations > 0);
+    /// assert!(gp.data().log_hyp[(2, 0)] < -3.0); // learnt that the data are nearly noise-free
+    /// ```
+    pub fn fit(inputs: DMatrix<f64>, targets: DMatrix<f64>, options: &TrainingOptions) -> Result<(Gp, FitReport)> {
+        super::training::check_data(&inputs, &targets)?;
+        let init = super::training::initial_log_hyp(&inputs, &targets);
+        Self::fit_from(inputs, targets, &init, options)
+    }
+
+    /// Trains from the given initial log hyper-parameters ((D+2)×E).
+    pub fn fit_from(
+        inputs: DMatrix<f64>,
+        targets: DMatrix<f64>,
+        init: &DMatrix<f64>,
+        options: &TrainingOptions,
+    ) -> Result<(Gp, FitReport)> {
+        let (log_hyp, outputs) = super::training::train_full_gp(&inputs, &targets, init, options)?;
+        let gp = Gp::new(inputs, targets, log_hyp)?;
+        let jitter = gp.jitter();
+        Ok((gp, FitReport { outputs, jitter }))
     }
 }

@@ -6,6 +6,7 @@ pub mod fast_moments;
 pub mod kernel;
 pub mod moment_matching;
 pub mod posterior;
+pub mod training;
 
 mod gp;
 pub(crate) mod gp_mean;
@@ -15,3 +16,4 @@ pub use fast_moments::{MomentMatcher, MomentWorkspace};
 pub use gp::{Gp, GpData};
 pub use gp_mean::{GpMean, MEAN_ONLY_JITTER};
 pub use sparse_gp::{SparseGp, SparseGpData};
+pub use training::{Curb, FitReport, OutputFit, TrainingOptions};

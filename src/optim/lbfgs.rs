@@ -1,0 +1,160 @@
+//! The L-BFGS driver.
+
+use crate::error::{Error, Result};
+use argmin::core::{CostFunction, Executor, Gradient, State};
+use argmin::solver::linesearch::MoreThuenteLineSearch;
+use argmin::solver::quasinewton::LBFGS;
+use serde::{Deserialize, Serialize};
+use std::cell::RefCell;
+
+/// A differentiable function to minimise.
+pub trait Objective {
+    /// f(x) and ∇f(x).
+    fn value_and_gradient(&self, x: &[f64]) -> Result<(f64, Vec<f64>)>;
+}
+
+/// Settings of [`minimize`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MinimizeOptions {
+    /// Largest number of L-BFGS iterations (default 300).
+    pub max_iterations: u64,
+    /// Number of correction pairs kept (default 10).
+    pub memory: usize,
+    /// Stop when ‖∇f‖ falls below this (default 1e-6).
+    pub tolerance_grad: f64,
+}
+
+impl Default for MinimizeOptions {
+    fn default() -> Self {
+        MinimizeOptions {
+            max_iterations: 300,
+            memory: 10,
+            tolerance_grad: 1e-6,
+        }
+    }
+}
+
+/// The outcome of [`minimize`]: the best point evaluated.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Minimum {
+    /// The best parameters found.
+    pub x: Vec<f64>,
+    /// f at `x`.
+    pub value: f64,
+    /// L-BFGS iterations performed.
+    pub iterations: u64,
+    /// Evaluations of f and ∇f.
+    pub evaluations: usize,
+    /// Why the optimiser stopped (argmin's termination reason, or the error that
+    /// ended it).
+    pub termination: String,
+}
+
+/// What the evaluations have seen: the last point (memo) and the best one.
+#[derive(Default)]
+struct Tracker {
+    last: RefCell<Option<(Vec<f64>, f64, Vec<f64>)>>,
+    best: RefCell<Option<(Vec<f64>, f64)>>,
+    evaluations: RefCell<usize>,
+}
+
+struct Memo<'a, O> {
+    objective: &'a O,
+    seen: &'a Tracker,
+}
+
+impl<O: Objective> Memo<'_, O> {
+    fn eval(&self, x: &[f64]) -> std::result::Result<(f64, Vec<f64>), argmin::core::Error> {
+        if let Some((lx, f, g)) = self.seen.last.borrow().as_ref() {
+            if lx.as_slice() == x {
+                return Ok((*f, g.clone()));
+            }
+        }
+        *self.seen.evaluations.borrow_mut() += 1;
+        let (f, g) = self
+            .objective
+            .value_and_gradient(x)
+            .map_err(|e| argmin::core::Error::msg(e.to_string()))?;
+        if !f.is_finite() || g.iter().any(|v| !v.is_finite()) {
+            return Err(argmin::core::Error::msg(format!("non-finite objective {f} or gradient")));
+        }
+        let better = self.seen.best.borrow().as_ref().is_none_or(|(_, bf)| f < *bf);
+        if better {
+            *self.seen.best.borrow_mut() = Some((x.to_vec(), f));
+        }
+        *self.seen.last.borrow_mut() = Some((x.to_vec(), f, g.clone()));
+        Ok((f, g))
+    }
+}
+
+impl<O: Objective> CostFunction for Memo<'_, O> {
+    type Param = Vec<f64>;
+    type Output = f64;
+    fn cost(&self, x: &Vec<f64>) -> std::result::Result<f64, argmin::core::Error> {
+        Ok(self.eval(x)?.0)
+    }
+}
+
+impl<O: Objective> Gradient for Memo<'_, O> {
+    type Param = Vec<f64>;
+    type Gradient = Vec<f64>;
+    fn gradient(&self, x: &Vec<f64>) -> std::result::Result<Vec<f64>, argmin::core::Error> {
+        Ok(self.eval(x)?.1)
+    }
+}
+
+/// Minimises `objective` from `x0` with L-BFGS (More–Thuente line search).
+///
+/// Fails only when not even `x0` can be evaluated to a finite value; any later
+/// failure ends the run at the best point seen, with the reason in
+/// [`Minimum::termination`].
+///
+/// ```
+/// use propel::optim::{minimize, MinimizeOptions, Objective};
+/// struct Bowl;
+/// impl Objective for Bowl {
+///     fn value_and_gradient(&self, x: &[f64]) -> propel::Result<(f64, Vec<f64>)> {
+///         Ok(((x[0] - 1.0).powi(2) + 10.0 * (x[1] + 2.0).powi(2), vec![2.0 * (x[0] - 1.0), 20.0 * (x[1] + 2.0)]))
+///     }
+/// }
+/// let m = minimize(&Bowl, vec![0.0, 0.0], &MinimizeOptions::default()).unwrap();
+/// assert!((m.x[0] - 1.0).abs() < 1e-6 && (m.x[1] + 2.0).abs() < 1e-6);
+/// ```
+pub fn minimize<O: Objective>(objective: &O, x0: Vec<f64>, options: &MinimizeOptions) -> Result<Minimum> {
+    let seen = Tracker::default();
+    let memo = Memo {
+        objective,
+        seen: &seen,
+    };
+    memo.eval(&x0).map_err(|e| Error::Optimisation {
+        reason: format!("cannot evaluate the starting point: {e}"),
+    })?;
+    let solver = LBFGS::new(MoreThuenteLineSearch::new(), options.memory.max(1))
+        .with_tolerance_grad(options.tolerance_grad)
+        .map_err(|e| Error::invalid("tolerance_grad", e.to_string()))?;
+    let outcome = Executor::new(memo, solver)
+        .configure(|s| s.param(x0).max_iters(options.max_iterations))
+        .run();
+    let (iterations, termination) = match &outcome {
+        Ok(res) => (
+            res.state().get_iter(),
+            res.state()
+                .get_termination_reason()
+                .map(|r| r.text().to_string())
+                .unwrap_or_else(|| "unknown".into()),
+        ),
+        Err(e) => (0, format!("stopped by error: {e}")),
+    };
+    let evaluations = *seen.evaluations.borrow();
+    let best = seen.best.borrow().clone();
+    match best {
+        Some((x, value)) => Ok(Minimum {
+            x,
+            value,
+            iterations,
+            evaluations,
+            termination,
+        }),
+        None => Err(Error::Optimisation { reason: termination }),
+    }
+}
