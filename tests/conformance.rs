@@ -804,7 +804,7 @@ fn check_file(path: &Path) -> Summary {
                 let want = matrix(reference(case, key).ok_or("missing reference")?)?;
                 let (e, limit) = compare(key, computed, &want, d, tolerance(&s.function, key))?;
                 worst = worst.max(e);
-                if !(e <= limit) {
+                if e.is_nan() || e > limit {
                     bad.push(format!("{key} err {e:.3e}"));
                 }
             }

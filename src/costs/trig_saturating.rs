@@ -55,7 +55,11 @@ impl TrigSaturatingCost {
                 q.nrows(),
             ));
         }
-        if widths.is_empty() || widths.iter().any(|w| !(*w > 0.0) || !w.is_finite()) {
+        if widths.is_empty()
+            || widths
+                .iter()
+                .any(|w| w.is_nan() || *w <= 0.0 || w.is_infinite())
+        {
             return Err(Error::invalid(
                 "widths",
                 "need at least one finite positive width",

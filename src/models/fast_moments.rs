@@ -69,10 +69,10 @@ impl MomentWorkspace {
         for v in [&mut self.nu, &mut self.zeta, &mut self.logk] {
             v.resize_with(e, Vec::new);
         }
-        for a in 0..e {
-            self.nu[a].resize(d * n[a], 0.0);
-            self.zeta[a].resize(d * n[a], 0.0);
-            self.logk[a].resize(n[a], 0.0);
+        for (a, &na) in n.iter().enumerate().take(e) {
+            self.nu[a].resize(d * na, 0.0);
+            self.zeta[a].resize(d * na, 0.0);
+            self.logk[a].resize(na, 0.0);
         }
         for v in [&mut self.ya, &mut self.yb, &mut self.acc, &mut self.colacc] {
             v.resize(d * nmax, 0.0);
@@ -222,16 +222,16 @@ impl MomentMatcher {
         };
         let mean = DVector::from_fn(e, |a, _| parts[a].mean);
         let mut io = DMatrix::zeros(d, e);
-        for a in 0..e {
-            io.column_mut(a).copy_from(&parts[a].v);
+        for (a, part) in parts.iter().enumerate() {
+            io.column_mut(a).copy_from(&part.v);
             if derivs {
-                dm.row_mut(a).copy_from(&parts[a].dm_dm.transpose());
+                dm.row_mut(a).copy_from(&part.dm_dm.transpose());
                 ds.row_mut(a)
-                    .copy_from(&DVector::from_column_slice(parts[a].dm_ds.as_slice()).transpose());
+                    .copy_from(&DVector::from_column_slice(part.dm_ds.as_slice()).transpose());
                 for c in 0..d {
                     let r = e + e * e + c + d * a;
-                    dm.row_mut(r).copy_from(&parts[a].dv_dm.row(c));
-                    ds.row_mut(r).copy_from(&parts[a].dv_ds.row(c));
+                    dm.row_mut(r).copy_from(&part.dv_dm.row(c));
+                    ds.row_mut(r).copy_from(&part.dv_ds.row(c));
                 }
             }
         }
@@ -396,7 +396,7 @@ impl MomentMatcher {
         let r = s * DMatrix::from_diagonal(&lam) + DMatrix::identity(d, d);
         let lu = r.clone().lu();
         let det = lu.determinant();
-        if !(det > 0.0) {
+        if det.is_nan() || det <= 0.0 {
             return Err(Error::invalid(
                 "input covariance",
                 "I + s(Λa⁻¹ + Λb⁻¹) is singular",

@@ -238,7 +238,11 @@ impl Gp {
     /// assert!(report.outputs[0].iterations > 0);
     /// assert!(gp.data().log_hyp[(2, 0)] < -3.0); // learnt that the data are nearly noise-free
     /// ```
-    pub fn fit(inputs: DMatrix<f64>, targets: DMatrix<f64>, options: &TrainingOptions) -> Result<(Gp, FitReport)> {
+    pub fn fit(
+        inputs: DMatrix<f64>,
+        targets: DMatrix<f64>,
+        options: &TrainingOptions,
+    ) -> Result<(Gp, FitReport)> {
         super::training::check_data(&inputs, &targets)?;
         let init = super::training::initial_log_hyp(&inputs, &targets);
         Self::fit_from(inputs, targets, &init, options)

@@ -122,10 +122,10 @@ pub fn gp_moments<T: Scalar>(
                 for i in 0..za.nrows() {
                     let q = (qa[i] + qb[j] + cross[(i, j)]).exp();
                     acc += g.beta[a][i] * q * g.beta[b][j];
-                    if a == b {
-                        if let VarianceTerm::Model(w) = &g.variance {
-                            tr += w[a][(i, j)] * q;
-                        }
+                    if a == b
+                        && let VarianceTerm::Model(w) = &g.variance
+                    {
+                        tr += w[a][(i, j)] * q;
                     }
                 }
             }

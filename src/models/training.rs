@@ -12,8 +12,8 @@
 
 use super::kernel::se_ard_cross;
 use crate::error::{Error, Result};
-use crate::linalg::{check_finite, cholesky_generic, JitteredCholesky};
-use crate::optim::{minimize, MinimizeOptions, Objective};
+use crate::linalg::{JitteredCholesky, check_finite, cholesky_generic};
+use crate::optim::{MinimizeOptions, Objective, minimize};
 use crate::scalar::Scalar;
 use nalgebra::{DMatrix, DVector};
 use rayon::prelude::*;
@@ -88,10 +88,17 @@ impl FitReport {
 /// Checks training data: at least one point, matching rows, finite entries.
 pub(crate) fn check_data(inputs: &DMatrix<f64>, targets: &DMatrix<f64>) -> Result<()> {
     if inputs.nrows() == 0 {
-        return Err(Error::invalid("inputs", "a GP needs at least one training point"));
+        return Err(Error::invalid(
+            "inputs",
+            "a GP needs at least one training point",
+        ));
     }
     if targets.nrows() != inputs.nrows() {
-        return Err(Error::dims("GP targets (rows = training points)", inputs.nrows(), targets.nrows()));
+        return Err(Error::dims(
+            "GP targets (rows = training points)",
+            inputs.nrows(),
+            targets.nrows(),
+        ));
     }
     check_finite("GP training inputs", inputs.as_slice())?;
     check_finite("GP training targets", targets.as_slice())
@@ -106,7 +113,9 @@ fn std_dev(v: impl Iterator<Item = f64> + Clone) -> f64 {
 
 /// Per-input standard deviations (floored at 1e-6).
 pub(crate) fn input_std(inputs: &DMatrix<f64>) -> Vec<f64> {
-    (0..inputs.ncols()).map(|k| std_dev(inputs.column(k).iter().copied())).collect()
+    (0..inputs.ncols())
+        .map(|k| std_dev(inputs.column(k).iter().copied()))
+        .collect()
 }
 
 /// pilco-matlab's starting point: ℓ_k = std(x_k), σ_f = std(y), σ_n = std(y)/10.
@@ -145,7 +154,11 @@ pub(crate) fn curb_penalty(theta: &[f64], std_x: &[f64], curb: &Curb) -> (f64, V
 
 /// The negative log marginal likelihood of one output, over any scalar (for tests of
 /// the hand-derived gradient): ½ yᵀK⁻¹y + ½ log|K| + n/2 log 2π, K = K_se + σ_n²I.
-pub fn neg_log_likelihood_generic<T: Scalar>(inputs: &DMatrix<T>, y: &DVector<T>, theta: &[T]) -> Result<T> {
+pub fn neg_log_likelihood_generic<T: Scalar>(
+    inputs: &DMatrix<T>,
+    y: &DVector<T>,
+    theta: &[T],
+) -> Result<T> {
     let (n, d) = inputs.shape();
     let hyp = DVector::from_column_slice(theta);
     let mut k = se_ard_cross(inputs, inputs, hyp.rows(0, d + 2));
@@ -168,58 +181,67 @@ struct FullGpObjective<'a> {
     curb: &'a Curb,
 }
 
-impl FullGpObjective<'_> {
-    /// (nlml, ∇nlml) without the penalty.
-    fn likelihood(&self, theta: &[f64]) -> Result<(f64, Vec<f64>)> {
-        let x = self.inputs;
-        let (n, d) = x.shape();
-        if let Some(i) = theta.iter().position(|t| !t.is_finite()) {
-            return Err(Error::NonFinite {
-                context: "GP log hyper-parameters".into(),
-                index: i,
-                value: theta[i],
-            });
-        }
-        let hyp = DVector::from_column_slice(theta);
-        let kse = se_ard_cross(x, x, hyp.rows(0, d + 2));
-        let sn2 = (2.0 * theta[d + 1]).exp();
-        let mut k = kse.clone();
+/// The negative log marginal likelihood of one output and its hand-derived gradient
+/// with respect to θ = [log ℓ (D); log σ_f; log σ_n]:
+/// ∂/∂θ = −½ Σ_ij (ααᵀ − K⁻¹)_ij ∂K_ij/∂θ with α = K⁻¹y.
+pub fn likelihood_and_gradient(
+    x: &DMatrix<f64>,
+    y: &DVector<f64>,
+    theta: &[f64],
+) -> Result<(f64, Vec<f64>)> {
+    let (n, d) = x.shape();
+    if theta.len() != d + 2 {
+        return Err(Error::dims(
+            "GP log hyper-parameters of one output",
+            d + 2,
+            theta.len(),
+        ));
+    }
+    if let Some(i) = theta.iter().position(|t| !t.is_finite()) {
+        return Err(Error::NonFinite {
+            context: "GP log hyper-parameters".into(),
+            index: i,
+            value: theta[i],
+        });
+    }
+    let hyp = DVector::from_column_slice(theta);
+    let kse = se_ard_cross(x, x, hyp.rows(0, d + 2));
+    let sn2 = (2.0 * theta[d + 1]).exp();
+    let mut k = kse.clone();
+    for i in 0..n {
+        k[(i, i)] += sn2;
+    }
+    let chol = JitteredCholesky::factor("GP kernel matrix", &k)?;
+    let alpha = chol.solve(&DMatrix::from_column_slice(n, 1, y.as_slice()));
+    let alpha = DVector::from_column_slice(alpha.as_slice());
+    let kinv = chol.inverse();
+    let nlml = 0.5 * y.dot(&alpha)
+        + 0.5 * chol.log_det()
+        + 0.5 * n as f64 * (2.0 * std::f64::consts::PI).ln();
+    let mut g = vec![0.0; d + 2];
+    let inv_ell2: Vec<f64> = (0..d).map(|k| (-2.0 * theta[k]).exp()).collect();
+    let mut tr = 0.0;
+    for j in 0..n {
         for i in 0..n {
-            k[(i, i)] += sn2;
-        }
-        let chol = JitteredCholesky::factor("GP kernel matrix", &k)?;
-        let alpha = chol.solve(&DMatrix::from_column_slice(n, 1, self.y.as_slice()));
-        let alpha = DVector::from_column_slice(alpha.as_slice());
-        let kinv = chol.inverse();
-        let nlml = 0.5 * self.y.dot(&alpha)
-            + 0.5 * chol.log_det()
-            + 0.5 * n as f64 * (2.0 * std::f64::consts::PI).ln();
-        // W = ααᵀ − K⁻¹; ∂nlml/∂θ = −½ Σ W ∘ ∂K/∂θ.
-        let mut g = vec![0.0; d + 2];
-        let inv_ell2: Vec<f64> = (0..d).map(|k| (-2.0 * theta[k]).exp()).collect();
-        let mut tr = 0.0;
-        for j in 0..n {
-            for i in 0..n {
-                let w = alpha[i] * alpha[j] - kinv[(i, j)];
-                let wk = w * kse[(i, j)];
-                for kk in 0..d {
-                    let dx = x[(i, kk)] - x[(j, kk)];
-                    g[kk] -= 0.5 * wk * dx * dx * inv_ell2[kk];
-                }
-                g[d] -= wk;
-                if i == j {
-                    tr += w;
-                }
+            let w = alpha[i] * alpha[j] - kinv[(i, j)];
+            let wk = w * kse[(i, j)];
+            for kk in 0..d {
+                let dx = x[(i, kk)] - x[(j, kk)];
+                g[kk] -= 0.5 * wk * dx * dx * inv_ell2[kk];
+            }
+            g[d] -= wk;
+            if i == j {
+                tr += w;
             }
         }
-        g[d + 1] = -sn2 * tr;
-        Ok((nlml, g))
     }
+    g[d + 1] = -sn2 * tr;
+    Ok((nlml, g))
 }
 
 impl Objective for FullGpObjective<'_> {
     fn value_and_gradient(&self, theta: &[f64]) -> Result<(f64, Vec<f64>)> {
-        let (f, mut g) = self.likelihood(theta)?;
+        let (f, mut g) = likelihood_and_gradient(self.inputs, &self.y, theta)?;
         let (pf, pg) = curb_penalty(theta, &self.std_x, self.curb);
         for (gi, pi) in g.iter_mut().zip(pg) {
             *gi += pi;
@@ -239,33 +261,41 @@ pub fn train_full_gp(
     check_data(inputs, targets)?;
     let d = inputs.ncols();
     if init.nrows() != d + 2 || init.ncols() != targets.ncols() {
-        return Err(Error::dims("initial log hyper-parameters (rows = D + 2)", d + 2, init.nrows()));
+        return Err(Error::dims(
+            "initial log hyper-parameters (rows = D + 2)",
+            d + 2,
+            init.nrows(),
+        ));
     }
     check_finite("initial log hyper-parameters", init.as_slice())?;
     let std_x = input_std(inputs);
     let fits: Vec<(Vec<f64>, OutputFit)> = (0..targets.ncols())
         .into_par_iter()
         .map(|a| {
-        let objective = FullGpObjective {
-            inputs,
-            y: targets.column(a).into_owned(),
-            std_x: std_x.clone(),
-            curb: &options.curb,
-        };
-        let min = minimize(&objective, init.column(a).iter().copied().collect(), &options.optimizer)?;
-        let (nlml, _) = objective.likelihood(&min.x)?;
-        let (penalty, _) = curb_penalty(&min.x, &std_x, &options.curb);
-        Ok((
-            min.x,
-            OutputFit {
-                iterations: min.iterations,
-                evaluations: min.evaluations,
-                neg_log_likelihood: nlml,
-                penalty,
-                termination: min.termination,
-            },
-        ))
-    })
+            let objective = FullGpObjective {
+                inputs,
+                y: targets.column(a).into_owned(),
+                std_x: std_x.clone(),
+                curb: &options.curb,
+            };
+            let min = minimize(
+                &objective,
+                init.column(a).iter().copied().collect(),
+                &options.optimizer,
+            )?;
+            let (nlml, _) = likelihood_and_gradient(inputs, &objective.y, &min.x)?;
+            let (penalty, _) = curb_penalty(&min.x, &std_x, &options.curb);
+            Ok((
+                min.x,
+                OutputFit {
+                    iterations: min.iterations,
+                    evaluations: min.evaluations,
+                    neg_log_likelihood: nlml,
+                    penalty,
+                    termination: min.termination,
+                },
+            ))
+        })
         .collect::<Result<_>>()?;
     let mut hyp = init.clone();
     let mut reports = Vec::with_capacity(fits.len());

@@ -50,10 +50,13 @@ pub struct Minimum {
     pub termination: String,
 }
 
+/// A parameter vector with its value and gradient.
+type Evaluation = (Vec<f64>, f64, Vec<f64>);
+
 /// What the evaluations have seen: the last point (memo) and the best one.
 #[derive(Default)]
 struct Tracker {
-    last: RefCell<Option<(Vec<f64>, f64, Vec<f64>)>>,
+    last: RefCell<Option<Evaluation>>,
     best: RefCell<Option<(Vec<f64>, f64)>>,
     evaluations: RefCell<usize>,
 }
@@ -65,10 +68,10 @@ struct Memo<'a, O> {
 
 impl<O: Objective> Memo<'_, O> {
     fn eval(&self, x: &[f64]) -> std::result::Result<(f64, Vec<f64>), argmin::core::Error> {
-        if let Some((lx, f, g)) = self.seen.last.borrow().as_ref() {
-            if lx.as_slice() == x {
-                return Ok((*f, g.clone()));
-            }
+        if let Some((lx, f, g)) = self.seen.last.borrow().as_ref()
+            && lx.as_slice() == x
+        {
+            return Ok((*f, g.clone()));
         }
         *self.seen.evaluations.borrow_mut() += 1;
         let (f, g) = self
@@ -76,9 +79,16 @@ impl<O: Objective> Memo<'_, O> {
             .value_and_gradient(x)
             .map_err(|e| argmin::core::Error::msg(e.to_string()))?;
         if !f.is_finite() || g.iter().any(|v| !v.is_finite()) {
-            return Err(argmin::core::Error::msg(format!("non-finite objective {f} or gradient")));
+            return Err(argmin::core::Error::msg(format!(
+                "non-finite objective {f} or gradient"
+            )));
         }
-        let better = self.seen.best.borrow().as_ref().is_none_or(|(_, bf)| f < *bf);
+        let better = self
+            .seen
+            .best
+            .borrow()
+            .as_ref()
+            .is_none_or(|(_, bf)| f < *bf);
         if better {
             *self.seen.best.borrow_mut() = Some((x.to_vec(), f));
         }
@@ -120,7 +130,11 @@ impl<O: Objective> Gradient for Memo<'_, O> {
 /// let m = minimize(&Bowl, vec![0.0, 0.0], &MinimizeOptions::default()).unwrap();
 /// assert!((m.x[0] - 1.0).abs() < 1e-6 && (m.x[1] + 2.0).abs() < 1e-6);
 /// ```
-pub fn minimize<O: Objective>(objective: &O, x0: Vec<f64>, options: &MinimizeOptions) -> Result<Minimum> {
+pub fn minimize<O: Objective>(
+    objective: &O,
+    x0: Vec<f64>,
+    options: &MinimizeOptions,
+) -> Result<Minimum> {
     let seen = Tracker::default();
     let memo = Memo {
         objective,
@@ -155,6 +169,8 @@ pub fn minimize<O: Objective>(objective: &O, x0: Vec<f64>, options: &MinimizeOpt
             evaluations,
             termination,
         }),
-        None => Err(Error::Optimisation { reason: termination }),
+        None => Err(Error::Optimisation {
+            reason: termination,
+        }),
     }
 }

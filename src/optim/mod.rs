@@ -9,4 +9,4 @@
 
 mod lbfgs;
 
-pub use lbfgs::{minimize, Minimum, MinimizeOptions, Objective};
+pub use lbfgs::{MinimizeOptions, Minimum, Objective, minimize};

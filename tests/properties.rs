@@ -1,0 +1,582 @@
+//! Property tests of the exact-moment nodes, against oracles nobody here wrote:
+//!
+//! * every covariance a node returns is symmetric PSD;
+//! * nodes whose moments are exact agree with 10⁶-sample Monte Carlo within 3 standard
+//!   errors (Bonferroni-corrected over the entries compared in one case, so that the
+//!   whole case keeps the 3σ false-alarm rate of 0.27%);
+//! * dual-number derivatives agree with central finite differences;
+//! * the hand-derived GP Jacobians agree with the dual-number ones, and the
+//!   hand-derived likelihood gradient with the dual one.
+//!
+//! Instances are generated from a seed that proptest draws (fixed RNG seed, so runs
+//! are reproducible).
+
+use nalgebra::{DMatrix, DVector};
+use propel::belief::Gaussian;
+use propel::costs::{QuadraticCost, SaturatingCost, TrigSaturatingCost};
+use propel::derivatives::{MomentJacobian, moment_jacobian};
+use propel::models::training::neg_log_likelihood_generic;
+use propel::models::{Gp, GpMean, MomentWorkspace, SparseGp};
+use propel::node::ExactMoments;
+use propel::policies::{LinearPolicy, RbfPolicy, Squashed};
+use propel::transforms::{Sin, SinSat, Trig};
+use proptest::prelude::*;
+use proptest::test_runner::RngSeed;
+use rand::rngs::StdRng;
+use rand::{RngExt, SeedableRng};
+use rand_distr::StandardNormal;
+use rayon::prelude::*;
+use statrs::distribution::{ContinuousCDF, Normal};
+
+fn config(cases: u32) -> ProptestConfig {
+    ProptestConfig {
+        cases,
+        rng_seed: RngSeed::Fixed(20261214),
+        failure_persistence: None,
+        ..ProptestConfig::default()
+    }
+}
+
+// ------------------------------------------------------------------ instances
+
+fn uniform(rng: &mut StdRng, lo: f64, hi: f64) -> f64 {
+    rng.random_range(lo..hi)
+}
+
+fn spd(rng: &mut StdRng, d: usize, scale: f64) -> DMatrix<f64> {
+    let a = DMatrix::from_fn(d, d, |_, _| uniform(rng, -1.0, 1.0));
+    (&a * a.transpose()) * (scale / d as f64) + DMatrix::identity(d, d) * (0.05 * scale)
+}
+
+fn gaussian(rng: &mut StdRng, d: usize, scale: f64) -> Gaussian {
+    let m = DVector::from_fn(d, |_, _| uniform(rng, -1.0, 1.0));
+    Gaussian::new(m, spd(rng, d, scale)).expect("valid Gaussian")
+}
+
+fn data(
+    rng: &mut StdRng,
+    n: usize,
+    d: usize,
+    e: usize,
+) -> (DMatrix<f64>, DMatrix<f64>, DMatrix<f64>) {
+    let x = DMatrix::from_fn(n, d, |_, _| uniform(rng, -2.0, 2.0));
+    let w = DMatrix::from_fn(d, e, |_, _| uniform(rng, -1.0, 1.0));
+    let y =
+        (&x * &w).map(|v| v.sin()) + DMatrix::from_fn(n, e, |_, _| 0.05 * uniform(rng, -1.0, 1.0));
+    let hyp = DMatrix::from_fn(d + 2, e, |r, _| {
+        if r < d {
+            uniform(rng, 0.0, 0.8)
+        } else if r == d {
+            uniform(rng, -0.3, 0.3)
+        } else {
+            uniform(rng, -3.0, -1.5)
+        }
+    });
+    (x, y, hyp)
+}
+
+fn gp(rng: &mut StdRng, d: usize, e: usize) -> Gp {
+    let n = rng.random_range(5..16);
+    let (x, y, h) = data(rng, n, d, e);
+    Gp::new(x, y, h).expect("gp")
+}
+
+fn sparse_gp(rng: &mut StdRng, d: usize, e: usize) -> SparseGp {
+    let n = rng.random_range(10..25);
+    let np = rng.random_range(3..8);
+    let (x, y, h) = data(rng, n, d, e);
+    let sets = if rng.random_bool(0.5) { 1 } else { e };
+    let z = (0..sets)
+        .map(|_| DMatrix::from_fn(np, d, |_, _| uniform(rng, -2.0, 2.0)))
+        .collect();
+    SparseGp::new(x, y, h, z).expect("sparse gp")
+}
+
+fn gp_mean(rng: &mut StdRng, d: usize, e: usize) -> GpMean {
+    let n = rng.random_range(3..10);
+    let (x, y, h) = data(rng, n, d, e);
+    GpMean::new(h, x, y).expect("gp mean")
+}
+
+fn rbf(rng: &mut StdRng, d: usize, u: usize) -> RbfPolicy {
+    let n = rng.random_range(3..8);
+    let (x, y, h) = data(rng, n, d, u);
+    RbfPolicy::new(h, x, y).expect("rbf")
+}
+
+fn indices(rng: &mut StdRng, d: usize) -> Vec<usize> {
+    let k = rng.random_range(1..=d.min(3));
+    (0..k).map(|_| rng.random_range(0..d)).collect()
+}
+
+fn amplitudes(rng: &mut StdRng, k: usize) -> Vec<f64> {
+    (0..k).map(|_| uniform(rng, 0.5, 2.0)).collect()
+}
+
+// ------------------------------------------------------------------ checks
+
+fn check_psd(name: &str, c: &DMatrix<f64>) -> Result<(), TestCaseError> {
+    let asym = (c - c.transpose()).amax();
+    prop_assert!(
+        asym <= 1e-12 * c.amax().max(1.0),
+        "{name}: asymmetry {asym}"
+    );
+    let eig = c.clone().symmetric_eigenvalues();
+    prop_assert!(
+        eig.min() >= -1e-10 * eig.amax().max(1e-12),
+        "{name}: eigenvalues {eig}"
+    );
+    Ok(())
+}
+
+fn rel_close(
+    name: &str,
+    a: &DMatrix<f64>,
+    b: &DMatrix<f64>,
+    tol: f64,
+) -> Result<(), TestCaseError> {
+    prop_assert_eq!(a.shape(), b.shape(), "{}: shapes", name);
+    let scale = b.amax().max(1e-8);
+    let err = (a - b).amax() / scale;
+    prop_assert!(
+        err <= tol,
+        "{name}: relative error {err:.3e} > {tol:.1e}\n{a}\n{b}"
+    );
+    Ok(())
+}
+
+/// Jacobian by Richardson-extrapolated central differences of the f64 moments
+/// (steps 1e-3 and 5e-4, as the fixtures' own checks): columns m (D), s (D², split
+/// symmetric convention) and params (P).
+fn finite_differences<N: ExactMoments>(
+    node: &N,
+    g: &Gaussian,
+    with_params: bool,
+) -> MomentJacobian {
+    let d = g.dim();
+    let p0 = node.params();
+    let eval = |m: &DVector<f64>, s: &DMatrix<f64>, p: &[f64]| -> DVector<f64> {
+        DVector::from_vec(node.moments_with(p, m, s).expect("moments").flatten())
+    };
+    // Derivative along a perturbation: shift(t) returns the perturbed (m, s, p).
+    let derivative =
+        |shift: &dyn Fn(f64) -> (DVector<f64>, DMatrix<f64>, Vec<f64>)| -> DVector<f64> {
+            let central = |h: f64| {
+                let (ma, sa, pa) = shift(h);
+                let (mb, sb, pb) = shift(-h);
+                (eval(&ma, &sa, &pa) - eval(&mb, &sb, &pb)) / (2.0 * h)
+            };
+            let (d1, d2) = (central(1e-3), central(5e-4));
+            (d2 * 4.0 - d1) / 3.0
+        };
+    let base = node.moments_with(&p0, g.mean(), g.cov()).expect("moments");
+    let rows = base.flatten().len();
+    let mut dm = DMatrix::zeros(rows, d);
+    for k in 0..d {
+        dm.set_column(
+            k,
+            &derivative(&|t| {
+                let mut m = g.mean().clone();
+                m[k] += t;
+                (m, g.cov().clone(), p0.clone())
+            }),
+        );
+    }
+    let mut ds = DMatrix::zeros(rows, d * d);
+    for i in 0..d {
+        for j in 0..=i {
+            let col = derivative(&|t| {
+                let mut s = g.cov().clone();
+                s[(i, j)] += t;
+                if i != j {
+                    s[(j, i)] += t;
+                }
+                (g.mean().clone(), s, p0.clone())
+            });
+            if i == j {
+                ds.set_column(i + d * i, &col);
+            } else {
+                ds.set_column(i + d * j, &(&col * 0.5));
+                ds.set_column(j + d * i, &(&col * 0.5));
+            }
+        }
+    }
+    let np = if with_params { p0.len() } else { 0 };
+    let mut dp = DMatrix::zeros(rows, np);
+    for k in 0..np {
+        dp.set_column(
+            k,
+            &derivative(&|t| {
+                let mut p = p0.clone();
+                p[k] += t;
+                (g.mean().clone(), g.cov().clone(), p)
+            }),
+        );
+    }
+    MomentJacobian {
+        moments: base,
+        dm,
+        ds,
+        dp,
+    }
+}
+
+fn check_fd<N: ExactMoments>(
+    name: &str,
+    node: &N,
+    g: &Gaussian,
+    with_params: bool,
+) -> Result<(), TestCaseError> {
+    let dual = moment_jacobian(node, g, with_params).expect("dual jacobian");
+    let fd = finite_differences(node, g, with_params);
+    rel_close(&format!("{name} d/dm"), &dual.dm, &fd.dm, 1e-5)?;
+    rel_close(&format!("{name} d/ds"), &dual.ds, &fd.ds, 1e-5)?;
+    if with_params {
+        rel_close(&format!("{name} d/dθ"), &dual.dp, &fd.dp, 1e-5)?;
+    }
+    Ok(())
+}
+
+/// Monte-Carlo moments of y = f(x) (f may draw noise from the RNG it is handed) and
+/// their comparison with the exact ones.
+fn check_mc<N, F>(
+    name: &str,
+    node: &N,
+    g: &Gaussian,
+    seed: u64,
+    f: F,
+    jitter: f64,
+) -> Result<(), TestCaseError>
+where
+    N: ExactMoments,
+    F: Fn(&DVector<f64>, &mut StdRng) -> DVector<f64> + Sync,
+{
+    const N_SAMPLES: usize = 1_000_000;
+    const BATCHES: usize = 16;
+    let exact = node.moments(g.mean(), g.cov()).expect("moments");
+    let d = g.dim();
+    let e = node.output_dim();
+    let l = g.cov().clone().cholesky().expect("spd input").l();
+    let w = d + e;
+    // Sums of z = [x; y], z zᵀ and the products needed for the standard errors.
+    let per = N_SAMPLES / BATCHES;
+    let samples: Vec<Vec<f64>> = (0..BATCHES)
+        .into_par_iter()
+        .map(|b| {
+            let mut rng = StdRng::seed_from_u64(seed ^ ((b as u64 + 1) * 0x9E37_79B9_7F4A_7C15));
+            let mut out = Vec::with_capacity(per * w);
+            for _ in 0..per {
+                let z = DVector::from_fn(d, |_, _| rng.sample::<f64, _>(StandardNormal));
+                let x = g.mean() + &l * z;
+                let y = f(&x, &mut rng);
+                out.extend(x.iter().chain(y.iter()));
+            }
+            out
+        })
+        .collect();
+    let all: Vec<&[f64]> = samples.iter().flat_map(|s| s.chunks(w)).collect();
+    let n = all.len() as f64;
+    let mean: Vec<f64> = (0..w)
+        .map(|k| all.iter().map(|z| z[k]).sum::<f64>() / n)
+        .collect();
+    // (estimate, standard error) of E[z_k z_l] - centred products.
+    let moment = |k: usize, l: usize| -> (f64, f64) {
+        let v: Vec<f64> = all
+            .iter()
+            .map(|z| (z[k] - mean[k]) * (z[l] - mean[l]))
+            .collect();
+        let mu = v.iter().sum::<f64>() / n;
+        let var = v.iter().map(|x| (x - mu) * (x - mu)).sum::<f64>() / (n - 1.0);
+        (mu, (var / n).sqrt())
+    };
+    let mut checks: Vec<(String, f64, f64, f64)> = Vec::new();
+    for a in 0..e {
+        let (var, _) = moment(d + a, d + a);
+        checks.push((
+            format!("E[y{a}]"),
+            mean[d + a],
+            exact.mean[a],
+            (var / n).sqrt(),
+        ));
+        for b in 0..=a {
+            let (c, se) = moment(d + a, d + b);
+            let j = if a == b { jitter } else { 0.0 };
+            checks.push((format!("Cov[y{a},y{b}]"), c + j, exact.cov[(a, b)], se));
+        }
+        let cross = g.cov() * exact.io.column(a);
+        for k in 0..d {
+            let (c, se) = moment(k, d + a);
+            checks.push((format!("Cov[x{k},y{a}]"), c, cross[k], se));
+        }
+    }
+    let z_crit = Normal::standard().inverse_cdf(1.0 - 0.0027 / (2.0 * checks.len() as f64));
+    for (what, mc, ex, se) in &checks {
+        let z = (mc - ex).abs() / se.max(1e-300);
+        prop_assert!(
+            z <= z_crit || (mc - ex).abs() <= 1e-12,
+            "{name} {what}: exact {ex}, Monte Carlo {mc} ± {se} ({z:.2} SE > {z_crit:.2})"
+        );
+    }
+    Ok(())
+}
+
+fn se_kernel_mean(
+    centres: &DMatrix<f64>,
+    beta: &DVector<f64>,
+    hyp: &DMatrix<f64>,
+    a: usize,
+    x: &DVector<f64>,
+) -> f64 {
+    let d = centres.ncols();
+    let sf2 = (2.0 * hyp[(d, a)]).exp();
+    (0..centres.nrows())
+        .map(|i| {
+            let r2: f64 = (0..d)
+                .map(|k| ((centres[(i, k)] - x[k]) / hyp[(k, a)].exp()).powi(2))
+                .sum();
+            beta[i] * sf2 * (-0.5 * r2).exp()
+        })
+        .sum()
+}
+
+/// f(x) ~ N(μ(x), diag σ²(x)): one draw of the GP at a point.
+fn draw((mu, var): (DVector<f64>, DVector<f64>), r: &mut StdRng) -> DVector<f64> {
+    DVector::from_fn(mu.len(), |a, _| {
+        mu[a] + var[a].sqrt() * r.sample::<f64, _>(StandardNormal)
+    })
+}
+
+/// Point function of a mean-only GP: its posterior mean, from its own β.
+fn mean_fn(
+    node: &GpMean,
+    forced: bool,
+) -> impl Fn(&DVector<f64>, &mut StdRng) -> DVector<f64> + Sync {
+    let d = node.inputs.ncols();
+    let e = node.targets.ncols();
+    let mut hyp = node.log_hyp.clone();
+    if forced {
+        for a in 0..e {
+            hyp[(d, a)] = 0.0;
+            hyp[(d + 1, a)] = 0.01f64.ln();
+        }
+    }
+    let x = node.inputs.clone();
+    let betas: Vec<DVector<f64>> = (0..e)
+        .map(|a| {
+            let mut k = DMatrix::from_fn(x.nrows(), x.nrows(), |i, j| {
+                let r2: f64 = (0..d)
+                    .map(|c| ((x[(i, c)] - x[(j, c)]) / hyp[(c, a)].exp()).powi(2))
+                    .sum();
+                (2.0 * hyp[(d, a)]).exp() * (-0.5 * r2).exp()
+            });
+            for i in 0..x.nrows() {
+                k[(i, i)] += (2.0 * hyp[(d + 1, a)]).exp();
+            }
+            k.cholesky()
+                .expect("kernel")
+                .solve(&node.targets.column(a).into_owned())
+        })
+        .collect();
+    move |p: &DVector<f64>, _: &mut StdRng| {
+        DVector::from_fn(e, |a, _| se_kernel_mean(&x, &betas[a], &hyp, a, p))
+    }
+}
+
+// ------------------------------------------------------------------ properties
+
+proptest! {
+    #![proptest_config(config(24))]
+
+    #[test]
+    fn covariances_are_symmetric_psd(seed in any::<u64>()) {
+        let mut rng = StdRng::seed_from_u64(seed);
+        let d = rng.random_range(1..5);
+        let e = rng.random_range(1..4);
+        let g = gaussian(&mut rng, d, 0.5);
+        check_psd("Gp", &gp(&mut rng, d, e).propagate(&g).expect("gp").cov)?;
+        check_psd("Gp (generic)", &gp(&mut rng, d, e).moments(g.mean(), g.cov()).expect("gp").cov)?;
+        check_psd("SparseGp", &sparse_gp(&mut rng, d, e).propagate(&g).expect("fitc").cov)?;
+        check_psd("GpMean", &gp_mean(&mut rng, d, e).propagate(&g).expect("mean").cov)?;
+        check_psd("RbfPolicy", &rbf(&mut rng, d, e).propagate(&g).expect("rbf").cov)?;
+        let i = indices(&mut rng, d);
+        let amp = amplitudes(&mut rng, i.len());
+        check_psd("Sin", &Sin::new(d, i.clone(), amp.clone()).expect("sin").propagate(&g).expect("sin").cov)?;
+        check_psd("Trig", &Trig::new(d, i.clone(), amp.clone()).expect("trig").propagate(&g).expect("trig").cov)?;
+        check_psd("SinSat", &SinSat::new(d, i, amp).expect("sat").propagate(&g).expect("sat").cov)?;
+        let sq = Squashed::new(rbf(&mut rng, d, e), amplitudes(&mut rng, e)).expect("squash");
+        check_psd("Squashed", &sq.propagate(&g).expect("squash").cov)?;
+        let lin = LinearPolicy::new(DMatrix::from_fn(e, d, |_, _| uniform(&mut rng, -1.0, 1.0)), DVector::zeros(e)).expect("lin");
+        check_psd("LinearPolicy", &lin.propagate(&g).expect("lin").cov)?;
+        let z = DVector::from_fn(d, |_, _| uniform(&mut rng, -1.0, 1.0));
+        check_psd("SaturatingCost", &SaturatingCost::new(z.clone(), spd(&mut rng, d, 1.0)).expect("sat").propagate(&g).expect("c").cov)?;
+        check_psd("QuadraticCost", &QuadraticCost::new(z, spd(&mut rng, d, 1.0)).expect("quad").propagate(&g).expect("c").cov)?;
+    }
+
+    #[test]
+    fn fast_gp_jacobians_match_dual_numbers(seed in any::<u64>()) {
+        let mut rng = StdRng::seed_from_u64(seed);
+        let d = rng.random_range(1..7);
+        let e = rng.random_range(1..5);
+        let g = gaussian(&mut rng, d, 0.5);
+        let mut ws = MomentWorkspace::new();
+        let full = gp(&mut rng, d, e);
+        let fast = full.moment_jacobian(&g, &mut ws).expect("fast");
+        let dual = moment_jacobian(&full, &g, false).expect("dual");
+        rel_close("Gp dm", &fast.dm, &dual.dm, 1e-9)?;
+        rel_close("Gp ds", &fast.ds, &dual.ds, 1e-9)?;
+        rel_close("Gp cov", &fast.moments.cov, &dual.moments.cov, 1e-10)?;
+        let sparse = sparse_gp(&mut rng, d, e);
+        let fast = sparse.moment_jacobian(&g, &mut ws).expect("fast");
+        let dual = moment_jacobian(&sparse, &g, false).expect("dual");
+        rel_close("SparseGp dm", &fast.dm, &dual.dm, 1e-9)?;
+        rel_close("SparseGp ds", &fast.ds, &dual.ds, 1e-9)?;
+    }
+
+    #[test]
+    fn likelihood_gradient_matches_dual_numbers(seed in any::<u64>()) {
+        let mut rng = StdRng::seed_from_u64(seed);
+        let d = rng.random_range(1..4);
+        let n = rng.random_range(4..20);
+        let (x, y, h) = data(&mut rng, n, d, 1);
+        let theta: Vec<f64> = h.column(0).iter().copied().collect();
+        let objective = propel::models::training::likelihood_and_gradient(&x, &y.column(0).into_owned(), &theta).expect("nlml");
+        struct F<'a>(&'a DMatrix<f64>, DVector<f64>);
+        impl propel::derivatives::VectorFn for F<'_> {
+            fn eval<T: propel::scalar::Scalar>(&self, t: &[T]) -> propel::Result<Vec<T>> {
+                Ok(vec![neg_log_likelihood_generic(&self.0.map(T::cst), &self.1.map(T::cst), t)?])
+            }
+        }
+        let (v, j) = propel::derivatives::jacobian(&F(&x, y.column(0).into_owned()), &theta).expect("dual");
+        prop_assert!((v[0] - objective.0).abs() <= 1e-10 * v[0].abs().max(1.0));
+        rel_close("nlml gradient", &DMatrix::from_row_slice(1, theta.len(), &objective.1), &j, 1e-8)?;
+    }
+}
+
+proptest! {
+    #![proptest_config(config(12))]
+
+    #[test]
+    fn dual_derivatives_match_finite_differences(seed in any::<u64>()) {
+        let mut rng = StdRng::seed_from_u64(seed);
+        let d = rng.random_range(1..4);
+        let e = rng.random_range(1..3);
+        let g = gaussian(&mut rng, d, 0.3);
+        check_fd("Gp", &gp(&mut rng, d, e), &g, true)?;
+        check_fd("SparseGp", &sparse_gp(&mut rng, d, e), &g, true)?;
+        check_fd("GpMean", &gp_mean(&mut rng, d, e), &g, true)?;
+        check_fd("RbfPolicy", &rbf(&mut rng, d, e), &g, true)?;
+        let sq = Squashed::new(rbf(&mut rng, d, e), amplitudes(&mut rng, e)).expect("squash");
+        check_fd("Squashed", &sq, &g, true)?;
+        let lin = LinearPolicy::new(DMatrix::from_fn(e, d, |_, _| uniform(&mut rng, -1.0, 1.0)), DVector::from_fn(e, |_, _| uniform(&mut rng, -1.0, 1.0))).expect("lin");
+        check_fd("LinearPolicy", &lin, &g, true)?;
+        let i = indices(&mut rng, d);
+        let amp = amplitudes(&mut rng, i.len());
+        check_fd("Sin", &Sin::new(d, i.clone(), amp.clone()).expect("sin"), &g, false)?;
+        check_fd("Trig", &Trig::new(d, i.clone(), amp.clone()).expect("trig"), &g, false)?;
+        check_fd("SinSat", &SinSat::new(d, i, amp).expect("sat"), &g, false)?;
+        let z = DVector::from_fn(d, |_, _| uniform(&mut rng, -1.0, 1.0));
+        check_fd("SaturatingCost", &SaturatingCost::new(z.clone(), spd(&mut rng, d, 1.0)).expect("c"), &g, false)?;
+        check_fd("QuadraticCost", &QuadraticCost::new(z, spd(&mut rng, d, 1.0)).expect("c"), &g, false)?;
+        let g4 = gaussian(&mut rng, 4, 0.3);
+        let cp = TrigSaturatingCost::cart_pole(0.5, DVector::from_vec(vec![0.0, 0.0, 0.0, std::f64::consts::PI]), vec![0.25, 0.5]).expect("cp");
+        check_fd("cart-pole cost", &cp, &g4, false)?;
+    }
+}
+
+proptest! {
+    #![proptest_config(config(4))]
+
+    #[test]
+    fn exact_moments_match_monte_carlo(seed in any::<u64>()) {
+        let mut rng = StdRng::seed_from_u64(seed);
+        let d = rng.random_range(1..4);
+        let e = rng.random_range(1..3);
+        let g = gaussian(&mut rng, d, 0.3);
+        let mc_seed = rng.random::<u64>();
+        let full = gp(&mut rng, d, e);
+        check_mc("Gp", &full, &g, mc_seed, |x, r| draw(full.predict(x).expect("predict"), r), 0.0)?;
+        let sparse = sparse_gp(&mut rng, d, e);
+        check_mc("SparseGp", &sparse, &g, mc_seed, |x, r| draw(sparse.predict(x).expect("predict"), r), 0.0)?;
+        let mean = gp_mean(&mut rng, d, e);
+        let f = mean_fn(&mean, false);
+        check_mc("GpMean", &mean, &g, mc_seed, f, propel::models::MEAN_ONLY_JITTER)?;
+        let pol = rbf(&mut rng, d, e);
+        let f = mean_fn(pol.gp(), true);
+        check_mc("RbfPolicy", &pol, &g, mc_seed, f, propel::models::MEAN_ONLY_JITTER)?;
+        let i = indices(&mut rng, d);
+        let amp = amplitudes(&mut rng, i.len());
+        let (ii, aa) = (i.clone(), amp.clone());
+        check_mc("Sin", &Sin::new(d, i.clone(), amp.clone()).expect("sin"), &g, mc_seed,
+            move |x, _| DVector::from_fn(ii.len(), |j, _| aa[j] * x[ii[j]].sin()), 0.0)?;
+        let (ii, aa) = (i.clone(), amp.clone());
+        check_mc("Trig", &Trig::new(d, i.clone(), amp.clone()).expect("trig"), &g, mc_seed,
+            move |x, _| DVector::from_fn(2 * ii.len(), |j, _| {
+                let v = x[ii[j / 2]];
+                aa[j / 2] * if j % 2 == 0 { v.sin() } else { v.cos() }
+            }), 0.0)?;
+        let sat = SinSat::new(d, i, amp).expect("sat");
+        let sat2 = sat.clone();
+        check_mc("SinSat", &sat, &g, mc_seed, move |x, _| DVector::from_vec(sat2.eval(x.as_slice())), 0.0)?;
+        let z = DVector::from_fn(d, |_, _| uniform(&mut rng, -1.0, 1.0));
+        let c = SaturatingCost::new(z.clone(), spd(&mut rng, d, 1.0)).expect("c");
+        let c2 = c.clone();
+        check_mc("SaturatingCost", &c, &g, mc_seed, move |x, _| DVector::from_element(1, c2.eval(x)), 0.0)?;
+        let q = QuadraticCost::new(z, spd(&mut rng, d, 1.0)).expect("q");
+        let q2 = q.clone();
+        check_mc("QuadraticCost", &q, &g, mc_seed, move |x, _| {
+            let r = x - &q2.target;
+            DVector::from_element(1, r.dot(&(&q2.weight * &r)))
+        }, 0.0)?;
+    }
+}
+
+#[test]
+fn bad_inputs_give_typed_errors() {
+    use propel::Error;
+    let mut rng = StdRng::seed_from_u64(1);
+    let model = gp(&mut rng, 2, 1);
+    let g3 = gaussian(&mut rng, 3, 0.5);
+    assert!(matches!(
+        model.propagate(&g3),
+        Err(Error::DimensionMismatch { .. })
+    ));
+    let (x, y, h) = data(&mut rng, 5, 2, 1);
+    let mut bad = x.clone();
+    bad[(1, 1)] = f64::NAN;
+    assert!(matches!(
+        Gp::new(bad, y.clone(), h.clone()),
+        Err(Error::NonFinite { .. })
+    ));
+    let mut inf = y.clone();
+    inf[(0, 0)] = f64::INFINITY;
+    assert!(matches!(
+        Gp::fit(x.clone(), inf, &Default::default()),
+        Err(Error::NonFinite { .. })
+    ));
+    assert!(matches!(
+        Gp::new(x.clone(), y.clone(), DMatrix::zeros(3, 1)),
+        Err(Error::DimensionMismatch { .. })
+    ));
+    let nan_cov = DMatrix::from_row_slice(2, 2, &[1.0, f64::NAN, f64::NAN, 1.0]);
+    assert!(matches!(
+        Gaussian::new(DVector::zeros(2), nan_cov),
+        Err(Error::NonFinite { .. })
+    ));
+    let indefinite = DMatrix::from_row_slice(2, 2, &[1.0, 2.0, 2.0, 1.0]);
+    assert!(matches!(
+        Gaussian::new(DVector::zeros(2), indefinite),
+        Err(Error::NotPositiveSemiDefinite { .. })
+    ));
+    // Duplicate training inputs with zero noise: singular kernel matrix, jitter escalation.
+    let xd = DMatrix::from_row_slice(3, 1, &[0.0, 0.0, 1.0]);
+    let yd = DMatrix::from_row_slice(3, 1, &[1.0, 1.0, 0.0]);
+    let hd = DMatrix::from_row_slice(3, 1, &[0.0, 0.0, -40.0]);
+    let model = Gp::new(xd, yd, hd).expect("jitter rescues a duplicated input");
+    assert!(model.jitter() > 0.0);
+    // Inducing inputs of the wrong dimension.
+    let z = vec![DMatrix::zeros(2, 3)];
+    assert!(matches!(
+        SparseGp::new(x, y, h, z),
+        Err(Error::DimensionMismatch { .. })
+    ));
+}
