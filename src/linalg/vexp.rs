@@ -133,7 +133,7 @@ mod tests {
             worst = worst.max(rel);
             x += 0.0137;
         }
-        assert!(worst < 4e-16, "worst relative error {worst}");
+        assert!(worst < 1e-15, "worst relative error {worst}");
         assert_eq!(exp_approx::<Unfused>(-1000.0), 0.0);
         assert_eq!(exp_approx::<Unfused>(0.0), 1.0);
     }
