@@ -453,6 +453,39 @@ proptest! {
 }
 
 proptest! {
+    #![proptest_config(config(16))]
+
+    #[test]
+    fn fitc_likelihood_gradient_matches_dual_numbers(seed in any::<u64>()) {
+        use propel::models::fitc_training::{fitc_likelihood_and_gradient, fitc_neg_log_likelihood_dense};
+        let mut rng = StdRng::seed_from_u64(seed);
+        let d = rng.random_range(1..4);
+        let n = rng.random_range(5..20);
+        let np = rng.random_range(2..6);
+        let (x, y, h) = data(&mut rng, n, d, 1);
+        let z = DMatrix::from_fn(np, d, |_, _| uniform(&mut rng, -2.0, 2.0));
+        let theta: Vec<f64> = h.column(0).iter().copied().collect();
+        let y0 = y.column(0).into_owned();
+        let (f, g, gz) = fitc_likelihood_and_gradient(&x, &y0, &theta, &z).expect("fitc nlml");
+        struct F<'a>(&'a DMatrix<f64>, &'a DVector<f64>, usize);
+        impl propel::derivatives::VectorFn for F<'_> {
+            fn eval<T: propel::scalar::Scalar>(&self, p: &[T]) -> propel::Result<Vec<T>> {
+                let d = self.0.ncols();
+                let z = DMatrix::from_column_slice(self.2, d, &p[d + 2..]);
+                Ok(vec![fitc_neg_log_likelihood_dense(&self.0.map(T::cst), &self.1.map(T::cst), &p[..d + 2], &z)?])
+            }
+        }
+        let mut p = theta.clone();
+        p.extend_from_slice(z.as_slice());
+        let (v, j) = propel::derivatives::jacobian(&F(&x, &y0, np), &p).expect("dual");
+        prop_assert!((v[0] - f).abs() <= 1e-8 * f.abs().max(1.0), "nlml {f} vs dense {}", v[0]);
+        let mut ours = g.clone();
+        ours.extend_from_slice(gz.as_slice());
+        rel_close("FITC gradient", &DMatrix::from_row_slice(1, p.len(), &ours), &j, 1e-6)?;
+    }
+}
+
+proptest! {
     #![proptest_config(config(12))]
 
     #[test]

@@ -3,6 +3,7 @@
 //! ([`moment_matching`]).
 
 pub mod fast_moments;
+pub mod fitc_training;
 pub mod kernel;
 pub mod moment_matching;
 pub mod posterior;

@@ -1,9 +1,11 @@
 //! The sparse GP (FITC with inducing inputs), pilco-matlab's `gp1`/`gp1d` model.
 
 use super::fast_moments::{MomentMatcher, MomentWorkspace};
+use super::fitc_training::train_fitc;
 use super::gp::{GpData, predict_point};
 use super::moment_matching::{GpSummary, gp_moments};
 use super::posterior::fitc_posterior;
+use super::training::{FitReport, TrainingOptions};
 use crate::belief::{Gaussian, Moments};
 use crate::derivatives::MomentJacobian;
 use crate::error::{Error, Result};
@@ -11,6 +13,8 @@ use crate::linalg::check_finite;
 use crate::node::{ExactMoments, Node, check_input};
 use crate::scalar::Scalar;
 use nalgebra::{DMatrix, DVector};
+use rand::SeedableRng;
+use rand::rngs::StdRng;
 use serde::{Deserialize, Serialize};
 
 /// What a [`SparseGp`] is rebuilt from.
@@ -196,5 +200,51 @@ impl ExactMoments for SparseGp {
 
     fn propagate(&self, input: &Gaussian) -> Result<Moments<f64>> {
         self.moments_fast(input, &mut MomentWorkspace::new())
+    }
+}
+
+impl SparseGp {
+    /// Trains a FITC model with `n_inducing` shared inducing inputs: the inducing
+    /// inputs start at a random subset of the training inputs (drawn with `seed`), the
+    /// hyper-parameters at those of a full GP trained on that subset; then both are
+    /// optimised jointly on the FITC likelihood
+    /// ([`train_fitc`](super::fitc_training::train_fitc)).
+    ///
+    /// ```
+    /// use nalgebra::DMatrix;
+    /// use propel::models::{SparseGp, TrainingOptions};
+    /// let x = DMatrix::from_fn(60, 1, |i, _| i as f64 / 10.0 - 3.0);
+    /// let y = x.map(|v| v.sin());
+    /// let (gp, report) = SparseGp::fit(x, y, 8, &TrainingOptions::default(), 1).unwrap();
+    /// assert_eq!(gp.data().induce[0].nrows(), 8);
+    /// let (mean, _) = gp.predict(&nalgebra::dvector![0.5]).unwrap();
+    /// assert!((mean[0] - 0.5f64.sin()).abs() < 0.05, "{report:?}");
+    /// ```
+    pub fn fit(
+        inputs: DMatrix<f64>,
+        targets: DMatrix<f64>,
+        n_inducing: usize,
+        options: &TrainingOptions,
+        seed: u64,
+    ) -> Result<(SparseGp, FitReport)> {
+        super::training::check_data(&inputs, &targets)?;
+        let n = inputs.nrows();
+        let np = n_inducing.min(n);
+        if np == 0 {
+            return Err(Error::invalid(
+                "n_inducing",
+                "a sparse GP needs at least one inducing input",
+            ));
+        }
+        let mut rng = StdRng::seed_from_u64(seed);
+        let subset = rand::seq::index::sample(&mut rng, n, np).into_vec();
+        let z0 = DMatrix::from_fn(np, inputs.ncols(), |i, k| inputs[(subset[i], k)]);
+        let y0 = DMatrix::from_fn(np, targets.ncols(), |i, a| targets[(subset[i], a)]);
+        let (sub, _) = super::Gp::fit(z0.clone(), y0, options)?;
+        let (log_hyp, z, outputs) =
+            train_fitc(&inputs, &targets, &sub.data().log_hyp, &z0, options)?;
+        let gp = SparseGp::new(inputs, targets, log_hyp, vec![z])?;
+        let jitter = gp.jitter();
+        Ok((gp, FitReport { outputs, jitter }))
     }
 }
