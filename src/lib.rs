@@ -69,6 +69,7 @@ pub mod belief;
 pub mod costs;
 pub mod derivatives;
 pub mod error;
+pub mod fixtures;
 pub mod linalg;
 pub mod models;
 pub mod node;

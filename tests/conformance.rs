@@ -13,6 +13,7 @@ use propel::derivatives::{
     MomentJacobian, VectorFn, jacobian, moment_jacobian, pack_lower, packed_to_full_columns,
     unpack_lower,
 };
+use propel::fixtures::{Fixture, decode_array, decode_matrix, encode_matrix};
 use propel::models::{Gp, GpMean, MomentWorkspace, SparseGp};
 use propel::node::{ExactMoments, Node};
 use propel::policies::{LinearPolicy, RbfPolicy, Squashed};
@@ -37,42 +38,12 @@ fn field<'a>(v: &'a Value, path: &str) -> Res<&'a Value> {
     Ok(cur)
 }
 
-/// (shape, row-major data) of an {"shape", "data"} object.
 fn array(v: &Value) -> Res<(Vec<usize>, Vec<f64>)> {
-    let shape: Vec<usize> = v
-        .get("shape")
-        .and_then(Value::as_array)
-        .ok_or("array without shape")?
-        .iter()
-        .map(|x| x.as_u64().map(|u| u as usize).ok_or("bad shape entry"))
-        .collect::<std::result::Result<_, _>>()?;
-    fn flat(v: &Value, out: &mut Vec<f64>) -> Res<()> {
-        match v {
-            Value::Array(a) => a.iter().try_for_each(|x| flat(x, out)),
-            Value::Number(n) => {
-                out.push(n.as_f64().ok_or("bad number")?);
-                Ok(())
-            }
-            _ => Err("non-numeric array entry".into()),
-        }
-    }
-    let mut data = Vec::new();
-    flat(v.get("data").ok_or("array without data")?, &mut data)?;
-    if data.len() != shape.iter().product::<usize>() {
-        return Err(format!(
-            "array data length {} does not match shape {shape:?}",
-            data.len()
-        ));
-    }
-    Ok((shape, data))
+    decode_array(v).map_err(err)
 }
 
 fn matrix(v: &Value) -> Res<DMatrix<f64>> {
-    let (s, d) = array(v)?;
-    if s.len() != 2 {
-        return Err(format!("expected a 2-D array, got shape {s:?}"));
-    }
-    Ok(DMatrix::from_row_slice(s[0], s[1], &d))
+    decode_matrix(v).map_err(err)
 }
 
 fn mat(case: &Value, path: &str) -> Res<DMatrix<f64>> {
@@ -717,16 +688,9 @@ fn encode_outputs(ours: &Outputs) -> Value {
                 .as_object_mut()
                 .expect("nested output object");
         }
-        cur.insert(parts[parts.len() - 1].to_string(), encode(v));
+        cur.insert(parts[parts.len() - 1].to_string(), encode_matrix(v));
     }
     Value::Object(root)
-}
-
-fn encode(m: &DMatrix<f64>) -> Value {
-    let rows: Vec<Value> = (0..m.nrows())
-        .map(|i| Value::Array((0..m.ncols()).map(|j| json!(m[(i, j)])).collect()))
-        .collect();
-    json!({"shape": [m.nrows(), m.ncols()], "data": rows})
 }
 
 struct Summary {
@@ -751,31 +715,17 @@ fn check_file(path: &Path) -> Summary {
         messages: Vec::new(),
         written: Value::Null,
     };
-    let parsed: Res<Value> = std::fs::read_to_string(path)
-        .map_err(err)
-        .and_then(|t| serde_json::from_str(&t).map_err(err));
-    let file = match parsed {
+    let file = match Fixture::read(path) {
         Ok(f) => f,
         Err(e) => {
             s.cases = 1;
-            s.messages.push(format!("{name}: cannot load: {e}"));
+            s.max_err = f64::INFINITY;
+            s.messages.push(format!("{name}: {e}"));
             return s;
         }
     };
-    if let Some(f) = file.get("function").and_then(Value::as_str) {
-        s.function = f.to_string();
-    } else {
-        s.messages.push(format!("{name}: no function field"));
-    }
-    let cases = file
-        .get("cases")
-        .and_then(Value::as_array)
-        .cloned()
-        .unwrap_or_default();
-    if cases.is_empty() {
-        s.cases = 1;
-        s.messages.push(format!("{name}: no cases"));
-    }
+    s.function = file.function.clone();
+    let cases = file.cases;
     let mut out_cases = Vec::new();
     for case in &cases {
         s.cases += 1;

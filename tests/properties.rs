@@ -613,3 +613,57 @@ fn bad_inputs_give_typed_errors() {
         Err(Error::DimensionMismatch { .. })
     ));
 }
+
+/// JSON round trip of a value.
+fn round_trip<T: serde::Serialize + serde::de::DeserializeOwned>(v: &T) -> T {
+    serde_json::from_str(&serde_json::to_string(v).expect("serialise")).expect("deserialise")
+}
+
+#[test]
+fn models_policies_and_configs_round_trip_through_serde() {
+    let mut rng = StdRng::seed_from_u64(3);
+    let g = gaussian(&mut rng, 2, 0.5);
+    assert_eq!(round_trip(&g), g);
+    let full = gp(&mut rng, 2, 2);
+    let back = round_trip(&full);
+    assert_eq!(back.data(), full.data());
+    assert_eq!(
+        back.propagate(&g).expect("moments"),
+        full.propagate(&g).expect("moments")
+    );
+    let sparse = sparse_gp(&mut rng, 2, 2);
+    let back = round_trip(&sparse);
+    assert_eq!(back.data(), sparse.data());
+    assert_eq!(
+        back.propagate(&g).expect("moments"),
+        sparse.propagate(&g).expect("moments")
+    );
+    let mean = gp_mean(&mut rng, 2, 1);
+    assert_eq!(round_trip(&mean), mean);
+    let pol = Squashed::new(rbf(&mut rng, 2, 1), vec![3.0]).expect("policy");
+    assert_eq!(round_trip(&pol), pol);
+    let lin = LinearPolicy::new(
+        DMatrix::from_element(1, 2, 0.3),
+        DVector::from_element(1, 0.1),
+    )
+    .expect("lin");
+    assert_eq!(round_trip(&lin), lin);
+    let trig = Trig::new(2, vec![1], vec![1.0]).expect("trig");
+    assert_eq!(round_trip(&trig), trig);
+    let sin = Sin::new(2, vec![0], vec![2.0]).expect("sin");
+    assert_eq!(round_trip(&sin), sin);
+    let sat = SinSat::new(2, vec![1], vec![2.0]).expect("sat");
+    assert_eq!(round_trip(&sat), sat);
+    let c = SaturatingCost::new(DVector::zeros(2), DMatrix::identity(2, 2)).expect("cost");
+    assert_eq!(round_trip(&c), c);
+    let q = QuadraticCost::new(DVector::zeros(2), DMatrix::identity(2, 2)).expect("cost");
+    assert_eq!(round_trip(&q), q);
+    let cp = TrigSaturatingCost::cart_pole(0.5, DVector::zeros(4), vec![0.25]).expect("cost");
+    assert_eq!(round_trip(&cp), cp);
+    let opts = propel::models::TrainingOptions::default();
+    assert_eq!(round_trip(&opts), opts);
+    // A corrupted model is rejected on load, not accepted.
+    let mut text = serde_json::to_string(&full).expect("serialise");
+    text = text.replacen("\"log_hyp\":[", "\"log_hyp\":[1e999,", 1);
+    assert!(serde_json::from_str::<Gp>(&text).is_err());
+}
