@@ -575,7 +575,18 @@ fn pair_rows_avx2(args: PairArgs<'_>, sc: &mut PairScratch<'_>) -> f64 {
     pair_rows_body::<Fused>(args, sc)
 }
 
-/// Weighted ω_ij = Ω_ij exp(α_i + γ_j + y_i·z_j) for j in [j0, j0 + LANES).
+/// The factor of row i in ω_ij: β_a,i for outer-product weights (applied once per row),
+/// 1 for a weight matrix.
+#[inline(always)]
+fn row_scale(args: &PairArgs<'_>, i: usize) -> f64 {
+    match args.weights {
+        Weights::Outer(ba, _) => ba[i],
+        Weights::Matrix(_) => 1.0,
+    }
+}
+
+/// ω_ij / row_scale(i) = Ω_ij exp(α_i + γ_j + y_i·z_j) / row_scale(i) for j in
+/// [j0, j0 + LANES).
 #[inline(always)]
 fn chunk<A: Arith>(args: &PairArgs<'_>, i: usize, j0: usize, w: &mut [f64; LANES]) {
     let (na, nb) = (args.na, args.nb);
@@ -595,11 +606,10 @@ fn chunk<A: Arith>(args: &PairArgs<'_>, i: usize, j0: usize, w: &mut [f64; LANES
         *v = exp_approx::<A>(*v);
     }
     match args.weights {
-        Weights::Outer(ba, bb) => {
-            let bi = ba[i];
+        Weights::Outer(_, bb) => {
             let b = &bb[j0..j0 + LANES];
             for l in 0..LANES {
-                w[l] *= bi * b[l];
+                w[l] *= b[l];
             }
         }
         Weights::Matrix(o) => {
@@ -611,7 +621,7 @@ fn chunk<A: Arith>(args: &PairArgs<'_>, i: usize, j0: usize, w: &mut [f64; LANES
     }
 }
 
-/// One weighted entry ω_ij.
+/// One entry ω_ij / row_scale(i).
 #[inline(always)]
 fn entry<A: Arith>(args: &PairArgs<'_>, i: usize, j: usize) -> f64 {
     let (na, nb) = (args.na, args.nb);
@@ -621,7 +631,7 @@ fn entry<A: Arith>(args: &PairArgs<'_>, i: usize, j: usize) -> f64 {
     }
     let q = exp_approx::<A>(e);
     match args.weights {
-        Weights::Outer(ba, bb) => q * ba[i] * bb[j],
+        Weights::Outer(_, bb) => q * bb[j],
         Weights::Matrix(o) => q * o[i * nb + j],
     }
 }
@@ -641,6 +651,7 @@ fn pair_rows_body<A: Arith>(args: PairArgs<'_>, sc: &mut PairScratch<'_>) -> f64
     let mut w = [0.0; LANES];
     for i in 0..na {
         let len = if sym { i } else { nb };
+        let bi = row_scale(&args, i);
         let mut rs = [0.0; LANES];
         if derivs {
             for ka in sc.kacc[..d].iter_mut() {
@@ -657,7 +668,7 @@ fn pair_rows_body<A: Arith>(args: PairArgs<'_>, sc: &mut PairScratch<'_>) -> f64
             if derivs {
                 let cs = &mut sc.csum[j0..j0 + LANES];
                 for l in 0..LANES {
-                    cs[l] += w[l];
+                    cs[l] = A::mul_add(bi, w[l], cs[l]);
                 }
                 for k in 0..d {
                     let z = &args.zb[k * nb + j0..k * nb + j0 + LANES];
@@ -666,7 +677,7 @@ fn pair_rows_body<A: Arith>(args: PairArgs<'_>, sc: &mut PairScratch<'_>) -> f64
                         ka[l] = A::mul_add(w[l], z[l], ka[l]);
                     }
                     if sym {
-                        let zi = args.zb[k * nb + i];
+                        let zi = bi * args.zb[k * nb + i];
                         let ca = &mut sc.colacc[k * na + j0..k * na + j0 + LANES];
                         for l in 0..LANES {
                             ca[l] = A::mul_add(w[l], zi, ca[l]);
@@ -686,18 +697,24 @@ fn pair_rows_body<A: Arith>(args: PairArgs<'_>, sc: &mut PairScratch<'_>) -> f64
             let v = entry::<A>(&args, i, j);
             row_sum += v;
             if derivs {
-                sc.csum[j] += v;
+                sc.csum[j] += bi * v;
                 for k in 0..d {
                     sc.ksum[k] += v * args.zb[k * nb + j];
                     if sym {
-                        sc.colacc[k * na + j] += v * args.zb[k * nb + i];
+                        sc.colacc[k * na + j] += bi * v * args.zb[k * nb + i];
                     }
                 }
             }
         }
+        row_sum *= bi;
+        if derivs {
+            for k in 0..d {
+                sc.ksum[k] *= bi;
+            }
+        }
         if sym {
             total += 2.0 * row_sum;
-            let v = entry::<A>(&args, i, i);
+            let v = bi * entry::<A>(&args, i, i);
             total += v;
             row_sum += v;
             if derivs {
