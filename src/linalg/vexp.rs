@@ -2,9 +2,9 @@
 //! exp and reductions with independent accumulators.
 //!
 //! `f64::exp` is a library call that no compiler vectorises. [`exp_approx`] uses
-//! Cody–Waite range reduction (x = r ln 2 + f, |f| ≤ ln 2 / 2), a degree-13 Taylor
-//! polynomial evaluated by Estrin's scheme (truncation error < 1e-17 relative; short
-//! dependency chains) and assembles 2^r from the bits, so that loops over it compile to
+//! Cody–Waite range reduction (x = r ln 2 + f, |f| ≤ ln 2 / 2), a degree-11 polynomial
+//! fitted to exp on that interval, evaluated by Estrin's scheme (approximation error
+//! 4e-18 relative; short dependency chains) and assembles 2^r from the bits, so that loops over it compile to
 //! SIMD. Results agree with `f64::exp` to a few ulp on [−708, 709]; below −708 they
 //! are 0. Every kernel is `#[inline(always)]` and generic over [`Arith`], so it takes the
 //! instruction set of its caller: callers compile their loops once plainly
@@ -14,6 +14,22 @@
 const LOG2_E: f64 = std::f64::consts::LOG2_E;
 const LN2_HI: f64 = 0.693_145_751_953_125;
 const LN2_LO: f64 = 1.428_606_820_309_417_2e-6;
+/// Coefficients c_k of the degree-11 polynomial (c_0 = c_1 = 1), a Chebyshev fit of
+/// exp on [−ln 2/2, ln 2/2] computed with 40-digit arithmetic (mpmath `chebyfit`).
+const C: [f64; 12] = [
+    1.0,
+    1.0,
+    0.5000000000000019,
+    0.1666666666666668,
+    0.04166666666648795,
+    0.008333333333319589,
+    0.0013888888952352863,
+    0.00019841269890076403,
+    2.4801485441561313e-05,
+    2.755724088722987e-06,
+    2.763265472252779e-07,
+    2.5110049204818658e-08,
+];
 /// 1.5·2⁵²: adding it rounds to an integer held in the low mantissa bits.
 const SHIFTER: f64 = 6_755_399_441_055_744.0;
 
@@ -52,23 +68,22 @@ pub fn exp_approx<A: Arith>(x: f64) -> f64 {
     let t = A::mul_add(xc, LOG2_E, SHIFTER);
     let r = t - SHIFTER;
     let f = A::mul_add(-r, LN2_LO, A::mul_add(-r, LN2_HI, xc));
-    // Estrin: Σ f^k / k!, k = 0..13, in pairs.
+    // Estrin on a degree-11 Chebyshev fit of exp on [−ln 2/2, ln 2/2] (relative error
+    // 4e-18 before rounding), in pairs.
     let f2 = f * f;
     let f4 = f2 * f2;
     let f8 = f4 * f4;
     let p01 = f + 1.0;
-    let p23 = A::mul_add(f, 1.0 / 6.0, 0.5);
-    let p45 = A::mul_add(f, 1.0 / 120.0, 1.0 / 24.0);
-    let p67 = A::mul_add(f, 1.0 / 5_040.0, 1.0 / 720.0);
-    let p89 = A::mul_add(f, 1.0 / 362_880.0, 1.0 / 40_320.0);
-    let p1011 = A::mul_add(f, 1.0 / 39_916_800.0, 1.0 / 3_628_800.0);
-    let p1213 = A::mul_add(f, 1.0 / 6_227_020_800.0, 1.0 / 479_001_600.0);
+    let p23 = A::mul_add(f, C[3], C[2]);
+    let p45 = A::mul_add(f, C[5], C[4]);
+    let p67 = A::mul_add(f, C[7], C[6]);
+    let p89 = A::mul_add(f, C[9], C[8]);
+    let p1011 = A::mul_add(f, C[11], C[10]);
     let p03 = A::mul_add(f2, p23, p01);
     let p47 = A::mul_add(f2, p67, p45);
     let p811 = A::mul_add(f2, p1011, p89);
     let p07 = A::mul_add(f4, p47, p03);
-    let p813 = A::mul_add(f4, p1213, p811);
-    let p = A::mul_add(f8, p813, p07);
+    let p = A::mul_add(f8, p811, p07);
     let scale = f64::from_bits(t.to_bits().wrapping_add(1023) << 52);
     let y = p * scale;
     if x < -708.0 { 0.0 } else { y }
