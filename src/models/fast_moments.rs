@@ -22,7 +22,7 @@ use super::moment_matching::{GpSummary, VarianceTerm};
 use crate::belief::Moments;
 use crate::derivatives::MomentJacobian;
 use crate::error::{Error, Result};
-use crate::linalg::vexp::{Arith, Fused, Unfused, exp_approx};
+use crate::linalg::vexp::{Arith, Fused, Unfused, dot, exp_approx, sum};
 use nalgebra::{DMatrix, DVector};
 
 /// A GP summary laid out for the fast path (built once per fitted model).
@@ -56,6 +56,9 @@ pub struct MomentWorkspace {
     colacc: Vec<f64>,
     kacc: Vec<[f64; LANES]>,
     ksum: Vec<f64>,
+    wv: Vec<f64>,
+    bq: Vec<f64>,
+    tmp: Vec<f64>,
 }
 
 impl MomentWorkspace {
@@ -74,7 +77,13 @@ impl MomentWorkspace {
             self.zeta[a].resize(d * na, 0.0);
             self.logk[a].resize(na, 0.0);
         }
-        for v in [&mut self.ya, &mut self.yb, &mut self.acc, &mut self.colacc] {
+        for v in [
+            &mut self.ya,
+            &mut self.yb,
+            &mut self.acc,
+            &mut self.colacc,
+            &mut self.wv,
+        ] {
             v.resize(d * nmax, 0.0);
         }
         for v in [
@@ -82,6 +91,8 @@ impl MomentWorkspace {
             &mut self.gamma,
             &mut self.rsum,
             &mut self.csum,
+            &mut self.bq,
+            &mut self.tmp,
         ] {
             v.resize(nmax, 0.0);
         }
@@ -296,49 +307,73 @@ impl MomentMatcher {
                 zeta[k * n + i] = v / ell2[k];
             }
         }
-        let mut mean = 0.0;
-        let mut u = DVector::zeros(d);
+        // Column-oriented (D×n, contiguous over i) so that every loop vectorises:
+        // w = Pν, quad_i = ν_iᵀPν_i, bq_i = β_i q_i.
+        let (wv, bq, tmp) = (&mut ws.wv[..d * n], &mut ws.bq[..n], &mut ws.tmp[..n]);
+        wv.fill(0.0);
+        logk[..n].fill(log_sf2);
+        tmp.fill(0.0);
+        for k in 0..d {
+            let nk = &nu[k * n..(k + 1) * n];
+            for (lk, (x, z)) in logk[..n]
+                .iter_mut()
+                .zip(nk.iter().zip(&zeta[k * n..(k + 1) * n]))
+            {
+                *lk -= 0.5 * x * z;
+            }
+            for l in 0..d {
+                let pkl = p[(k, l)];
+                for (w, x) in wv[k * n..(k + 1) * n]
+                    .iter_mut()
+                    .zip(&nu[l * n..(l + 1) * n])
+                {
+                    *w += pkl * x;
+                }
+            }
+            for (q, (x, w)) in tmp.iter_mut().zip(nk.iter().zip(&wv[k * n..(k + 1) * n])) {
+                *q += x * w;
+            }
+        }
+        for ((b, q), beta) in bq.iter_mut().zip(tmp.iter()).zip(&self.beta[a]) {
+            *b = beta * (log_c - 0.5 * q).exp();
+        }
+        let mean = sum(bq);
+        let u = DVector::from_fn(d, |k, _| dot::<Unfused>(bq, &nu[k * n..(k + 1) * n]));
         let mut g = DMatrix::zeros(d, d);
         let mut h = if derivs {
             vec![0.0; d * d * d]
         } else {
             Vec::new()
         };
-        let mut w = vec![0.0; d];
-        let mut nv = vec![0.0; d];
-        for i in 0..n {
-            let mut quad = 0.0;
-            let mut kq = 0.0;
+        if derivs {
             for k in 0..d {
-                nv[k] = nu[k * n + i];
-                kq += nv[k] * zeta[k * n + i];
-            }
-            logk[i] = log_sf2 - 0.5 * kq;
-            for k in 0..d {
-                let mut acc = 0.0;
-                for l in 0..d {
-                    acc += p[(k, l)] * nv[l];
+                for (t, (b, x)) in tmp.iter_mut().zip(bq.iter().zip(&nu[k * n..(k + 1) * n])) {
+                    *t = b * x;
                 }
-                w[k] = acc;
-                quad += nv[k] * acc;
+                for l in 0..=k {
+                    let v = dot::<Unfused>(tmp, &nu[l * n..(l + 1) * n]);
+                    g[(k, l)] = v;
+                    g[(l, k)] = v;
+                }
             }
-            let bq = self.beta[a][i] * (log_c - 0.5 * quad).exp();
-            mean += bq;
-            for k in 0..d {
-                u[k] += bq * nv[k];
-            }
-            if derivs {
-                for k in 0..d {
-                    for l in 0..d {
-                        g[(k, l)] += bq * nv[k] * nv[l];
+            // H_ckl = Σ_i bq_i w_ci w_ki w_li is symmetric in (c, k, l): c ≤ k ≤ l only.
+            for c in 0..d {
+                for k in c..d {
+                    let (wc, wk) = (&wv[c * n..(c + 1) * n], &wv[k * n..(k + 1) * n]);
+                    for (t, (b, (x, y))) in tmp.iter_mut().zip(bq.iter().zip(wc.iter().zip(wk))) {
+                        *t = b * x * y;
                     }
-                }
-                for c in 0..d {
-                    let bc = bq * w[c];
-                    for k in 0..d {
-                        let bck = bc * w[k];
-                        for l in 0..d {
-                            h[(c * d + k) * d + l] += bck * w[l];
+                    for l in k..d {
+                        let v = dot::<Unfused>(tmp, &wv[l * n..(l + 1) * n]);
+                        for (x, y, z) in [
+                            (c, k, l),
+                            (c, l, k),
+                            (k, c, l),
+                            (k, l, c),
+                            (l, c, k),
+                            (l, k, c),
+                        ] {
+                            h[(x * d + y) * d + z] = v;
                         }
                     }
                 }
@@ -472,27 +507,37 @@ impl MomentMatcher {
         if !derivs {
             return Ok((sab, DVector::zeros(0), DMatrix::zeros(0, 0)));
         }
-        let mut zsum = DVector::zeros(d);
-        let mut xi = DMatrix::zeros(d, d);
+        // zsum = Σ r_i ζa_i + Σ c_j ζb_j and Ξ = Σ ω_ij z_ij z_ijᵀ, from contiguous dots:
+        // Ξ_kl = ⟨rζa_k, ζa_l⟩ + ⟨ζa_k, acc_l⟩ + ⟨ζa_l, acc_k⟩ + ⟨cζb_k, ζb_l⟩.
+        let (rz, cz) = (&mut ws.ya[..d * na], &mut ws.yb[..d * nb]);
         for k in 0..d {
-            for i in 0..na {
-                zsum[k] += sums.rsum[i] * za[k * na + i];
+            for (o, (r, z)) in rz[k * na..(k + 1) * na]
+                .iter_mut()
+                .zip(sums.rsum[..na].iter().zip(&za[k * na..(k + 1) * na]))
+            {
+                *o = r * z;
             }
-            for j in 0..nb {
-                zsum[k] += sums.csum[j] * zb[k * nb + j];
+            for (o, (c, z)) in cz[k * nb..(k + 1) * nb]
+                .iter_mut()
+                .zip(sums.csum[..nb].iter().zip(&zb[k * nb..(k + 1) * nb]))
+            {
+                *o = c * z;
             }
         }
+        let zsum = DVector::from_fn(d, |k, _| {
+            sum(&rz[k * na..(k + 1) * na]) + sum(&cz[k * nb..(k + 1) * nb])
+        });
+        let mut xi = DMatrix::zeros(d, d);
+        let (za_k, acc_k) = (
+            |k: usize| &za[k * na..(k + 1) * na],
+            |k: usize| &sums.acc[k * na..(k + 1) * na],
+        );
         for k in 0..d {
             for l in 0..=k {
-                let mut x = 0.0;
-                for i in 0..na {
-                    x += sums.rsum[i] * za[k * na + i] * za[l * na + i];
-                    x += za[k * na + i] * sums.acc[l * na + i]
-                        + za[l * na + i] * sums.acc[k * na + i];
-                }
-                for j in 0..nb {
-                    x += sums.csum[j] * zb[k * nb + j] * zb[l * nb + j];
-                }
+                let x = dot::<Unfused>(&rz[k * na..(k + 1) * na], za_k(l))
+                    + dot::<Unfused>(za_k(k), acc_k(l))
+                    + dot::<Unfused>(za_k(l), acc_k(k))
+                    + dot::<Unfused>(&cz[k * nb..(k + 1) * nb], &zb[l * nb..(l + 1) * nb]);
                 xi[(k, l)] = x;
                 xi[(l, k)] = x;
             }
