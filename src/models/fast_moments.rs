@@ -15,6 +15,7 @@
 //!   ∂E_ab/∂m = (I − Λ_ab T)(Σ r_i ζ_a,i + Σ c_j ζ_b,j),
 //!   ∂E_ab/∂s = −½ E_ab R⁻ᵀΛ_ab + ½ R⁻ᵀ Ξ R⁻¹ with Ξ = Σ ω_ij z_ij z_ijᵀ;
 //! * the row loop is compiled twice, plainly and for AVX2, and chosen at run time;
+//! * the pairs are independent and run in parallel (rayon), each on its own scratch;
 //! * all scratch lives in a reusable [`MomentWorkspace`]: no allocation per step once
 //!   it has grown to the model's size.
 
@@ -24,6 +25,7 @@ use crate::derivatives::MomentJacobian;
 use crate::error::{Error, Result};
 use crate::linalg::vexp::{Arith, Fused, Unfused, dot, exp_approx, sum};
 use nalgebra::{DMatrix, DVector};
+use rayon::prelude::*;
 
 /// A GP summary laid out for the fast path (built once per fitted model).
 #[derive(Debug, Clone)]
@@ -41,11 +43,29 @@ pub struct MomentMatcher {
 }
 
 /// Reusable scratch memory for [`MomentMatcher`]; grows to the model's size once.
+///
+/// One set of per-output buffers and one set of buffers per output pair, so that the
+/// E(E+1)/2 pairs run in parallel (rayon) without sharing mutable state.
 #[derive(Debug, Clone, Default)]
 pub struct MomentWorkspace {
+    out: OutputBuffers,
+    pairs: Vec<PairBuffers>,
+}
+
+/// Per-output scratch: ν, ζ = Λ⁻¹ν and log k per output; w = Pν, β∘q and a temporary.
+#[derive(Debug, Clone, Default)]
+struct OutputBuffers {
     nu: Vec<Vec<f64>>,
     zeta: Vec<Vec<f64>>,
     logk: Vec<Vec<f64>>,
+    wv: Vec<f64>,
+    bq: Vec<f64>,
+    tmp: Vec<f64>,
+}
+
+/// Scratch of one output pair.
+#[derive(Debug, Clone, Default)]
+struct PairBuffers {
     ya: Vec<f64>,
     yb: Vec<f64>,
     alpha: Vec<f64>,
@@ -56,9 +76,24 @@ pub struct MomentWorkspace {
     colacc: Vec<f64>,
     kacc: Vec<[f64; LANES]>,
     ksum: Vec<f64>,
-    wv: Vec<f64>,
-    bq: Vec<f64>,
-    tmp: Vec<f64>,
+}
+
+impl PairBuffers {
+    fn fit(&mut self, d: usize, nmax: usize) {
+        for v in [&mut self.ya, &mut self.yb, &mut self.acc, &mut self.colacc] {
+            v.resize(d * nmax, 0.0);
+        }
+        for v in [
+            &mut self.alpha,
+            &mut self.gamma,
+            &mut self.rsum,
+            &mut self.csum,
+        ] {
+            v.resize(nmax, 0.0);
+        }
+        self.kacc.resize(d, [0.0; LANES]);
+        self.ksum.resize(d, 0.0);
+    }
 }
 
 impl MomentWorkspace {
@@ -69,35 +104,23 @@ impl MomentWorkspace {
 
     fn fit(&mut self, e: usize, d: usize, n: &[usize]) {
         let nmax = n.iter().copied().max().unwrap_or(0);
-        for v in [&mut self.nu, &mut self.zeta, &mut self.logk] {
+        let o = &mut self.out;
+        for v in [&mut o.nu, &mut o.zeta, &mut o.logk] {
             v.resize_with(e, Vec::new);
         }
         for (a, &na) in n.iter().enumerate().take(e) {
-            self.nu[a].resize(d * na, 0.0);
-            self.zeta[a].resize(d * na, 0.0);
-            self.logk[a].resize(na, 0.0);
+            o.nu[a].resize(d * na, 0.0);
+            o.zeta[a].resize(d * na, 0.0);
+            o.logk[a].resize(na, 0.0);
         }
-        for v in [
-            &mut self.ya,
-            &mut self.yb,
-            &mut self.acc,
-            &mut self.colacc,
-            &mut self.wv,
-        ] {
-            v.resize(d * nmax, 0.0);
+        o.wv.resize(d * nmax, 0.0);
+        o.bq.resize(nmax, 0.0);
+        o.tmp.resize(nmax, 0.0);
+        self.pairs
+            .resize_with(e * (e + 1) / 2, PairBuffers::default);
+        for p in &mut self.pairs {
+            p.fit(d, nmax);
         }
-        for v in [
-            &mut self.alpha,
-            &mut self.gamma,
-            &mut self.rsum,
-            &mut self.csum,
-            &mut self.bq,
-            &mut self.tmp,
-        ] {
-            v.resize(nmax, 0.0);
-        }
-        self.kacc.resize(d, [0.0; LANES]);
-        self.ksum.resize(d, 0.0);
     }
 }
 
@@ -223,7 +246,7 @@ impl MomentMatcher {
         ws.fit(e, d, &self.n);
         let mut parts = Vec::with_capacity(e);
         for a in 0..e {
-            parts.push(self.output_part(a, m, s, ws, derivs)?);
+            parts.push(self.output_part(a, m, s, &mut ws.out, derivs)?);
         }
         let rows = e + e * e + d * e;
         let (mut dm, mut ds) = if derivs {
@@ -247,17 +270,23 @@ impl MomentMatcher {
             }
         }
         let mut cov = DMatrix::zeros(e, e);
-        for a in 0..e {
-            for b in 0..=a {
-                let (sab, dsdm, dsds) = self.pair(a, b, s, ws, &parts, derivs)?;
-                cov[(a, b)] = sab;
-                cov[(b, a)] = sab;
-                if derivs {
-                    for r in [e + a + e * b, e + b + e * a] {
-                        dm.row_mut(r).copy_from(&dsdm.transpose());
-                        ds.row_mut(r)
-                            .copy_from(&DVector::from_column_slice(dsds.as_slice()).transpose());
-                    }
+        let pairs: Vec<(usize, usize)> =
+            (0..e).flat_map(|a| (0..=a).map(move |b| (a, b))).collect();
+        let out = &ws.out;
+        let results: Vec<Result<(f64, DVector<f64>, DMatrix<f64>)>> = pairs
+            .par_iter()
+            .zip(ws.pairs.par_iter_mut())
+            .map(|(&(a, b), buf)| self.pair(a, b, s, out, buf, &parts, derivs))
+            .collect();
+        for (&(a, b), result) in pairs.iter().zip(results) {
+            let (sab, dsdm, dsds) = result?;
+            cov[(a, b)] = sab;
+            cov[(b, a)] = sab;
+            if derivs {
+                for r in [e + a + e * b, e + b + e * a] {
+                    dm.row_mut(r).copy_from(&dsdm.transpose());
+                    ds.row_mut(r)
+                        .copy_from(&DVector::from_column_slice(dsds.as_slice()).transpose());
                 }
             }
         }
@@ -275,7 +304,7 @@ impl MomentMatcher {
         a: usize,
         m: &DVector<f64>,
         s: &DMatrix<f64>,
-        ws: &mut MomentWorkspace,
+        ws: &mut OutputBuffers,
         derivs: bool,
     ) -> Result<OutputPart> {
         let d = self.d;
@@ -419,7 +448,8 @@ impl MomentMatcher {
         a: usize,
         b: usize,
         s: &DMatrix<f64>,
-        ws: &mut MomentWorkspace,
+        out: &OutputBuffers,
+        ws: &mut PairBuffers,
         parts: &[OutputPart],
         derivs: bool,
     ) -> Result<(f64, DVector<f64>, DMatrix<f64>)> {
@@ -444,11 +474,11 @@ impl MomentMatcher {
         crate::linalg::symmetrise(&mut t);
         let half_log_det = 0.5 * det.ln();
         // y = T ζ for both outputs, α and γ.
-        let za = &ws.zeta[a];
-        let zb = &ws.zeta[b];
+        let za = &out.zeta[a];
+        let zb = &out.zeta[b];
         for (y, z, nn, out, lk) in [
-            (&mut ws.ya, za, na, &mut ws.alpha, &ws.logk[a]),
-            (&mut ws.yb, zb, nb, &mut ws.gamma, &ws.logk[b]),
+            (&mut ws.ya, za, na, &mut ws.alpha, &out.logk[a]),
+            (&mut ws.yb, zb, nb, &mut ws.gamma, &out.logk[b]),
         ] {
             // y_k = Σ_l T_kl z_l and α = log k + ½ Σ_k z_k y_k, as contiguous axpys.
             let out = &mut out[..nn];
