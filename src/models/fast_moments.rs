@@ -135,6 +135,18 @@ struct OutputPart {
     dv_ds: DMatrix<f64>,
 }
 
+/// What every pair reads: the input covariance, the per-output buffers and results.
+#[derive(Clone, Copy)]
+struct PairJob<'a> {
+    s: &'a DMatrix<f64>,
+    out: &'a OutputBuffers,
+    parts: &'a [OutputPart],
+    derivs: bool,
+}
+
+/// S_ab, ∂S_ab/∂m and ∂S_ab/∂s (empty without derivatives).
+type PairResult = (f64, DVector<f64>, DMatrix<f64>);
+
 /// Sums over one pair's weighted n_a×n_b matrix ΩQ.
 struct PairSums<'a> {
     total: f64,
@@ -272,11 +284,16 @@ impl MomentMatcher {
         let mut cov = DMatrix::zeros(e, e);
         let pairs: Vec<(usize, usize)> =
             (0..e).flat_map(|a| (0..=a).map(move |b| (a, b))).collect();
-        let out = &ws.out;
-        let results: Vec<Result<(f64, DVector<f64>, DMatrix<f64>)>> = pairs
+        let job = PairJob {
+            s,
+            out: &ws.out,
+            parts: &parts,
+            derivs,
+        };
+        let results: Vec<Result<PairResult>> = pairs
             .par_iter()
             .zip(ws.pairs.par_iter_mut())
-            .map(|(&(a, b), buf)| self.pair(a, b, s, out, buf, &parts, derivs))
+            .map(|(&(a, b), buf)| self.pair(a, b, &job, buf))
             .collect();
         for (&(a, b), result) in pairs.iter().zip(results) {
             let (sab, dsdm, dsds) = result?;
@@ -447,12 +464,15 @@ impl MomentMatcher {
         &self,
         a: usize,
         b: usize,
-        s: &DMatrix<f64>,
-        out: &OutputBuffers,
+        job: &PairJob<'_>,
         ws: &mut PairBuffers,
-        parts: &[OutputPart],
-        derivs: bool,
-    ) -> Result<(f64, DVector<f64>, DMatrix<f64>)> {
+    ) -> Result<PairResult> {
+        let PairJob {
+            s,
+            out,
+            parts,
+            derivs,
+        } = *job;
         let d = self.d;
         let (na, nb) = (self.n[a], self.n[b]);
         let lam = DVector::from_fn(d, |k, _| {
