@@ -64,6 +64,35 @@ pub enum Error {
         /// What is wrong with it.
         reason: String,
     },
+    /// A graph is malformed: a dangling or unused port, a missing cost or next state,
+    /// a duplicate or unknown node name.
+    #[error("graph error at {node}: {reason}")]
+    Graph {
+        /// The node (or graph element) concerned.
+        node: String,
+        /// What is wrong.
+        reason: String,
+    },
+    /// No strategy in the preference list is supported by a node.
+    #[error("node {node} supports none of the strategies {requested}: {missing}")]
+    UnsupportedStrategy {
+        /// The node.
+        node: String,
+        /// The strategies that were asked for.
+        requested: String,
+        /// What the node lacks.
+        missing: String,
+    },
+    /// A node failed numerically during a rollout.
+    #[error("node {node} at step {step}: {source}")]
+    Rollout {
+        /// The node that failed.
+        node: String,
+        /// The time step (1-based).
+        step: usize,
+        /// The underlying error.
+        source: Box<Error>,
+    },
     /// An optimiser failed or produced unusable numbers.
     #[error("optimisation failed: {reason}")]
     Optimisation {

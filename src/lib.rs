@@ -70,6 +70,7 @@ pub mod costs;
 pub mod derivatives;
 pub mod error;
 pub mod fixtures;
+pub mod graph;
 pub mod linalg;
 pub mod models;
 pub mod node;

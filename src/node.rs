@@ -9,6 +9,7 @@
 //! every derivative from dual numbers.
 
 use crate::belief::{Gaussian, Moments};
+use crate::derivatives::MomentJacobian;
 use crate::error::{Error, Result};
 use crate::scalar::Scalar;
 use nalgebra::{DMatrix, DVector};
@@ -47,6 +48,14 @@ pub trait ExactMoments: Node {
     /// Moments for a validated [`Gaussian`] in f64.
     fn propagate(&self, input: &Gaussian) -> Result<Moments<f64>> {
         self.moments(input.mean(), input.cov())
+    }
+
+    /// A hand-derived Jacobian of the moments with respect to the input mean and
+    /// covariance at the node's own parameters (`dp` without columns), for nodes that
+    /// have one; `None` means "use dual numbers". A property test checks every such
+    /// Jacobian against the dual-number one.
+    fn input_jacobian(&self, _input: &Gaussian) -> Option<Result<MomentJacobian>> {
+        None
     }
 }
 

@@ -4,21 +4,18 @@
 //! recommends (§7). Unknown functions, unloadable cases and outputs that are not
 //! computed are failures, never skips. With `PROPEL_CONFORMANCE_OUT=DIR` every
 //! computed output is also written to `DIR/<file>.json` in the fixture's encoding.
+//! `propagated` and `value` are built as graphs in the graph language.
 
 use nalgebra::{DMatrix, DVector};
 use propel::belief::Gaussian;
-use propel::belief::{Moments, append_moments};
 use propel::costs::{QuadraticCost, SaturatingCost, TrigSaturatingCost};
-use propel::derivatives::{
-    MomentJacobian, VectorFn, jacobian, moment_jacobian, pack_lower, packed_to_full_columns,
-    unpack_lower,
-};
+use propel::derivatives::{MomentJacobian, moment_jacobian};
 use propel::fixtures::{Fixture, decode_array, decode_matrix, encode_matrix};
+use propel::graph::{GraphBuilder, Plan, Strategy};
 use propel::models::{Gp, GpMean, MomentWorkspace, SparseGp};
 use propel::node::{ExactMoments, Node};
 use propel::policies::{LinearPolicy, RbfPolicy, Squashed};
-use propel::scalar::Scalar;
-use propel::transforms::{Sin, SinSat, Trig};
+use propel::transforms::{Affine, Sin, SinSat, Trig};
 use serde_json::{Map, Value, json};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -281,78 +278,44 @@ fn run_scenario_cost(case: &Value, cartpole: bool) -> Res<Outputs> {
     Ok(o)
 }
 
-// ---------------------------------------------------------------- PILCO step
+// ---------------------------------------------------------------- PILCO step graph
 
-/// One moment-matching step of pilco-matlab's `propagated` (README §5.8), composed
-/// from propel's nodes with the append rule: trig augmentation, squashed RBF policy,
-/// GP on [selected augmented state; action], next state = P · joint.
-struct PilcoStep<G> {
-    d0: usize,
-    angi: Vec<usize>,
-    poli: Vec<usize>,
-    dyni: Vec<usize>,
-    difi: Vec<usize>,
-    policy: Squashed<RbfPolicy>,
-    gp: G,
-}
-
-impl<G: ExactMoments> PilcoStep<G> {
-    fn step<T: Scalar>(
-        &self,
-        p: &[T],
-        m: &DVector<T>,
-        s: &DMatrix<T>,
-    ) -> propel::Result<(DVector<T>, DMatrix<T>)> {
-        let d0 = self.d0;
-        let all: Vec<usize> = (0..d0).collect();
-        let trig = Trig::unit(d0, self.angi.clone())?.moments_with(&[], m, s)?;
-        let (jm, js) = append_moments(m, s, &all, &trig);
-        let d1 = jm.len();
-        let sub = |idx: &[usize], mm: &DVector<T>, ss: &DMatrix<T>| {
-            (
-                DVector::from_fn(idx.len(), |i, _| mm[idx[i]]),
-                DMatrix::from_fn(idx.len(), idx.len(), |i, j| ss[(idx[i], idx[j])]),
-            )
-        };
-        let (pm, ps) = sub(&self.poli, &jm, &js);
-        let u: Moments<T> = self.policy.moments_with(p, &pm, &ps)?;
-        let (jm, js) = append_moments(&jm, &js, &self.poli, &u);
-        let d2 = jm.len();
-        let ii: Vec<usize> = self.dyni.iter().copied().chain(d1..d2).collect();
-        let (gm, gs) = sub(&ii, &jm, &js);
-        let delta = self.gp.moments(&gm, &gs)?;
-        let (jm, js) = append_moments(&jm, &js, &ii, &delta);
-        let mut pmat = DMatrix::<T>::zeros(d0, d2 + d0);
-        for k in 0..d0 {
-            pmat[(k, d2 + k)] = T::one();
+/// The scenario cost of a case: its `cost` inputs where given (value), otherwise the
+/// scenario's standard cost (propagated, whose outputs do not depend on it).
+fn scenario_cost(case: &Value) -> Res<TrigSaturatingCost> {
+    if let Some(c) = case.pointer("/inputs/cost") {
+        if c.get("expl").and_then(Value::as_f64).unwrap_or(0.0) != 0.0 {
+            return Err("exploration bonus (cost.expl ≠ 0) is not supported".into());
         }
-        for &k in &self.difi {
-            pmat[(k, k)] = T::one();
+        let l = number(case, "inputs.cost.p")?;
+        let widths = mat(case, "inputs.cost.width")?.as_slice().to_vec();
+        let target = vector(case, "inputs.cost.target")?;
+        return match field(case, "inputs.cost.fcn")?.as_str() {
+            Some("loss_cp") => TrigSaturatingCost::cart_pole(l, target, widths),
+            Some("loss_pendulum") => TrigSaturatingCost::pendulum(l, target, widths),
+            other => return Err(format!("cost {other:?} is not supported")),
         }
-        let mn = &pmat * jm;
-        let sn = &pmat * js * pmat.transpose();
-        let sn = (&sn + sn.transpose()) * T::cst(0.5);
-        Ok((mn, sn))
+        .map_err(err);
     }
-}
-
-enum Dynamics {
-    Full(Gp),
-    Sparse(SparseGp),
-}
-
-fn pilco_step(case: &Value, policy_path: &str, d0: usize) -> Res<PilcoStep<Dynamics>> {
-    let inputs = mat(case, "inputs.dynmodel.inputs")?;
-    let targets = mat(case, "inputs.dynmodel.targets")?;
-    let hyp = mat(case, "inputs.dynmodel.hyp")?;
-    let fcn = field(case, "inputs.dynmodel.fcn")?.as_str().unwrap_or("");
-    let gp = match (fcn, case.pointer("/inputs/dynmodel/induce")) {
-        ("gp1d", Some(z)) => {
-            Dynamics::Sparse(SparseGp::new(inputs, targets, hyp, inducing(z)?).map_err(err)?)
+    let pi = std::f64::consts::PI;
+    match case.get("scenario").and_then(Value::as_str) {
+        Some("pendulum") => {
+            TrigSaturatingCost::pendulum(1.0, DVector::from_vec(vec![0.0, pi]), vec![0.5])
         }
-        ("gp0d", _) | ("gp1d", None) => Dynamics::Full(Gp::new(inputs, targets, hyp).map_err(err)?),
-        (other, _) => return Err(format!("dynamics model {other} is not supported")),
-    };
+        _ => TrigSaturatingCost::cart_pole(
+            0.5,
+            DVector::from_vec(vec![0.0, 0.0, 0.0, pi]),
+            vec![0.25],
+        ),
+    }
+    .map_err(err)
+}
+
+/// pilco-matlab's one-step graph (README §5.8) in the graph language: trig
+/// augmentation, the squashed RBF policy on the selected augmented state, the GP on
+/// [selected augmented state; action], next state = x + Δ on `difi` (Δ elsewhere),
+/// the scenario cost on the next state; the policy's parameters are marked.
+fn pilco_plan(case: &Value, policy_path: &str, d0: usize) -> Res<Plan> {
     let rbf = RbfPolicy::new(
         mat(case, &format!("{policy_path}.hyp"))?,
         mat(case, &format!("{policy_path}.inputs"))?,
@@ -364,165 +327,113 @@ fn pilco_step(case: &Value, policy_path: &str, d0: usize) -> Res<PilcoStep<Dynam
     if want.as_slice() != policy.params().as_slice() {
         return Err("policy parameter vector differs from inputs.p_vector".into());
     }
-    Ok(PilcoStep {
-        d0,
-        angi: indices(case, "inputs.plant.angi")?,
-        poli: indices(case, "inputs.plant.poli")?,
-        dyni: indices(case, "inputs.plant.dyni")?,
-        difi: indices(case, "inputs.plant.difi")?,
-        policy,
-        gp,
-    })
-}
-
-impl ExactMoments for Dynamics {
-    fn moments_with<T: Scalar>(
-        &self,
-        p: &[T],
-        m: &DVector<T>,
-        s: &DMatrix<T>,
-    ) -> propel::Result<Moments<T>> {
-        match self {
-            Dynamics::Full(g) => g.moments_with(p, m, s),
-            Dynamics::Sparse(g) => g.moments_with(p, m, s),
+    let mut g = GraphBuilder::new(d0);
+    let x = g.state();
+    let trig = g
+        .node(
+            "trig",
+            Trig::unit(d0, indices(case, "inputs.plant.angi")?).map_err(err)?,
+            &x,
+        )
+        .map_err(err)?;
+    let aug = g.concat(&[&x, &trig]);
+    let policy_in = g
+        .select(&aug, &indices(case, "inputs.plant.poli")?)
+        .map_err(err)?;
+    let u = g.node("policy", policy, &policy_in).map_err(err)?;
+    let gp_in = g.concat(&[
+        &g.select(&aug, &indices(case, "inputs.plant.dyni")?)
+            .map_err(err)?,
+        &u,
+    ]);
+    let inputs = mat(case, "inputs.dynmodel.inputs")?;
+    let targets = mat(case, "inputs.dynmodel.targets")?;
+    let hyp = mat(case, "inputs.dynmodel.hyp")?;
+    let fcn = field(case, "inputs.dynmodel.fcn")?.as_str().unwrap_or("");
+    let delta = match (fcn, case.pointer("/inputs/dynmodel/induce")) {
+        ("gp1d", Some(z)) => {
+            let gp = SparseGp::new(inputs, targets, hyp, inducing(z)?).map_err(err)?;
+            g.node("dynamics", gp, &gp_in)
         }
+        ("gp0d", _) | ("gp1d", None) => g.node(
+            "dynamics",
+            Gp::new(inputs, targets, hyp).map_err(err)?,
+            &gp_in,
+        ),
+        (other, _) => return Err(format!("dynamics model {other} is not supported")),
     }
-    fn moments<T: Scalar>(&self, m: &DVector<T>, s: &DMatrix<T>) -> propel::Result<Moments<T>> {
-        match self {
-            Dynamics::Full(g) => g.moments(m, s),
-            Dynamics::Sparse(g) => g.moments(m, s),
-        }
+    .map_err(err)?;
+    let mut p = DMatrix::zeros(d0, 2 * d0);
+    for k in 0..d0 {
+        p[(k, d0 + k)] = 1.0;
     }
-}
-
-impl propel::node::Node for Dynamics {
-    fn name(&self) -> &'static str {
-        "Dynamics"
+    for k in indices(case, "inputs.plant.difi")? {
+        p[(k, k)] = 1.0;
     }
-    fn input_dim(&self) -> usize {
-        match self {
-            Dynamics::Full(g) => g.input_dim(),
-            Dynamics::Sparse(g) => g.input_dim(),
-        }
+    let xd = g.concat(&[&x, &delta]);
+    let next = g
+        .node(
+            "next state",
+            Affine::new(p, DVector::zeros(d0)).map_err(err)?,
+            &xd,
+        )
+        .map_err(err)?;
+    g.set_next_state(&next).map_err(err)?;
+    g.cost("cost", scenario_cost(case)?, &next).map_err(err)?;
+    if let Some(gamma) = case.pointer("/inputs/cost/gamma").and_then(Value::as_f64) {
+        g.discount(gamma);
     }
-    fn output_dim(&self) -> usize {
-        match self {
-            Dynamics::Full(g) => g.output_dim(),
-            Dynamics::Sparse(g) => g.output_dim(),
-        }
-    }
-    fn params(&self) -> Vec<f64> {
-        match self {
-            Dynamics::Full(g) => g.params(),
-            Dynamics::Sparse(g) => g.params(),
-        }
-    }
-}
-
-/// [m; packed s; θ] ↦ [M_next; vec(S_next)].
-struct PropagatedFn<'a>(&'a PilcoStep<Dynamics>);
-
-impl VectorFn for PropagatedFn<'_> {
-    fn eval<T: Scalar>(&self, x: &[T]) -> propel::Result<Vec<T>> {
-        let d = self.0.d0;
-        let m = DVector::from_column_slice(&x[..d]);
-        let s = unpack_lower(&x[d..], d);
-        let (mn, sn) = self.0.step(&x[d + d * (d + 1) / 2..], &m, &s)?;
-        Ok(mn.iter().chain(sn.iter()).copied().collect())
-    }
+    g.mark("policy").map_err(err)?;
+    g.compile(&[Strategy::Exact]).map_err(err)
 }
 
 fn run_propagated(case: &Value) -> Res<Outputs> {
-    let g = gaussian(case, "inputs.m", "inputs.s")?;
-    let d = g.dim();
-    let step = pilco_step(case, "inputs.policy.p", d)?;
-    let mut x: Vec<f64> = g.mean().iter().copied().collect();
-    x.extend(pack_lower(g.cov()));
-    let np = step.policy.params().len();
-    x.extend(step.policy.params());
-    let (y, j) = jacobian(&PropagatedFn(&step), &x).map_err(err)?;
+    let x = gaussian(case, "inputs.m", "inputs.s")?;
+    let d = x.dim();
+    let plan = pilco_plan(case, "inputs.policy.p", d)?;
+    let j = plan.step_jacobian(&x).map_err(err)?;
     let mut o = Outputs::new();
-    o.insert("Mnext".into(), DMatrix::from_column_slice(d, 1, &y[..d]));
-    o.insert("Snext".into(), DMatrix::from_column_slice(d, d, &y[d..]));
-    let ds = packed_to_full_columns(&j, d, d);
-    let p0 = d + d * (d + 1) / 2;
-    o.insert("dMdm".into(), j.view((0, 0), (d, d)).into_owned());
-    o.insert("dSdm".into(), j.view((d, 0), (d * d, d)).into_owned());
-    o.insert("dMds".into(), ds.rows(0, d).into_owned());
-    o.insert("dSds".into(), ds.rows(d, d * d).into_owned());
-    o.insert("dMdp".into(), j.view((0, p0), (d, np)).into_owned());
-    o.insert("dSdp".into(), j.view((d, p0), (d * d, np)).into_owned());
+    o.insert(
+        "Mnext".into(),
+        DMatrix::from_column_slice(d, 1, j.next.mean().as_slice()),
+    );
+    o.insert("Snext".into(), j.next.cov().clone());
+    o.insert("dMdm".into(), j.dm.rows(0, d).into_owned());
+    o.insert("dSdm".into(), j.dm.rows(d, d * d).into_owned());
+    o.insert("dMds".into(), j.ds.rows(0, d).into_owned());
+    o.insert("dSds".into(), j.ds.rows(d, d * d).into_owned());
+    o.insert("dMdp".into(), j.dp.rows(0, d).into_owned());
+    o.insert("dSdp".into(), j.dp.rows(d, d * d).into_owned());
     Ok(o)
-}
-
-/// θ ↦ J(θ) = Σ_{t=1..H} γ^t E[c(x_t)].
-struct ValueFn<'a> {
-    step: &'a PilcoStep<Dynamics>,
-    cost: &'a TrigSaturatingCost,
-    x0: &'a Gaussian,
-    horizon: usize,
-    gamma: f64,
-}
-
-impl VectorFn for ValueFn<'_> {
-    fn eval<T: Scalar>(&self, p: &[T]) -> propel::Result<Vec<T>> {
-        let mut m = self.x0.mean().map(T::cst);
-        let mut s = self.x0.cov().map(T::cst);
-        let mut j = T::zero();
-        for t in 1..=self.horizon {
-            (m, s) = self.step.step(p, &m, &s)?;
-            j += self.cost.moments(&m, &s)?.mean[0] * T::cst(self.gamma.powi(t as i32));
-        }
-        Ok(vec![j])
-    }
 }
 
 fn run_value(case: &Value) -> Res<Outputs> {
     let x0 = gaussian(case, "inputs.m0", "inputs.S0")?;
-    let step = pilco_step(case, "inputs.p", x0.dim())?;
-    let l = number(case, "inputs.cost.p")?;
-    let widths = mat(case, "inputs.cost.width")?.as_slice().to_vec();
-    let target = vector(case, "inputs.cost.target")?;
-    if number(case, "inputs.cost.expl")? != 0.0 {
-        return Err("exploration bonus (cost.expl ≠ 0) is not supported".into());
-    }
-    let cost = match field(case, "inputs.cost.fcn")?.as_str() {
-        Some("loss_cp") => TrigSaturatingCost::cart_pole(l, target, widths),
-        Some("loss_pendulum") => TrigSaturatingCost::pendulum(l, target, widths),
-        other => return Err(format!("cost {other:?} is not supported")),
-    }
-    .map_err(err)?;
-    let f = ValueFn {
-        step: &step,
-        cost: &cost,
-        x0: &x0,
-        horizon: number(case, "inputs.H")? as usize,
-        gamma: number(case, "inputs.cost.gamma")?,
-    };
-    let p = step.policy.params();
-    let (y, j) = jacobian(&f, &p).map_err(err)?;
-    let grad = j.row(0).transpose();
+    let plan = pilco_plan(case, "inputs.p", x0.dim())?;
+    let horizon = number(case, "inputs.H")? as usize;
+    let (rollout, grad) = plan.rollout_with_gradient(&x0, horizon).map_err(err)?;
     let mut o = Outputs::new();
-    o.insert("J".into(), DMatrix::from_element(1, 1, y[0]));
+    o.insert("J".into(), DMatrix::from_element(1, 1, rollout.value));
     o.insert(
         "dJdp".into(),
-        DMatrix::from_column_slice(p.len(), 1, grad.as_slice()),
+        DMatrix::from_column_slice(grad.len(), 1, &grad),
     );
-    let rbf = step.policy.inner().gp();
-    let (n, d) = rbf.inputs.shape();
-    let u = rbf.targets.ncols();
+    let hyp = mat(case, "inputs.p.hyp")?;
+    let centres = mat(case, "inputs.p.inputs")?;
+    let (n, d) = centres.shape();
+    let u = hyp.ncols();
     let h = (d + 2) * u;
     o.insert(
         "dJdp_struct.hyp".into(),
-        DMatrix::from_column_slice(d + 2, u, &grad.as_slice()[..h]),
+        DMatrix::from_column_slice(d + 2, u, &grad[..h]),
     );
     o.insert(
         "dJdp_struct.inputs".into(),
-        DMatrix::from_column_slice(n, d, &grad.as_slice()[h..h + n * d]),
+        DMatrix::from_column_slice(n, d, &grad[h..h + n * d]),
     );
     o.insert(
         "dJdp_struct.targets".into(),
-        DMatrix::from_column_slice(n, u, &grad.as_slice()[h + n * d..]),
+        DMatrix::from_column_slice(n, u, &grad[h + n * d..]),
     );
     Ok(o)
 }

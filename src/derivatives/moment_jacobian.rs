@@ -93,21 +93,38 @@ pub fn moment_jacobian<N: ExactMoments>(
     input: &Gaussian,
     with_params: bool,
 ) -> Result<MomentJacobian> {
-    let d = input.dim();
-    let mut x: Vec<f64> = input.mean().iter().copied().collect();
-    x.extend(pack_lower(input.cov()));
-    let np = if with_params {
-        let p = node.params();
-        let n = p.len();
-        x.extend(p);
-        n
-    } else {
-        0
+    let p = node.params();
+    moment_jacobian_at(
+        node,
+        input.mean(),
+        input.cov(),
+        with_params.then_some(p.as_slice()),
+    )
+}
+
+/// Like [`moment_jacobian`] for x ~ N(m, s) given as matrices; with `params =
+/// Some(θ)` the node is evaluated at θ (instead of its own parameters) and `dp` holds
+/// the derivatives with respect to θ, otherwise `dp` has no columns.
+pub fn moment_jacobian_at<N: ExactMoments>(
+    node: &N,
+    m: &DVector<f64>,
+    s: &DMatrix<f64>,
+    params: Option<&[f64]>,
+) -> Result<MomentJacobian> {
+    let d = m.len();
+    let mut x: Vec<f64> = m.iter().copied().collect();
+    x.extend(pack_lower(s));
+    let np = match params {
+        Some(p) => {
+            x.extend_from_slice(p);
+            p.len()
+        }
+        None => 0,
     };
     let adapter = Adapter {
         node,
         d,
-        params: with_params,
+        params: params.is_some(),
     };
     let (flat, jac) = jacobian(&adapter, &x)?;
     let moments = Moments::unflatten(&flat, d, node.output_dim());

@@ -222,6 +222,10 @@ impl ExactMoments for Gp {
     fn propagate(&self, input: &Gaussian) -> Result<Moments<f64>> {
         self.moments_fast(input, &mut MomentWorkspace::new())
     }
+
+    fn input_jacobian(&self, input: &Gaussian) -> Option<Result<MomentJacobian>> {
+        Some(self.moment_jacobian(input, &mut MomentWorkspace::new()))
+    }
 }
 
 impl Gp {

@@ -201,6 +201,10 @@ impl ExactMoments for SparseGp {
     fn propagate(&self, input: &Gaussian) -> Result<Moments<f64>> {
         self.moments_fast(input, &mut MomentWorkspace::new())
     }
+
+    fn input_jacobian(&self, input: &Gaussian) -> Option<Result<MomentJacobian>> {
+        Some(self.moment_jacobian(input, &mut MomentWorkspace::new()))
+    }
 }
 
 impl SparseGp {

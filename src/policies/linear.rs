@@ -62,10 +62,6 @@ impl ExactMoments for LinearPolicy {
         let (u, d) = self.w.shape();
         let b = DVector::from_column_slice(&p[..u]);
         let w = DMatrix::from_column_slice(u, d, &p[u..u + u * d]);
-        Ok(Moments {
-            mean: &w * m + b,
-            cov: &w * s * w.transpose(),
-            io: w.transpose(),
-        })
+        Ok(crate::transforms::affine_moments(&w, &b, m, s))
     }
 }

@@ -1,4 +1,4 @@
-//! Fixed trigonometric transforms with exact moments: [`Sin`] (pilco's gSin),
+//! Fixed transforms with exact moments: [`Affine`] maps, and the trigonometric ones: [`Sin`] (pilco's gSin),
 //! [`Trig`] (gTrig: interleaved sin/cos augmentation of angles) and [`SinSat`] (gSat:
 //! the smooth saturation e(9 sin x + sin 3x)/8 that squashes a policy to its bounds).
 //!
@@ -15,11 +15,14 @@
 //! assert!((m.mean[1] - (-0.1f64).exp() * 0.5f64.cos()).abs() < 1e-15);
 //! ```
 
+mod affine;
 mod phases;
 mod sin;
 mod sin_sat;
 mod trig;
 
+pub use affine::Affine;
+pub(crate) use affine::affine_moments;
 pub use phases::Phase;
 pub use sin::Sin;
 pub use sin_sat::SinSat;

@@ -1,0 +1,51 @@
+//! The engine: a one-step graph of nodes on the joint belief, compiled to a [`Plan`]
+//! that rolls a belief forward and returns the expected long-term cost
+//! J = Σₜ γᵗ E[c(xₜ)] and its gradient with respect to every marked parameter.
+//!
+//! * [`GraphBuilder`] creates typed [`Port`]s (handles to variables of the step's joint
+//!   belief, of fixed dimension), adds nodes, `select`s, `concat`s and `add`s ports,
+//!   closes the feedback edge xₜ → xₜ₊₁ and declares costs;
+//! * [`GraphBuilder::compile`] checks the graph and chooses a [`Strategy`] for every
+//!   node from a preference list; [`Plan::explain`] says which and why;
+//! * [`Plan::rollout`] returns per-step beliefs, expected costs and their variances and
+//!   J; [`Plan::rollout_with_gradient`] also dJ/dθ, chaining the nodes' local Jacobians
+//!   in reverse (adjoint) order over the horizon.
+//!
+//! ```
+//! use nalgebra::{dmatrix, dvector, DMatrix, DVector};
+//! use propel::belief::Gaussian;
+//! use propel::costs::QuadraticCost;
+//! use propel::graph::{GraphBuilder, Strategy};
+//! use propel::policies::LinearPolicy;
+//! use propel::transforms::Affine;
+//!
+//! // x' = A x + B u with u = K x, cost xᵀx.
+//! let mut g = GraphBuilder::new(2);
+//! let x = g.state();
+//! let u = g.node("policy", LinearPolicy::new(dmatrix![-0.5, -0.2], dvector![0.0]).unwrap(), &x).unwrap();
+//! let xu = g.concat(&[&x, &u]);
+//! let dyn_ = Affine::new(dmatrix![1.0, 0.1, 0.0; 0.0, 1.0, 0.1], DVector::zeros(2)).unwrap();
+//! let next = g.node("dynamics", dyn_, &xu).unwrap();
+//! g.set_next_state(&next).unwrap();
+//! g.cost("cost", QuadraticCost::new(DVector::zeros(2), DMatrix::identity(2, 2)).unwrap(), &next).unwrap();
+//! g.mark("policy").unwrap();
+//! let plan = g.compile(&[Strategy::Exact]).unwrap();
+//! let x0 = Gaussian::new(dvector![1.0, 0.0], dmatrix![0.1, 0.0; 0.0, 0.1]).unwrap();
+//! let (rollout, grad) = plan.rollout_with_gradient(&x0, 10).unwrap();
+//! assert_eq!(rollout.beliefs.len(), 11);
+//! assert_eq!(grad.len(), 3); // [b; vec(W)] of the policy
+//! ```
+
+mod builder;
+mod plan;
+mod port;
+mod rollout;
+mod step_node;
+mod strategy;
+
+pub use builder::GraphBuilder;
+pub use plan::Plan;
+pub use port::Port;
+pub use rollout::{Rollout, StepJacobian};
+pub use step_node::{ExactNode, StepNode};
+pub use strategy::Strategy;

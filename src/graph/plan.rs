@@ -1,0 +1,203 @@
+//! A compiled graph: one strategy per node, ready to roll beliefs forward.
+
+use super::Strategy;
+use super::step_node::StepNode;
+use crate::belief::{Gaussian, append_moments};
+use crate::derivatives::MomentJacobian;
+use crate::error::{Error, Result};
+use nalgebra::DMatrix;
+use std::fmt::Write;
+use std::ops::Range;
+
+/// A node of a compiled plan.
+#[derive(Debug)]
+pub(crate) struct PlanNode {
+    pub name: String,
+    pub node: Box<dyn StepNode>,
+    pub input: Vec<usize>,
+    pub output_start: usize,
+    pub is_cost: bool,
+    pub strategy: Strategy,
+    pub reason: String,
+    /// (offset, length) of its parameters in the plan's θ when marked.
+    pub params: Option<(usize, usize)>,
+}
+
+/// What the backward pass needs of one node in one step.
+#[derive(Debug)]
+pub(crate) struct NodeRecord {
+    /// Joint dimension before the node appended its outputs.
+    pub d_old: usize,
+    /// Σ_old[:, input] (d_old × input dim).
+    pub cross: DMatrix<f64>,
+    /// Local Jacobian of (M, S, C) with respect to (m_in, s_in, θ_node).
+    pub jac: MomentJacobian,
+}
+
+/// The outcome of one step.
+#[derive(Debug)]
+pub(crate) struct StepRecord {
+    pub next: Gaussian,
+    pub cost_mean: f64,
+    pub cost_var: f64,
+    /// Per node, when recorded for gradients.
+    pub nodes: Vec<NodeRecord>,
+}
+
+/// A compiled one-step graph. Made by [`GraphBuilder::compile`](super::GraphBuilder::compile).
+#[derive(Debug)]
+pub struct Plan {
+    state_dim: usize,
+    pub(crate) nodes: Vec<PlanNode>,
+    pub(crate) next_state: Vec<usize>,
+    discount: f64,
+    theta: Vec<f64>,
+}
+
+impl Plan {
+    pub(crate) fn new(
+        state_dim: usize,
+        nodes: Vec<PlanNode>,
+        next_state: Vec<usize>,
+        discount: f64,
+        theta: Vec<f64>,
+    ) -> Self {
+        Plan {
+            state_dim,
+            nodes,
+            next_state,
+            discount,
+            theta,
+        }
+    }
+
+    /// Dimension of the state.
+    pub fn state_dim(&self) -> usize {
+        self.state_dim
+    }
+
+    /// The discount γ.
+    pub fn discount(&self) -> f64 {
+        self.discount
+    }
+
+    /// node → strategy and why, one line per node, in execution order.
+    pub fn explain(&self) -> String {
+        let mut out = String::new();
+        for n in &self.nodes {
+            let marked = if n.params.is_some() {
+                ", parameters marked"
+            } else {
+                ""
+            };
+            let role = if n.is_cost { " [cost]" } else { "" };
+            let _ = writeln!(
+                out,
+                "{}{role} ({}, {} → {}): {} — {}{marked}",
+                n.name,
+                n.node.kind(),
+                n.node.input_dim(),
+                n.node.output_dim(),
+                n.strategy,
+                n.reason
+            );
+        }
+        out
+    }
+
+    /// The marked parameters θ, node after node in graph order.
+    pub fn params(&self) -> &[f64] {
+        &self.theta
+    }
+
+    /// Where each marked node's parameters sit in θ.
+    pub fn param_blocks(&self) -> Vec<(&str, Range<usize>)> {
+        self.nodes
+            .iter()
+            .filter_map(|n| n.params.map(|(o, l)| (n.name.as_str(), o..o + l)))
+            .collect()
+    }
+
+    /// Replaces θ (same length and layout as [`params`](Self::params)).
+    pub fn set_params(&mut self, theta: &[f64]) -> Result<()> {
+        if theta.len() != self.theta.len() {
+            return Err(Error::dims(
+                "plan parameters",
+                self.theta.len(),
+                theta.len(),
+            ));
+        }
+        crate::linalg::check_finite("plan parameters", theta)?;
+        self.theta.copy_from_slice(theta);
+        Ok(())
+    }
+
+    /// One step from xₜ: the joint is built node by node with the append rule; with
+    /// `record` every node's local Jacobian is kept for the backward pass.
+    pub(crate) fn step(&self, x: &Gaussian, t: usize, record: bool) -> Result<StepRecord> {
+        if x.dim() != self.state_dim {
+            return Err(Error::dims("state belief", self.state_dim, x.dim()));
+        }
+        let mut mean = x.mean().clone();
+        let mut cov = x.cov().clone();
+        let mut records = Vec::with_capacity(if record { self.nodes.len() } else { 0 });
+        let mut cost_idx = Vec::new();
+        for n in &self.nodes {
+            let d_old = mean.len();
+            let idx = &n.input;
+            let input = Gaussian::new_unchecked(
+                nalgebra::DVector::from_fn(idx.len(), |i, _| mean[idx[i]]),
+                DMatrix::from_fn(idx.len(), idx.len(), |i, j| cov[(idx[i], idx[j])]),
+            );
+            let params = n.params.map(|(o, l)| &self.theta[o..o + l]);
+            let wrap = |e: Error| Error::Rollout {
+                node: n.name.clone(),
+                step: t,
+                source: Box::new(e),
+            };
+            let (moments, jac) = if record {
+                let j = n.node.jacobian(n.strategy, params, &input).map_err(wrap)?;
+                (j.moments.clone(), Some(j))
+            } else {
+                (
+                    n.node.moments(n.strategy, params, &input).map_err(wrap)?,
+                    None,
+                )
+            };
+            if let Some(i) = moments.flatten().iter().position(|v| !v.is_finite()) {
+                return Err(wrap(Error::NonFinite {
+                    context: "node moments".into(),
+                    index: i,
+                    value: moments.flatten()[i],
+                }));
+            }
+            if let Some(jac) = jac {
+                records.push(NodeRecord {
+                    d_old,
+                    cross: DMatrix::from_fn(d_old, idx.len(), |i, k| cov[(i, idx[k])]),
+                    jac,
+                });
+            }
+            if n.is_cost {
+                cost_idx.push(n.output_start);
+            }
+            (mean, cov) = append_moments(&mean, &cov, idx, &moments);
+        }
+        let ns = &self.next_state;
+        let next_mean = nalgebra::DVector::from_fn(ns.len(), |i, _| mean[ns[i]]);
+        let mut next_cov = DMatrix::from_fn(ns.len(), ns.len(), |i, j| cov[(ns[i], ns[j])]);
+        crate::linalg::symmetrise(&mut next_cov);
+        let cost_mean = cost_idx.iter().map(|&i| mean[i]).sum();
+        let cost_var = cost_idx
+            .iter()
+            .flat_map(|&i| cost_idx.iter().map(move |&j| (i, j)))
+            .map(|(i, j)| cov[(i, j)])
+            .sum();
+        Ok(StepRecord {
+            next: Gaussian::new_unchecked(next_mean, next_cov),
+            cost_mean,
+            cost_var,
+            nodes: records,
+        })
+    }
+}

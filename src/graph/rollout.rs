@@ -1,0 +1,205 @@
+//! Rolling a belief over the horizon, and the gradient of J by reverse (adjoint)
+//! chaining of the nodes' local Jacobians.
+
+use super::Plan;
+use super::plan::StepRecord;
+use crate::belief::Gaussian;
+use crate::error::Result;
+use crate::linalg::symmetrise;
+use nalgebra::{DMatrix, DVector};
+use serde::{Deserialize, Serialize};
+
+/// The outcome of [`Plan::rollout`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Rollout {
+    /// x₀ … x_H.
+    pub beliefs: Vec<Gaussian>,
+    /// E[cₜ] for t = 1 … H (undiscounted; the sum over the graph's costs).
+    pub cost_mean: Vec<f64>,
+    /// Var[cₜ] for t = 1 … H.
+    pub cost_var: Vec<f64>,
+    /// J = Σₜ γᵗ E[cₜ].
+    pub value: f64,
+}
+
+impl Plan {
+    fn forward(
+        &self,
+        x0: &Gaussian,
+        horizon: usize,
+        record: bool,
+    ) -> Result<(Rollout, Vec<StepRecord>)> {
+        let mut beliefs = Vec::with_capacity(horizon + 1);
+        beliefs.push(x0.clone());
+        let mut records = Vec::with_capacity(horizon);
+        let (mut cost_mean, mut cost_var) =
+            (Vec::with_capacity(horizon), Vec::with_capacity(horizon));
+        let mut value = 0.0;
+        for t in 1..=horizon {
+            let mut r = self.step(&beliefs[t - 1], t, record)?;
+            value += self.discount().powi(t as i32) * r.cost_mean;
+            cost_mean.push(r.cost_mean);
+            cost_var.push(r.cost_var);
+            beliefs.push(std::mem::replace(
+                &mut r.next,
+                Gaussian::new_unchecked(DVector::zeros(0), DMatrix::zeros(0, 0)),
+            ));
+            records.push(r);
+        }
+        Ok((
+            Rollout {
+                beliefs,
+                cost_mean,
+                cost_var,
+                value,
+            },
+            records,
+        ))
+    }
+
+    /// Rolls `x0` forward `horizon` steps.
+    pub fn rollout(&self, x0: &Gaussian, horizon: usize) -> Result<Rollout> {
+        Ok(self.forward(x0, horizon, false)?.0)
+    }
+
+    /// Rolls `x0` forward and returns dJ/dθ for the marked parameters
+    /// ([`params`](Self::params) layout), by chaining every node's local Jacobian in
+    /// reverse over the steps and the horizon.
+    pub fn rollout_with_gradient(
+        &self,
+        x0: &Gaussian,
+        horizon: usize,
+    ) -> Result<(Rollout, Vec<f64>)> {
+        let (rollout, records) = self.forward(x0, horizon, true)?;
+        let mut grad = vec![0.0; self.params().len()];
+        let d0 = self.state_dim();
+        let mut m_bar = DVector::zeros(d0);
+        let mut s_bar = DMatrix::zeros(d0, d0);
+        for (k, rec) in records.iter().enumerate().rev() {
+            let weight = self.discount().powi(k as i32 + 1);
+            (m_bar, s_bar) = self.backward_step(rec, &m_bar, &s_bar, weight, &mut grad);
+        }
+        Ok((rollout, grad))
+    }
+
+    /// One step and the Jacobian of the next state's mean and covariance with respect
+    /// to the state's mean and covariance and to θ (pilco's `propagated` layout:
+    /// rows vec(·), covariance columns in the symmetric-split convention).
+    pub fn step_jacobian(&self, x: &Gaussian) -> Result<StepJacobian> {
+        let rec = self.step(x, 1, true)?;
+        let d = self.state_dim();
+        let np = self.params().len();
+        let rows = d + d * d;
+        let (mut dm, mut ds, mut dp) = (
+            DMatrix::zeros(rows, d),
+            DMatrix::zeros(rows, d * d),
+            DMatrix::zeros(rows, np),
+        );
+        for r in 0..rows {
+            let mut m_bar = DVector::zeros(d);
+            let mut s_bar = DMatrix::zeros(d, d);
+            if r < d {
+                m_bar[r] = 1.0;
+            } else {
+                s_bar[((r - d) % d, (r - d) / d)] = 1.0;
+            }
+            let mut g = vec![0.0; np];
+            let (gm, gs) = self.backward_step(&rec, &m_bar, &s_bar, 0.0, &mut g);
+            dm.row_mut(r).copy_from(&gm.transpose());
+            ds.row_mut(r)
+                .copy_from(&DVector::from_column_slice(gs.as_slice()).transpose());
+            dp.row_mut(r).copy_from(&DVector::from_vec(g).transpose());
+        }
+        Ok(StepJacobian {
+            next: rec.next,
+            dm,
+            ds,
+            dp,
+        })
+    }
+
+    /// The adjoint of one step: from the adjoints of the next state's mean and
+    /// covariance (and the weight of this step's cost in J) to those of the state
+    /// entering the step, adding dJ/dθ contributions to `grad`.
+    fn backward_step(
+        &self,
+        rec: &StepRecord,
+        m_next: &DVector<f64>,
+        s_next: &DMatrix<f64>,
+        cost_weight: f64,
+        grad: &mut [f64],
+    ) -> (DVector<f64>, DMatrix<f64>) {
+        let d0 = self.state_dim();
+        let joint = rec
+            .nodes
+            .last()
+            .map(|r| r.d_old + r.jac.moments.mean.len())
+            .unwrap_or(d0);
+        let mut mu = DVector::zeros(joint);
+        let mut sig = DMatrix::zeros(joint, joint);
+        for (a, &i) in self.next_state.iter().enumerate() {
+            mu[i] += m_next[a];
+            for (b, &j) in self.next_state.iter().enumerate() {
+                sig[(i, j)] += s_next[(a, b)];
+            }
+        }
+        for n in self.nodes.iter().filter(|n| n.is_cost) {
+            mu[n.output_start] += cost_weight;
+        }
+        for (n, r) in self.nodes.iter().zip(&rec.nodes).rev() {
+            let (d_old, e) = (r.d_old, r.jac.moments.mean.len());
+            let d_in = n.input.len();
+            // Adjoints of the node's outputs: M, S and C (through Cov[z, y] = Σ[:, I] C).
+            let m_out = mu.rows(d_old, e).into_owned();
+            let s_out = sig.view((d_old, d_old), (e, e)).into_owned();
+            let x_bar =
+                sig.view((0, d_old), (d_old, e)) + sig.view((d_old, 0), (e, d_old)).transpose();
+            let c_bar = r.cross.transpose() * &x_bar;
+            let cross_bar = &x_bar * r.jac.moments.io.transpose(); // d_old × d_in
+            let mut v = Vec::with_capacity(e + e * e + d_in * e);
+            v.extend(m_out.iter());
+            v.extend(s_out.iter());
+            v.extend(c_bar.iter());
+            let v = DVector::from_vec(v);
+            let m_in = r.jac.dm.transpose() * &v;
+            let s_in = r.jac.ds.transpose() * &v;
+            if let Some((o, l)) = n.params {
+                let p = r.jac.dp.transpose() * &v;
+                for (g, pi) in grad[o..o + l].iter_mut().zip(p.iter()) {
+                    *g += pi;
+                }
+            }
+            // Shrink to the joint before the node and add the input adjoints.
+            let mut mu_old = mu.rows(0, d_old).into_owned();
+            let mut sig_old = sig.view((0, 0), (d_old, d_old)).into_owned();
+            for (kk, &i) in n.input.iter().enumerate() {
+                mu_old[i] += m_in[kk];
+                for row in 0..d_old {
+                    sig_old[(row, i)] += cross_bar[(row, kk)];
+                }
+                for (ll, &j) in n.input.iter().enumerate() {
+                    sig_old[(i, j)] += s_in[kk + d_in * ll];
+                }
+            }
+            symmetrise(&mut sig_old);
+            mu = mu_old;
+            sig = sig_old;
+        }
+        (mu, sig)
+    }
+}
+
+/// One step's next state and its Jacobian ([`Plan::step_jacobian`]). Rows are
+/// `[m (D); vec(S) (D²)]` of the next state; `dm`, `ds` and `dp` hold the columns for
+/// the state mean, covariance (symmetric split) and the marked parameters.
+#[derive(Debug, Clone)]
+pub struct StepJacobian {
+    /// The next state belief.
+    pub next: Gaussian,
+    /// ∂/∂m.
+    pub dm: DMatrix<f64>,
+    /// ∂/∂S.
+    pub ds: DMatrix<f64>,
+    /// ∂/∂θ.
+    pub dp: DMatrix<f64>,
+}

@@ -1,0 +1,88 @@
+//! A fixed affine map y = A x + b (selections, sums, differences of variables).
+
+use crate::belief::Moments;
+use crate::error::{Error, Result};
+use crate::linalg::check_finite;
+use crate::node::{ExactMoments, Node, check_input};
+use crate::scalar::Scalar;
+use nalgebra::{DMatrix, DVector};
+use serde::{Deserialize, Serialize};
+
+/// y = A x + b with fixed A (E×D) and b: exact under any input, M = A m + b,
+/// S = A s Aᵀ, C = Aᵀ. No parameters. The graph builder uses it for `add`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Affine {
+    a: DMatrix<f64>,
+    b: DVector<f64>,
+}
+
+impl Affine {
+    /// Validates and builds the map.
+    pub fn new(a: DMatrix<f64>, b: DVector<f64>) -> Result<Self> {
+        if a.nrows() != b.len() {
+            return Err(Error::dims(
+                "Affine offset (= rows of A)",
+                a.nrows(),
+                b.len(),
+            ));
+        }
+        check_finite("Affine A", a.as_slice())?;
+        check_finite("Affine b", b.as_slice())?;
+        Ok(Affine { a, b })
+    }
+
+    /// y = x_1 + x_2 for an input [x_1; x_2] of dimension 2·dim.
+    pub fn sum_of_halves(dim: usize) -> Self {
+        let a = DMatrix::from_fn(dim, 2 * dim, |i, j| if j % dim == i { 1.0 } else { 0.0 });
+        Affine {
+            a,
+            b: DVector::zeros(dim),
+        }
+    }
+}
+
+/// Moments of y = W x + b for x ~ N(m, s).
+pub(crate) fn affine_moments<T: Scalar>(
+    w: &DMatrix<T>,
+    b: &DVector<T>,
+    m: &DVector<T>,
+    s: &DMatrix<T>,
+) -> Moments<T> {
+    Moments {
+        mean: w * m + b,
+        cov: w * s * w.transpose(),
+        io: w.transpose(),
+    }
+}
+
+impl Node for Affine {
+    fn name(&self) -> &'static str {
+        "Affine"
+    }
+    fn input_dim(&self) -> usize {
+        self.a.ncols()
+    }
+    fn output_dim(&self) -> usize {
+        self.a.nrows()
+    }
+    fn params(&self) -> Vec<f64> {
+        Vec::new()
+    }
+}
+
+impl ExactMoments for Affine {
+    fn moments_with<T: Scalar>(
+        &self,
+        p: &[T],
+        m: &DVector<T>,
+        s: &DMatrix<T>,
+    ) -> Result<Moments<T>> {
+        check_input(self, Some(p), m, s)?;
+        Ok(affine_moments(
+            &self.a.map(T::cst),
+            &self.b.map(T::cst),
+            m,
+            s,
+        ))
+    }
+}
