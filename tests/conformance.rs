@@ -11,11 +11,11 @@ use propel::belief::Gaussian;
 use propel::costs::{QuadraticCost, SaturatingCost, TrigSaturatingCost};
 use propel::derivatives::{MomentJacobian, moment_jacobian};
 use propel::fixtures::{Fixture, decode_array, decode_matrix, encode_matrix};
-use propel::graph::{GraphBuilder, Plan, Strategy};
+use propel::graph::{PilcoLayout, Plan, Strategy, pilco_graph};
 use propel::models::{Gp, GpMean, MomentWorkspace, SparseGp};
 use propel::node::{ExactMoments, Node};
 use propel::policies::{LinearPolicy, RbfPolicy, Squashed};
-use propel::transforms::{Affine, Sin, SinSat, Trig};
+use propel::transforms::{Sin, SinSat, Trig};
 use serde_json::{Map, Value, json};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -311,10 +311,11 @@ fn scenario_cost(case: &Value) -> Res<TrigSaturatingCost> {
     .map_err(err)
 }
 
-/// pilco-matlab's one-step graph (README §5.8) in the graph language: trig
-/// augmentation, the squashed RBF policy on the selected augmented state, the GP on
-/// [selected augmented state; action], next state = x + Δ on `difi` (Δ elsewhere),
-/// the scenario cost on the next state; the policy's parameters are marked.
+/// pilco-matlab's one-step graph (README §5.8) in the graph language
+/// ([`pilco_graph`]): trig augmentation, the squashed RBF policy on the selected
+/// augmented state, the GP on [selected augmented state; action], next state = x + Δ
+/// on `difi` (Δ elsewhere), the scenario cost on the next state; the policy's
+/// parameters are marked.
 fn pilco_plan(case: &Value, policy_path: &str, d0: usize) -> Res<Plan> {
     let rbf = RbfPolicy::new(
         mat(case, &format!("{policy_path}.hyp"))?,
@@ -327,63 +328,35 @@ fn pilco_plan(case: &Value, policy_path: &str, d0: usize) -> Res<Plan> {
     if want.as_slice() != policy.params().as_slice() {
         return Err("policy parameter vector differs from inputs.p_vector".into());
     }
-    let mut g = GraphBuilder::new(d0);
-    let x = g.state();
-    let trig = g
-        .node(
-            "trig",
-            Trig::unit(d0, indices(case, "inputs.plant.angi")?).map_err(err)?,
-            &x,
-        )
-        .map_err(err)?;
-    let aug = g.concat(&[&x, &trig]);
-    let policy_in = g
-        .select(&aug, &indices(case, "inputs.plant.poli")?)
-        .map_err(err)?;
-    let u = g.node("policy", policy, &policy_in).map_err(err)?;
-    let gp_in = g.concat(&[
-        &g.select(&aug, &indices(case, "inputs.plant.dyni")?)
-            .map_err(err)?,
-        &u,
-    ]);
+    let layout = PilcoLayout {
+        state_dim: d0,
+        angles: indices(case, "inputs.plant.angi")?,
+        policy_inputs: indices(case, "inputs.plant.poli")?,
+        dynamics_inputs: indices(case, "inputs.plant.dyni")?,
+        differences: indices(case, "inputs.plant.difi")?,
+    };
     let inputs = mat(case, "inputs.dynmodel.inputs")?;
     let targets = mat(case, "inputs.dynmodel.targets")?;
     let hyp = mat(case, "inputs.dynmodel.hyp")?;
     let fcn = field(case, "inputs.dynmodel.fcn")?.as_str().unwrap_or("");
-    let delta = match (fcn, case.pointer("/inputs/dynmodel/induce")) {
+    let cost = scenario_cost(case)?;
+    let mut g = match (fcn, case.pointer("/inputs/dynmodel/induce")) {
         ("gp1d", Some(z)) => {
             let gp = SparseGp::new(inputs, targets, hyp, inducing(z)?).map_err(err)?;
-            g.node("dynamics", gp, &gp_in)
+            pilco_graph(&layout, policy, gp, cost)
         }
-        ("gp0d", _) | ("gp1d", None) => g.node(
-            "dynamics",
+        ("gp0d", _) | ("gp1d", None) => pilco_graph(
+            &layout,
+            policy,
             Gp::new(inputs, targets, hyp).map_err(err)?,
-            &gp_in,
+            cost,
         ),
         (other, _) => return Err(format!("dynamics model {other} is not supported")),
     }
     .map_err(err)?;
-    let mut p = DMatrix::zeros(d0, 2 * d0);
-    for k in 0..d0 {
-        p[(k, d0 + k)] = 1.0;
-    }
-    for k in indices(case, "inputs.plant.difi")? {
-        p[(k, k)] = 1.0;
-    }
-    let xd = g.concat(&[&x, &delta]);
-    let next = g
-        .node(
-            "next state",
-            Affine::new(p, DVector::zeros(d0)).map_err(err)?,
-            &xd,
-        )
-        .map_err(err)?;
-    g.set_next_state(&next).map_err(err)?;
-    g.cost("cost", scenario_cost(case)?, &next).map_err(err)?;
     if let Some(gamma) = case.pointer("/inputs/cost/gamma").and_then(Value::as_f64) {
         g.discount(gamma);
     }
-    g.mark("policy").map_err(err)?;
     g.compile(&[Strategy::Exact]).map_err(err)
 }
 

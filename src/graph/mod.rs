@@ -37,6 +37,7 @@
 //! ```
 
 mod builder;
+mod pilco;
 mod plan;
 mod port;
 mod rollout;
@@ -44,6 +45,7 @@ mod step_node;
 mod strategy;
 
 pub use builder::GraphBuilder;
+pub use pilco::{PilcoLayout, pilco_graph};
 pub use plan::Plan;
 pub use port::Port;
 pub use rollout::{Rollout, StepJacobian};

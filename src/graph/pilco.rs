@@ -1,0 +1,96 @@
+//! pilco-matlab's one-step graph, written in the graph language.
+
+use super::GraphBuilder;
+use crate::error::Result;
+use crate::node::ExactMoments;
+use crate::transforms::{Affine, Trig};
+use nalgebra::{DMatrix, DVector};
+use serde::{Deserialize, Serialize};
+
+/// The plant layout of a PILCO scenario (pilco-matlab's `plant` fields, 0-based).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PilcoLayout {
+    /// Dimension D₀ of the state.
+    pub state_dim: usize,
+    /// Angles, augmented with their sine and cosine (`angi`).
+    pub angles: Vec<usize>,
+    /// Indices into [x; sin/cos of the angles] read by the policy (`poli`).
+    pub policy_inputs: Vec<usize>,
+    /// Indices into the same read by the dynamics model, before the action (`dyni`).
+    pub dynamics_inputs: Vec<usize>,
+    /// State entries whose model target is the difference xₜ₊₁ − xₜ (`difi`).
+    pub differences: Vec<usize>,
+}
+
+impl PilcoLayout {
+    /// The cart-pole of pilco-matlab: x = [cart position, cart velocity, angular
+    /// velocity, angle]; policy and model read [x_c, v, ω, sin θ, cos θ].
+    pub fn cart_pole() -> Self {
+        PilcoLayout {
+            state_dim: 4,
+            angles: vec![3],
+            policy_inputs: vec![0, 1, 2, 4, 5],
+            dynamics_inputs: vec![0, 1, 2, 4, 5],
+            differences: vec![0, 1, 2, 3],
+        }
+    }
+
+    /// The pendulum: x = [angular velocity, angle]; [ω, sin θ, cos θ] is read.
+    pub fn pendulum() -> Self {
+        PilcoLayout {
+            state_dim: 2,
+            angles: vec![1],
+            policy_inputs: vec![0, 2, 3],
+            dynamics_inputs: vec![0, 2, 3],
+            differences: vec![0, 1],
+        }
+    }
+}
+
+/// The PILCO step as a graph (conformance README §5.8):
+///
+/// ```text
+/// x ──► trig = [sin θ, cos θ] ──► aug = [x; trig]
+/// aug[policy_inputs] ──► policy ──► u
+/// [aug[dynamics_inputs]; u] ──► dynamics ──► Δ
+/// x' = x + Δ on `differences`, Δ elsewhere;   cost(x')
+/// ```
+///
+/// Nodes are named `trig`, `policy`, `dynamics`, `next state` and `cost`; the policy's
+/// parameters are marked. Compile the returned builder with the strategies you want.
+pub fn pilco_graph<P, G, C>(
+    layout: &PilcoLayout,
+    policy: P,
+    dynamics: G,
+    cost: C,
+) -> Result<GraphBuilder>
+where
+    P: ExactMoments + Send + Sync + std::fmt::Debug + 'static,
+    G: ExactMoments + Send + Sync + std::fmt::Debug + 'static,
+    C: ExactMoments + Send + Sync + std::fmt::Debug + 'static,
+{
+    let d0 = layout.state_dim;
+    let mut g = GraphBuilder::new(d0);
+    let x = g.state();
+    let trig = g.node("trig", Trig::unit(d0, layout.angles.clone())?, &x)?;
+    let aug = g.concat(&[&x, &trig]);
+    let policy_in = g.select(&aug, &layout.policy_inputs)?;
+    let u = g.node("policy", policy, &policy_in)?;
+    let model_in = g.concat(&[&g.select(&aug, &layout.dynamics_inputs)?, &u]);
+    let delta = g.node("dynamics", dynamics, &model_in)?;
+    let mut p = DMatrix::zeros(d0, 2 * d0);
+    for k in 0..d0 {
+        p[(k, d0 + k)] = 1.0;
+    }
+    for &k in &layout.differences {
+        if k < d0 {
+            p[(k, k)] = 1.0;
+        }
+    }
+    let x_delta = g.concat(&[&x, &delta]);
+    let next = g.node("next state", Affine::new(p, DVector::zeros(d0))?, &x_delta)?;
+    g.set_next_state(&next)?;
+    g.cost("cost", cost, &next)?;
+    g.mark("policy")?;
+    Ok(g)
+}
