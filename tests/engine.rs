@@ -1,0 +1,357 @@
+//! Properties of the engine: graphs, compilation, rollouts and gradients.
+//!
+//! * on random linear-Gaussian graphs, Exact reproduces the Kalman prediction and the
+//!   exact expected quadratic cost;
+//! * dJ/dθ by reverse chaining agrees with central finite differences of J, on linear
+//!   graphs and on a PILCO-style step (GP dynamics, squashed RBF policy, saturating
+//!   cost);
+//! * every covariance after every step is symmetric PSD;
+//! * malformed graphs are typed errors of the builder or the compiler.
+
+use nalgebra::{DMatrix, DVector};
+use propel::Error;
+use propel::belief::Gaussian;
+use propel::costs::{QuadraticCost, TrigSaturatingCost};
+use propel::graph::{GraphBuilder, PilcoLayout, Plan, Strategy, pilco_graph};
+use propel::models::Gp;
+use propel::policies::{LinearPolicy, RbfPolicy, Squashed};
+use propel::transforms::Affine;
+use proptest::prelude::*;
+use proptest::test_runner::RngSeed;
+use rand::rngs::StdRng;
+use rand::{RngExt, SeedableRng};
+
+fn config(cases: u32) -> ProptestConfig {
+    ProptestConfig {
+        cases,
+        rng_seed: RngSeed::Fixed(20261214),
+        failure_persistence: None,
+        ..ProptestConfig::default()
+    }
+}
+
+fn uniform(rng: &mut StdRng, lo: f64, hi: f64) -> f64 {
+    rng.random_range(lo..hi)
+}
+
+fn random(rng: &mut StdRng, r: usize, c: usize, scale: f64) -> DMatrix<f64> {
+    DMatrix::from_fn(r, c, |_, _| uniform(rng, -scale, scale))
+}
+
+fn spd(rng: &mut StdRng, d: usize, scale: f64) -> DMatrix<f64> {
+    let a = random(rng, d, d, 1.0);
+    (&a * a.transpose()) * (scale / d as f64) + DMatrix::identity(d, d) * (0.05 * scale)
+}
+
+struct Linear {
+    plan: Plan,
+    a: DMatrix<f64>,
+    b: DMatrix<f64>,
+    k: DMatrix<f64>,
+    offset: DVector<f64>,
+    w: DMatrix<f64>,
+    z: DVector<f64>,
+}
+
+/// x' = A x + B u, u = K x + b, cost (x' − z)ᵀ W (x' − z); the policy is marked.
+fn linear_graph(rng: &mut StdRng) -> Linear {
+    let d = rng.random_range(1..5);
+    let u = rng.random_range(1..3);
+    let a = random(rng, d, d, 0.6);
+    let b = random(rng, d, u, 0.5);
+    let k = random(rng, u, d, 0.5);
+    let offset = DVector::from_fn(u, |_, _| uniform(rng, -0.3, 0.3));
+    let w = spd(rng, d, 1.0);
+    let z = DVector::from_fn(d, |_, _| uniform(rng, -1.0, 1.0));
+    let mut g = GraphBuilder::new(d);
+    let x = g.state();
+    let act = g
+        .node(
+            "policy",
+            LinearPolicy::new(k.clone(), offset.clone()).expect("policy"),
+            &x,
+        )
+        .expect("node");
+    let xu = g.concat(&[&x, &act]);
+    let mut ab = DMatrix::zeros(d, d + u);
+    ab.view_mut((0, 0), (d, d)).copy_from(&a);
+    ab.view_mut((0, d), (d, u)).copy_from(&b);
+    let next = g
+        .node(
+            "dynamics",
+            Affine::new(ab, DVector::zeros(d)).expect("affine"),
+            &xu,
+        )
+        .expect("node");
+    g.set_next_state(&next).expect("next");
+    g.cost(
+        "cost",
+        QuadraticCost::new(z.clone(), w.clone()).expect("cost"),
+        &next,
+    )
+    .expect("cost");
+    g.mark("policy").expect("mark");
+    Linear {
+        plan: g.compile(&[Strategy::Exact]).expect("compile"),
+        a,
+        b,
+        k,
+        offset,
+        w,
+        z,
+    }
+}
+
+fn gaussian(rng: &mut StdRng, d: usize, scale: f64) -> Gaussian {
+    Gaussian::new(
+        DVector::from_fn(d, |_, _| uniform(rng, -1.0, 1.0)),
+        spd(rng, d, scale),
+    )
+    .expect("gaussian")
+}
+
+/// A PILCO-style pendulum step with a small random GP and RBF policy.
+fn pilco_plan(rng: &mut StdRng) -> Plan {
+    let n = 15;
+    let inputs = random(rng, n, 4, 1.5);
+    let targets = DMatrix::from_fn(n, 2, |i, a| 0.3 * (inputs[(i, a)] + inputs[(i, 3)]).sin());
+    let mut hyp = DMatrix::zeros(6, 2);
+    for a in 0..2 {
+        for k in 0..4 {
+            hyp[(k, a)] = uniform(rng, 0.0, 0.5);
+        }
+        hyp[(4, a)] = uniform(rng, -1.0, 0.0);
+        hyp[(5, a)] = -3.0;
+    }
+    let gp = Gp::new(inputs, targets, hyp).expect("gp");
+    let mut phyp = DMatrix::zeros(5, 1);
+    for k in 0..3 {
+        phyp[(k, 0)] = uniform(rng, -0.3, 0.3);
+    }
+    let rbf = RbfPolicy::new(phyp, random(rng, 4, 3, 1.0), random(rng, 4, 1, 1.0)).expect("rbf");
+    let policy = Squashed::new(rbf, vec![2.5]).expect("squash");
+    let cost = TrigSaturatingCost::pendulum(
+        1.0,
+        DVector::from_vec(vec![0.0, std::f64::consts::PI]),
+        vec![0.5],
+    )
+    .expect("cost");
+    let mut g = pilco_graph(&PilcoLayout::pendulum(), policy, gp, cost).expect("graph");
+    g.discount(0.95);
+    g.compile(&[Strategy::Exact]).expect("compile")
+}
+
+fn check_psd(what: &str, c: &DMatrix<f64>) -> Result<(), TestCaseError> {
+    prop_assert!(
+        (c - c.transpose()).amax() <= 1e-12 * c.amax().max(1.0),
+        "{what}: not symmetric"
+    );
+    let eig = c.clone().symmetric_eigenvalues();
+    prop_assert!(
+        eig.min() >= -1e-10 * eig.amax().max(1e-12),
+        "{what}: eigenvalues {eig}"
+    );
+    Ok(())
+}
+
+/// dJ/dθ by Richardson-extrapolated central differences.
+fn fd_gradient(plan: &mut Plan, x0: &Gaussian, horizon: usize) -> Vec<f64> {
+    let theta = plan.params().to_vec();
+    let mut j = |p: &[f64]| {
+        plan.set_params(p).expect("params");
+        plan.rollout(x0, horizon).expect("rollout").value
+    };
+    let mut grad = Vec::with_capacity(theta.len());
+    for k in 0..theta.len() {
+        let mut central = |h: f64| {
+            let (mut a, mut b) = (theta.clone(), theta.clone());
+            a[k] += h;
+            b[k] -= h;
+            (j(&a) - j(&b)) / (2.0 * h)
+        };
+        let (d1, d2) = (central(1e-3), central(5e-4));
+        grad.push((4.0 * d2 - d1) / 3.0);
+    }
+    plan.set_params(&theta).expect("params");
+    grad
+}
+
+fn close(what: &str, a: &[f64], b: &[f64], tol: f64) -> Result<(), TestCaseError> {
+    let scale = b.iter().fold(0.0f64, |m, x| m.max(x.abs())).max(1e-8);
+    let err = a
+        .iter()
+        .zip(b)
+        .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()))
+        / scale;
+    prop_assert!(err <= tol, "{what}: relative error {err:.3e}\n{a:?}\n{b:?}");
+    Ok(())
+}
+
+proptest! {
+    #![proptest_config(config(32))]
+
+    #[test]
+    fn exact_reproduces_the_kalman_prediction(seed in any::<u64>()) {
+        let mut rng = StdRng::seed_from_u64(seed);
+        let lin = linear_graph(&mut rng);
+        let d = lin.a.nrows();
+        let x0 = gaussian(&mut rng, d, 0.5);
+        let horizon = 6;
+        let r = lin.plan.rollout(&x0, horizon).expect("rollout");
+        let f = &lin.a + &lin.b * &lin.k;
+        let (mut m, mut s) = (x0.mean().clone(), x0.cov().clone());
+        let mut value = 0.0;
+        for t in 1..=horizon {
+            m = &f * &m + &lin.b * &lin.offset;
+            s = &f * &s * f.transpose();
+            let got = &r.beliefs[t];
+            prop_assert!((got.mean() - &m).amax() <= 1e-12 * m.amax().max(1.0), "mean at step {t}");
+            prop_assert!((got.cov() - &s).amax() <= 1e-12 * s.amax().max(1.0), "covariance at step {t}");
+            check_psd(&format!("step {t}"), got.cov())?;
+            let e = &m - &lin.z;
+            let cost = (&lin.w * &s).trace() + e.dot(&(&lin.w * &e));
+            prop_assert!((r.cost_mean[t - 1] - cost).abs() <= 1e-12 * cost.abs().max(1.0));
+            value += cost;
+        }
+        prop_assert!((r.value - value).abs() <= 1e-11 * value.abs().max(1.0));
+    }
+
+    #[test]
+    fn linear_gradients_match_finite_differences(seed in any::<u64>()) {
+        let mut rng = StdRng::seed_from_u64(seed);
+        let mut lin = linear_graph(&mut rng);
+        let x0 = gaussian(&mut rng, lin.a.nrows(), 0.5);
+        let (_, grad) = lin.plan.rollout_with_gradient(&x0, 5).expect("gradient");
+        let fd = fd_gradient(&mut lin.plan, &x0, 5);
+        close("linear dJ/dθ", &grad, &fd, 1e-6)?;
+    }
+}
+
+proptest! {
+    #![proptest_config(config(8))]
+
+    #[test]
+    fn pilco_gradients_match_finite_differences(seed in any::<u64>()) {
+        let mut rng = StdRng::seed_from_u64(seed);
+        let mut plan = pilco_plan(&mut rng);
+        let x0 = Gaussian::new(
+            DVector::from_vec(vec![uniform(&mut rng, -0.5, 0.5), uniform(&mut rng, -0.5, 0.5)]),
+            DMatrix::identity(2, 2) * 0.02,
+        ).expect("x0");
+        let (r, grad) = plan.rollout_with_gradient(&x0, 5).expect("gradient");
+        for (t, b) in r.beliefs.iter().enumerate() {
+            check_psd(&format!("step {t}"), b.cov())?;
+        }
+        let fd = fd_gradient(&mut plan, &x0, 5);
+        close("PILCO dJ/dθ", &grad, &fd, 1e-5)?;
+    }
+}
+
+#[test]
+fn malformed_graphs_are_typed_errors() {
+    let lin =
+        LinearPolicy::new(DMatrix::from_element(1, 2, 0.1), DVector::zeros(1)).expect("policy");
+    let cost = || QuadraticCost::new(DVector::zeros(2), DMatrix::identity(2, 2)).expect("cost");
+    let dynamics = || {
+        Affine::new(
+            DMatrix::from_row_slice(2, 3, &[1.0, 0.1, 0.0, 0.0, 1.0, 0.1]),
+            DVector::zeros(2),
+        )
+        .expect("a")
+    };
+
+    // Dimension mismatch at the node, named.
+    let mut g = GraphBuilder::new(3);
+    let x = g.state();
+    match g.node("policy", lin.clone(), &x) {
+        Err(Error::DimensionMismatch {
+            context,
+            expected: 2,
+            got: 3,
+        }) => assert!(context.contains("policy")),
+        other => panic!("{other:?}"),
+    }
+
+    // Missing next state, missing cost, unused node, foreign port, unknown mark.
+    let build = |next: bool, cost_too: bool, unused: bool| {
+        let mut g = GraphBuilder::new(2);
+        let x = g.state();
+        let u = g.node("policy", lin.clone(), &x).expect("node");
+        let xu = g.concat(&[&x, &u]);
+        let n = g.node("dynamics", dynamics(), &xu).expect("node");
+        if unused {
+            g.node("spare", lin.clone(), &x).expect("node");
+        }
+        if next {
+            g.set_next_state(&n).expect("next");
+        }
+        if cost_too {
+            g.cost("cost", cost(), &n).expect("cost");
+        }
+        g.compile(&[Strategy::Exact])
+    };
+    assert!(build(true, true, false).is_ok());
+    assert!(matches!(
+        build(false, true, false),
+        Err(Error::Graph { .. })
+    ));
+    assert!(matches!(
+        build(true, false, false),
+        Err(Error::Graph { .. })
+    ));
+    match build(true, true, true) {
+        Err(Error::Graph { node, .. }) => assert_eq!(node, "spare"),
+        other => panic!("{other:?}"),
+    }
+    let other = GraphBuilder::new(2);
+    let foreign = other.state();
+    let mut g = GraphBuilder::new(2);
+    let x = g.state();
+    let u = g.node("policy", lin.clone(), &foreign).expect("node");
+    let xu = g.concat(&[&x, &u]);
+    let n = g.node("dynamics", dynamics(), &xu).expect("node");
+    g.set_next_state(&n).expect("next");
+    g.cost("cost", cost(), &n).expect("cost");
+    assert!(matches!(
+        g.compile(&[Strategy::Exact]),
+        Err(Error::Graph { .. })
+    ));
+    let mut g = GraphBuilder::new(2);
+    assert!(matches!(g.mark("nothing"), Err(Error::Graph { .. })));
+    // An empty preference list names the node.
+    let mut g = GraphBuilder::new(2);
+    let x = g.state();
+    let u = g.node("policy", lin.clone(), &x).expect("node");
+    let xu = g.concat(&[&x, &u]);
+    let n = g.node("dynamics", dynamics(), &xu).expect("node");
+    g.set_next_state(&n).expect("next");
+    g.cost("cost", cost(), &n).expect("cost");
+    match g.compile(&[]) {
+        Err(Error::UnsupportedStrategy { node, .. }) => assert_eq!(node, "policy"),
+        other => panic!("{other:?}"),
+    }
+}
+
+#[test]
+fn explain_names_every_node_and_strategy() {
+    let mut rng = StdRng::seed_from_u64(5);
+    let plan = pilco_plan(&mut rng);
+    let text = plan.explain();
+    for name in ["trig", "policy", "dynamics", "next state", "cost"] {
+        assert!(text.contains(name), "{text}");
+    }
+    assert!(text.contains("exact"));
+    assert!(text.contains("parameters marked"));
+}
+
+#[test]
+fn numerical_failures_name_the_node_and_step() {
+    let mut rng = StdRng::seed_from_u64(9);
+    let lin = linear_graph(&mut rng);
+    let d = lin.a.nrows();
+    let bad = Gaussian::new_unchecked(DVector::from_element(d, f64::NAN), DMatrix::identity(d, d));
+    match lin.plan.rollout(&bad, 3) {
+        Err(Error::Rollout { step: 1, node, .. }) => assert_eq!(node, "policy"),
+        other => panic!("{other:?}"),
+    }
+}
