@@ -76,6 +76,7 @@ pub mod models;
 pub mod node;
 pub mod optim;
 pub mod policies;
+pub mod propagation;
 pub mod scalar;
 pub mod transforms;
 

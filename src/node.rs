@@ -93,3 +93,50 @@ pub fn check_input<N: Node + ?Sized, T: Scalar>(
     }
     Ok(())
 }
+
+/// A node's prediction at a point: its output (the predictive mean for stochastic
+/// nodes) and, for stochastic nodes, the predictive variance of each output (outputs
+/// independent given the input).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Prediction<T: Scalar> {
+    /// y = f(x), or E[f(x)] for a stochastic node.
+    pub mean: DVector<T>,
+    /// Var[f_e(x)] per output for a stochastic node; `None` for a deterministic one.
+    pub variance: Option<DVector<T>>,
+}
+
+impl<T: Scalar> Prediction<T> {
+    /// A deterministic output.
+    pub fn point(mean: DVector<T>) -> Self {
+        Prediction {
+            mean,
+            variance: None,
+        }
+    }
+}
+
+/// Point evaluation, written once over any scalar: what Linearize, Unscented and
+/// Particles need of a node, and all they need (derivatives come from dual numbers).
+pub trait Evaluate: Node {
+    /// The prediction at `x` with the parameter vector `params`.
+    fn evaluate_with<T: Scalar>(&self, params: &[T], x: &DVector<T>) -> Result<Prediction<T>>;
+
+    /// The prediction at `x` with the node's own parameters. Nodes with cached state
+    /// (a GP's factorised Gram matrix) override this.
+    fn evaluate<T: Scalar>(&self, x: &DVector<T>) -> Result<Prediction<T>> {
+        let p: Vec<T> = self.params().into_iter().map(T::cst).collect();
+        self.evaluate_with(&p, x)
+    }
+}
+
+/// Checks the dimension of a point.
+pub fn check_point<N: Node + ?Sized, T: Scalar>(node: &N, x: &DVector<T>) -> Result<()> {
+    if x.len() != node.input_dim() {
+        return Err(Error::dims(
+            format!("{} input point", node.name()),
+            node.input_dim(),
+            x.len(),
+        ));
+    }
+    Ok(())
+}

@@ -19,7 +19,7 @@
 //! ```
 
 use nalgebra::RealField;
-use num_dual::{Dual64, DualSVec64};
+use num_dual::{Dual64, DualSVec64, HyperDualSVec64};
 
 /// A real number type that kernels are written over: `f64` or a dual number.
 pub trait Scalar: RealField + Copy + From<f64> {
@@ -48,6 +48,13 @@ impl Scalar for Dual64 {
 }
 
 impl<const N: usize> Scalar for DualSVec64<N> {
+    #[inline]
+    fn re(&self) -> f64 {
+        self.re
+    }
+}
+
+impl<const M: usize, const N: usize> Scalar for HyperDualSVec64<M, N> {
     #[inline]
     fn re(&self) -> f64 {
         self.re

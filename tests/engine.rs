@@ -53,8 +53,9 @@ struct Linear {
     z: DVector<f64>,
 }
 
-/// x' = A x + B u, u = K x + b, cost (x' − z)ᵀ W (x' − z); the policy is marked.
-fn linear_graph(rng: &mut StdRng) -> Linear {
+/// x' = A x + B u, u = K x + b, cost (x' − z)ᵀ W (x' − z) (always exact); the policy
+/// is marked and every other node uses `strategy`.
+fn linear_graph(rng: &mut StdRng, strategy: Strategy) -> Linear {
     let d = rng.random_range(1..5);
     let u = rng.random_range(1..3);
     let a = random(rng, d, d, 0.6);
@@ -91,8 +92,10 @@ fn linear_graph(rng: &mut StdRng) -> Linear {
     )
     .expect("cost");
     g.mark("policy").expect("mark");
+    // Strategies mix in one graph: the cost keeps its exact expectation.
+    g.prefer("cost", &[Strategy::Exact]);
     Linear {
-        plan: g.compile(&[Strategy::Exact]).expect("compile"),
+        plan: g.compile(&[strategy]).expect("compile"),
         a,
         b,
         k,
@@ -111,7 +114,7 @@ fn gaussian(rng: &mut StdRng, d: usize, scale: f64) -> Gaussian {
 }
 
 /// A PILCO-style pendulum step with a small random GP and RBF policy.
-fn pilco_plan(rng: &mut StdRng) -> Plan {
+fn pilco_plan(rng: &mut StdRng, strategy: Strategy) -> Plan {
     let n = 15;
     let inputs = random(rng, n, 4, 1.5);
     let targets = DMatrix::from_fn(n, 2, |i, a| 0.3 * (inputs[(i, a)] + inputs[(i, 3)]).sin());
@@ -138,7 +141,7 @@ fn pilco_plan(rng: &mut StdRng) -> Plan {
     .expect("cost");
     let mut g = pilco_graph(&PilcoLayout::pendulum(), policy, gp, cost).expect("graph");
     g.discount(0.95);
-    g.compile(&[Strategy::Exact]).expect("compile")
+    g.compile(&[strategy]).expect("compile")
 }
 
 fn check_psd(what: &str, c: &DMatrix<f64>) -> Result<(), TestCaseError> {
@@ -191,9 +194,29 @@ proptest! {
     #![proptest_config(config(32))]
 
     #[test]
-    fn exact_reproduces_the_kalman_prediction(seed in any::<u64>()) {
+    fn gaussian_strategies_reproduce_the_kalman_prediction(seed in any::<u64>()) {
+        for strategy in [Strategy::Exact, Strategy::Linearize, Strategy::unscented()] {
+            kalman_case(seed, strategy)?;
+        }
+    }
+
+    #[test]
+    fn linear_gradients_match_finite_differences(seed in any::<u64>()) {
+        for strategy in [Strategy::Exact, Strategy::Linearize, Strategy::unscented()] {
+            let mut rng = StdRng::seed_from_u64(seed);
+            let mut lin = linear_graph(&mut rng, strategy);
+            let x0 = gaussian(&mut rng, lin.a.nrows(), 0.5);
+            let (_, grad) = lin.plan.rollout_with_gradient(&x0, 5).expect("gradient");
+            let fd = fd_gradient(&mut lin.plan, &x0, 5);
+            close(&format!("linear dJ/dθ ({strategy})"), &grad, &fd, 1e-6)?;
+        }
+    }
+}
+
+fn kalman_case(seed: u64, strategy: Strategy) -> Result<(), TestCaseError> {
+    {
         let mut rng = StdRng::seed_from_u64(seed);
-        let lin = linear_graph(&mut rng);
+        let lin = linear_graph(&mut rng, strategy);
         let d = lin.a.nrows();
         let x0 = gaussian(&mut rng, d, 0.5);
         let horizon = 6;
@@ -205,26 +228,29 @@ proptest! {
             m = &f * &m + &lin.b * &lin.offset;
             s = &f * &s * f.transpose();
             let got = &r.beliefs[t];
-            prop_assert!((got.mean() - &m).amax() <= 1e-12 * m.amax().max(1.0), "mean at step {t}");
-            prop_assert!((got.cov() - &s).amax() <= 1e-12 * s.amax().max(1.0), "covariance at step {t}");
+            prop_assert!(
+                (got.mean() - &m).amax() <= 1e-12 * m.amax().max(1.0),
+                "{strategy}: mean at step {t}"
+            );
+            prop_assert!(
+                (got.cov() - &s).amax() <= 1e-11 * s.amax().max(1.0),
+                "{strategy}: covariance at step {t}"
+            );
             check_psd(&format!("step {t}"), got.cov())?;
             let e = &m - &lin.z;
             let cost = (&lin.w * &s).trace() + e.dot(&(&lin.w * &e));
-            prop_assert!((r.cost_mean[t - 1] - cost).abs() <= 1e-12 * cost.abs().max(1.0));
+            prop_assert!(
+                (r.cost_mean[t - 1] - cost).abs() <= 1e-11 * cost.abs().max(1.0),
+                "{strategy}: cost"
+            );
             value += cost;
         }
-        prop_assert!((r.value - value).abs() <= 1e-11 * value.abs().max(1.0));
+        prop_assert!(
+            (r.value - value).abs() <= 1e-11 * value.abs().max(1.0),
+            "{strategy}: J"
+        );
     }
-
-    #[test]
-    fn linear_gradients_match_finite_differences(seed in any::<u64>()) {
-        let mut rng = StdRng::seed_from_u64(seed);
-        let mut lin = linear_graph(&mut rng);
-        let x0 = gaussian(&mut rng, lin.a.nrows(), 0.5);
-        let (_, grad) = lin.plan.rollout_with_gradient(&x0, 5).expect("gradient");
-        let fd = fd_gradient(&mut lin.plan, &x0, 5);
-        close("linear dJ/dθ", &grad, &fd, 1e-6)?;
-    }
+    Ok(())
 }
 
 proptest! {
@@ -232,19 +258,32 @@ proptest! {
 
     #[test]
     fn pilco_gradients_match_finite_differences(seed in any::<u64>()) {
+        for strategy in [Strategy::Exact, Strategy::Linearize, Strategy::unscented()] {
+            pilco_gradient_case(seed, strategy)?;
+        }
+    }
+}
+
+fn pilco_gradient_case(seed: u64, strategy: Strategy) -> Result<(), TestCaseError> {
+    {
         let mut rng = StdRng::seed_from_u64(seed);
-        let mut plan = pilco_plan(&mut rng);
+        let mut plan = pilco_plan(&mut rng, strategy);
         let x0 = Gaussian::new(
-            DVector::from_vec(vec![uniform(&mut rng, -0.5, 0.5), uniform(&mut rng, -0.5, 0.5)]),
+            DVector::from_vec(vec![
+                uniform(&mut rng, -0.5, 0.5),
+                uniform(&mut rng, -0.5, 0.5),
+            ]),
             DMatrix::identity(2, 2) * 0.02,
-        ).expect("x0");
+        )
+        .expect("x0");
         let (r, grad) = plan.rollout_with_gradient(&x0, 5).expect("gradient");
         for (t, b) in r.beliefs.iter().enumerate() {
             check_psd(&format!("step {t}"), b.cov())?;
         }
         let fd = fd_gradient(&mut plan, &x0, 5);
-        close("PILCO dJ/dθ", &grad, &fd, 1e-5)?;
+        close(&format!("PILCO dJ/dθ ({strategy})"), &grad, &fd, 1e-5)?;
     }
+    Ok(())
 }
 
 #[test]
@@ -335,7 +374,7 @@ fn malformed_graphs_are_typed_errors() {
 #[test]
 fn explain_names_every_node_and_strategy() {
     let mut rng = StdRng::seed_from_u64(5);
-    let plan = pilco_plan(&mut rng);
+    let plan = pilco_plan(&mut rng, Strategy::Exact);
     let text = plan.explain();
     for name in ["trig", "policy", "dynamics", "next state", "cost"] {
         assert!(text.contains(name), "{text}");
@@ -347,7 +386,7 @@ fn explain_names_every_node_and_strategy() {
 #[test]
 fn numerical_failures_name_the_node_and_step() {
     let mut rng = StdRng::seed_from_u64(9);
-    let lin = linear_graph(&mut rng);
+    let lin = linear_graph(&mut rng, Strategy::Exact);
     let d = lin.a.nrows();
     let bad = Gaussian::new_unchecked(DVector::from_element(d, f64::NAN), DMatrix::identity(d, d));
     match lin.plan.rollout(&bad, 3) {

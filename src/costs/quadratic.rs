@@ -2,7 +2,7 @@
 
 use crate::belief::Moments;
 use crate::error::Result;
-use crate::node::{ExactMoments, Node, check_input};
+use crate::node::{Evaluate, ExactMoments, Node, Prediction, check_input, check_point};
 use crate::scalar::Scalar;
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
@@ -62,5 +62,16 @@ impl ExactMoments for QuadraticCost {
             cov: DMatrix::from_element(1, 1, var),
             io: DMatrix::from_column_slice(r.len(), 1, (wr * T::cst(2.0)).as_slice()),
         })
+    }
+}
+
+impl Evaluate for QuadraticCost {
+    fn evaluate_with<T: Scalar>(&self, _p: &[T], x: &DVector<T>) -> Result<Prediction<T>> {
+        check_point(self, x)?;
+        let r = x - self.target.map(T::cst);
+        Ok(Prediction::point(DVector::from_element(
+            1,
+            r.dot(&(self.weight.map(T::cst) * &r)),
+        )))
     }
 }

@@ -2,7 +2,7 @@
 
 use crate::belief::Moments;
 use crate::error::{Error, Result};
-use crate::node::{ExactMoments, Node, check_input};
+use crate::node::{Evaluate, ExactMoments, Node, Prediction, check_input, check_point};
 use crate::scalar::Scalar;
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
@@ -101,5 +101,17 @@ impl ExactMoments for SaturatingCost {
     ) -> Result<Moments<T>> {
         check_input(self, Some(p), m, s)?;
         saturating_moments(&self.target.map(T::cst), &self.weight.map(T::cst), m, s)
+    }
+}
+
+impl Evaluate for SaturatingCost {
+    fn evaluate_with<T: Scalar>(&self, _p: &[T], x: &DVector<T>) -> Result<Prediction<T>> {
+        check_point(self, x)?;
+        let r = x - self.target.map(T::cst);
+        let q = r.dot(&(self.weight.map(T::cst) * &r));
+        Ok(Prediction::point(DVector::from_element(
+            1,
+            T::one() - (-q * T::cst(0.5)).exp(),
+        )))
     }
 }

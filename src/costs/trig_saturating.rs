@@ -4,7 +4,7 @@ use super::saturating::saturating_moments;
 use crate::belief::{Moments, append_moments};
 use crate::error::{Error, Result};
 use crate::linalg::check_finite;
-use crate::node::{ExactMoments, Node, check_input};
+use crate::node::{Evaluate, ExactMoments, Node, Prediction, check_input, check_point};
 use crate::scalar::Scalar;
 use crate::transforms::Trig;
 use nalgebra::{DMatrix, DVector};
@@ -152,5 +152,28 @@ impl ExactMoments for TrigSaturatingCost {
             cov: DMatrix::from_element(1, 1, var),
             io: DMatrix::from_column_slice(d0, 1, io.as_slice()),
         })
+    }
+}
+
+impl Evaluate for TrigSaturatingCost {
+    fn evaluate_with<T: Scalar>(&self, _p: &[T], x: &DVector<T>) -> Result<Prediction<T>> {
+        check_point(self, x)?;
+        let d0 = self.state_dim;
+        let th = self.target[self.angle];
+        let mut r = DVector::zeros(d0 + 2);
+        for k in 0..d0 {
+            r[k] = x[k] - T::cst(self.target[k]);
+        }
+        r[d0] = x[self.angle].sin() - T::cst(th.sin());
+        r[d0 + 1] = x[self.angle].cos() - T::cst(th.cos());
+        let q = r.dot(&(self.q.map(T::cst) * &r));
+        let mut c = T::zero();
+        for &w in &self.widths {
+            c += T::one() - (-q * T::cst(0.5 / (w * w))).exp();
+        }
+        Ok(Prediction::point(DVector::from_element(
+            1,
+            c * T::cst(1.0 / self.widths.len() as f64),
+        )))
     }
 }

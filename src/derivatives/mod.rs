@@ -13,6 +13,6 @@ mod moment_jacobian;
 
 pub use jacobian::{VectorFn, jacobian};
 pub use moment_jacobian::{
-    MomentJacobian, moment_jacobian, moment_jacobian_at, pack_lower, packed_to_full_columns,
-    unpack_lower,
+    GaussianMap, MomentJacobian, gaussian_map_jacobian, moment_jacobian, moment_jacobian_at,
+    pack_lower, packed_to_full_columns, unpack_lower,
 };

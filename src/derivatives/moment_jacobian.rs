@@ -53,24 +53,54 @@ impl MomentJacobian {
     }
 }
 
-struct Adapter<'a, N> {
-    node: &'a N,
+/// A map from a Gaussian input (and parameters) to output moments, written over any
+/// scalar: a node's exact moments, or a strategy's approximation of them.
+pub trait GaussianMap {
+    /// Output dimension E.
+    fn output_dim(&self) -> usize;
+    /// Moments for x ~ N(m, s), at `params` when given (else the map's own).
+    fn map<T: Scalar>(
+        &self,
+        params: Option<&[T]>,
+        m: &DVector<T>,
+        s: &DMatrix<T>,
+    ) -> Result<Moments<T>>;
+}
+
+/// A node's exact moments as a [`GaussianMap`].
+struct ExactMap<'a, N>(&'a N);
+
+impl<N: ExactMoments> GaussianMap for ExactMap<'_, N> {
+    fn output_dim(&self) -> usize {
+        self.0.output_dim()
+    }
+    fn map<T: Scalar>(
+        &self,
+        params: Option<&[T]>,
+        m: &DVector<T>,
+        s: &DMatrix<T>,
+    ) -> Result<Moments<T>> {
+        match params {
+            Some(p) => self.0.moments_with(p, m, s),
+            None => self.0.moments(m, s),
+        }
+    }
+}
+
+struct Adapter<'a, F> {
+    map: &'a F,
     d: usize,
     params: bool,
 }
 
-impl<N: ExactMoments> VectorFn for Adapter<'_, N> {
+impl<F: GaussianMap> VectorFn for Adapter<'_, F> {
     fn eval<T: Scalar>(&self, x: &[T]) -> Result<Vec<T>> {
         let d = self.d;
         let m = DVector::from_column_slice(&x[..d]);
         let s = unpack_lower(&x[d..], d);
         let k = d + d * (d + 1) / 2;
-        let moments = if self.params {
-            self.node.moments_with(&x[k..], &m, &s)?
-        } else {
-            self.node.moments(&m, &s)?
-        };
-        Ok(moments.flatten())
+        let p = if self.params { Some(&x[k..]) } else { None };
+        Ok(self.map.map(p, &m, &s)?.flatten())
     }
 }
 
@@ -111,6 +141,17 @@ pub fn moment_jacobian_at<N: ExactMoments>(
     s: &DMatrix<f64>,
     params: Option<&[f64]>,
 ) -> Result<MomentJacobian> {
+    gaussian_map_jacobian(&ExactMap(node), m, s, params)
+}
+
+/// Moments of any [`GaussianMap`] for N(m, s) and their Jacobians with respect to m,
+/// s and (when given) `params`, by dual numbers, in the layout of [`MomentJacobian`].
+pub fn gaussian_map_jacobian<F: GaussianMap>(
+    map: &F,
+    m: &DVector<f64>,
+    s: &DMatrix<f64>,
+    params: Option<&[f64]>,
+) -> Result<MomentJacobian> {
     let d = m.len();
     let mut x: Vec<f64> = m.iter().copied().collect();
     x.extend(pack_lower(s));
@@ -122,12 +163,12 @@ pub fn moment_jacobian_at<N: ExactMoments>(
         None => 0,
     };
     let adapter = Adapter {
-        node,
+        map,
         d,
         params: params.is_some(),
     };
     let (flat, jac) = jacobian(&adapter, &x)?;
-    let moments = Moments::unflatten(&flat, d, node.output_dim());
+    let moments = Moments::unflatten(&flat, d, map.output_dim());
     let dm = jac.columns(0, d).into_owned();
     let ds = packed_to_full_columns(&jac, d, d);
     let k = d + d * (d + 1) / 2;

@@ -1,10 +1,10 @@
 //! Building a one-step graph.
 
 use super::plan::{Plan, PlanNode};
-use super::step_node::{ExactNode, StepNode};
+use super::step_node::{ExactNode, FullNode, PointNode, StepNode};
 use super::{Port, Strategy};
 use crate::error::{Error, Result};
-use crate::node::ExactMoments;
+use crate::node::{Evaluate, ExactMoments};
 use crate::transforms::Affine;
 use std::collections::{HashMap, HashSet};
 
@@ -72,12 +72,29 @@ impl GraphBuilder {
         true
     }
 
-    /// Adds a node with exact moments reading `input`; returns its output port.
+    /// Adds a node with exact moments and point evaluation (every node of this crate)
+    /// reading `input`; returns its output port.
     pub fn node<N>(&mut self, name: &str, node: N, input: &Port) -> Result<Port>
+    where
+        N: ExactMoments + Evaluate + Send + Sync + std::fmt::Debug + 'static,
+    {
+        self.step_node(name, Box::new(FullNode(node)), input)
+    }
+
+    /// Adds a node that only has exact moments (Exact only).
+    pub fn exact_node<N>(&mut self, name: &str, node: N, input: &Port) -> Result<Port>
     where
         N: ExactMoments + Send + Sync + std::fmt::Debug + 'static,
     {
         self.step_node(name, Box::new(ExactNode(node)), input)
+    }
+
+    /// Adds a node written only as a point function (Linearize and Unscented).
+    pub fn point_node<N>(&mut self, name: &str, node: N, input: &Port) -> Result<Port>
+    where
+        N: Evaluate + Send + Sync + std::fmt::Debug + 'static,
+    {
+        self.step_node(name, Box::new(PointNode(node)), input)
     }
 
     /// Adds any [`StepNode`] reading `input`; returns its output port.
@@ -176,8 +193,13 @@ impl GraphBuilder {
     /// Adds a cost node (one output) reading `input`: J sums γᵗ E[c] over the steps.
     pub fn cost<N>(&mut self, name: &str, node: N, input: &Port) -> Result<()>
     where
-        N: ExactMoments + Send + Sync + std::fmt::Debug + 'static,
+        N: ExactMoments + Evaluate + Send + Sync + std::fmt::Debug + 'static,
     {
+        self.cost_node(name, Box::new(FullNode(node)), input)
+    }
+
+    /// Adds any one-output [`StepNode`] as a cost.
+    pub fn cost_node(&mut self, name: &str, node: Box<dyn StepNode>, input: &Port) -> Result<()> {
         if node.output_dim() != 1 {
             return Err(Error::dims(
                 format!("outputs of cost {name}"),
@@ -185,8 +207,7 @@ impl GraphBuilder {
                 node.output_dim(),
             ));
         }
-        self.push(name, Box::new(ExactNode(node)), input, true)
-            .map(|_| ())
+        self.push(name, node, input, true).map(|_| ())
     }
 
     /// Marks the parameters of node `name` for gradients (and for

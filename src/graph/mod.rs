@@ -49,5 +49,5 @@ pub use pilco::{PilcoLayout, pilco_graph};
 pub use plan::Plan;
 pub use port::Port;
 pub use rollout::{Rollout, StepJacobian};
-pub use step_node::{ExactNode, StepNode};
+pub use step_node::{ExactNode, FullNode, PointNode, StepNode};
 pub use strategy::Strategy;

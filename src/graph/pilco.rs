@@ -2,7 +2,7 @@
 
 use super::GraphBuilder;
 use crate::error::Result;
-use crate::node::ExactMoments;
+use crate::node::{Evaluate, ExactMoments};
 use crate::transforms::{Affine, Trig};
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
@@ -65,9 +65,9 @@ pub fn pilco_graph<P, G, C>(
     cost: C,
 ) -> Result<GraphBuilder>
 where
-    P: ExactMoments + Send + Sync + std::fmt::Debug + 'static,
-    G: ExactMoments + Send + Sync + std::fmt::Debug + 'static,
-    C: ExactMoments + Send + Sync + std::fmt::Debug + 'static,
+    P: ExactMoments + Evaluate + Send + Sync + std::fmt::Debug + 'static,
+    G: ExactMoments + Evaluate + Send + Sync + std::fmt::Debug + 'static,
+    C: ExactMoments + Evaluate + Send + Sync + std::fmt::Debug + 'static,
 {
     let d0 = layout.state_dim;
     let mut g = GraphBuilder::new(d0);

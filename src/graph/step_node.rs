@@ -1,14 +1,19 @@
-//! The node interface the engine works with.
+//! The node interface the engine works with, and its implementations for nodes with
+//! exact moments, point evaluation, or both.
 
 use super::Strategy;
 use crate::belief::{Gaussian, Moments};
 use crate::derivatives::{MomentJacobian, moment_jacobian_at};
 use crate::error::{Error, Result};
-use crate::node::ExactMoments;
+use crate::node::{Evaluate, ExactMoments};
+use crate::propagation::{
+    linearized_jacobian, linearized_moments, unscented_jacobian, unscented_moments,
+};
 
 /// A node as the engine sees it: shape, parameters, capabilities, and its moments and
 /// local Jacobian under a strategy. Object safe, so that a graph holds nodes of any
-/// type; [`ExactNode`] implements it for every [`ExactMoments`] node.
+/// type. [`ExactNode`] wraps nodes with exact moments only, [`PointNode`] nodes with
+/// point evaluation only (a user's own function), [`FullNode`] nodes with both.
 pub trait StepNode: Send + Sync + std::fmt::Debug {
     /// The node's type name.
     fn kind(&self) -> &'static str;
@@ -37,31 +42,95 @@ pub trait StepNode: Send + Sync + std::fmt::Debug {
     ) -> Result<MomentJacobian>;
 }
 
-/// Any [`ExactMoments`] node, for the engine. Uses the node's hand-derived input
-/// Jacobian where it has one ([`ExactMoments::input_jacobian`]) and dual numbers
-/// otherwise.
+const NO_EXACT: &str = "no exact moments (the node does not implement ExactMoments)";
+const NO_POINT: &str = "no point evaluation (the node does not implement Evaluate)";
+
+fn unsupported(node: &str, strategy: Strategy, missing: &str) -> Error {
+    Error::UnsupportedStrategy {
+        node: node.to_string(),
+        requested: strategy.to_string(),
+        missing: missing.to_string(),
+    }
+}
+
+fn exact_moments<N: ExactMoments>(
+    n: &N,
+    params: Option<&[f64]>,
+    input: &Gaussian,
+) -> Result<Moments<f64>> {
+    match params {
+        None => n.propagate(input),
+        Some(p) => n.moments_with(p, input.mean(), input.cov()),
+    }
+}
+
+fn exact_jacobian<N: ExactMoments>(
+    n: &N,
+    params: Option<&[f64]>,
+    input: &Gaussian,
+) -> Result<MomentJacobian> {
+    if params.is_none()
+        && let Some(j) = n.input_jacobian(input)
+    {
+        return j;
+    }
+    moment_jacobian_at(n, input.mean(), input.cov(), params)
+}
+
+fn point_moments<N: Evaluate>(
+    n: &N,
+    strategy: Strategy,
+    params: Option<&[f64]>,
+    input: &Gaussian,
+) -> Result<Moments<f64>> {
+    match strategy {
+        Strategy::Linearize => linearized_moments(n, params, input.mean(), input.cov()),
+        Strategy::Unscented(up) => unscented_moments(n, params, input.mean(), input.cov(), &up),
+        Strategy::Exact => Err(unsupported(n.name(), strategy, NO_EXACT)),
+    }
+}
+
+fn point_jacobian<N: Evaluate>(
+    n: &N,
+    strategy: Strategy,
+    params: Option<&[f64]>,
+    input: &Gaussian,
+) -> Result<MomentJacobian> {
+    match strategy {
+        Strategy::Linearize => linearized_jacobian(n, params, input.mean(), input.cov()),
+        Strategy::Unscented(up) => unscented_jacobian(n, params, input.mean(), input.cov(), &up),
+        Strategy::Exact => Err(unsupported(n.name(), strategy, NO_EXACT)),
+    }
+}
+
+macro_rules! shape_methods {
+    () => {
+        fn kind(&self) -> &'static str {
+            self.0.name()
+        }
+        fn input_dim(&self) -> usize {
+            self.0.input_dim()
+        }
+        fn output_dim(&self) -> usize {
+            self.0.output_dim()
+        }
+        fn params(&self) -> Vec<f64> {
+            self.0.params()
+        }
+    };
+}
+
+/// A node with exact moments only. Uses the node's hand-derived input Jacobian where
+/// it has one ([`ExactMoments::input_jacobian`]) and dual numbers otherwise.
 #[derive(Debug, Clone)]
 pub struct ExactNode<N>(pub N);
 
-impl<N> StepNode for ExactNode<N>
-where
-    N: ExactMoments + Send + Sync + std::fmt::Debug,
-{
-    fn kind(&self) -> &'static str {
-        self.0.name()
-    }
-    fn input_dim(&self) -> usize {
-        self.0.input_dim()
-    }
-    fn output_dim(&self) -> usize {
-        self.0.output_dim()
-    }
-    fn params(&self) -> Vec<f64> {
-        self.0.params()
-    }
+impl<N: ExactMoments + Send + Sync + std::fmt::Debug> StepNode for ExactNode<N> {
+    shape_methods!();
     fn supports(&self, strategy: Strategy) -> std::result::Result<(), String> {
         match strategy {
             Strategy::Exact => Ok(()),
+            _ => Err(NO_POINT.into()),
         }
     }
     fn moments(
@@ -71,11 +140,8 @@ where
         input: &Gaussian,
     ) -> Result<Moments<f64>> {
         self.supports(strategy)
-            .map_err(|missing| unsupported(self.kind(), strategy, missing))?;
-        match params {
-            None => self.0.propagate(input),
-            Some(p) => self.0.moments_with(p, input.mean(), input.cov()),
-        }
+            .map_err(|m| unsupported(self.kind(), strategy, &m))?;
+        exact_moments(&self.0, params, input)
     }
     fn jacobian(
         &self,
@@ -84,20 +150,71 @@ where
         input: &Gaussian,
     ) -> Result<MomentJacobian> {
         self.supports(strategy)
-            .map_err(|missing| unsupported(self.kind(), strategy, missing))?;
-        if params.is_none()
-            && let Some(j) = self.0.input_jacobian(input)
-        {
-            return j;
-        }
-        moment_jacobian_at(&self.0, input.mean(), input.cov(), params)
+            .map_err(|m| unsupported(self.kind(), strategy, &m))?;
+        exact_jacobian(&self.0, params, input)
     }
 }
 
-fn unsupported(node: &str, strategy: Strategy, missing: String) -> Error {
-    Error::UnsupportedStrategy {
-        node: node.to_string(),
-        requested: strategy.to_string(),
-        missing,
+/// A node written only as a point function ([`Evaluate`]): Linearize and Unscented,
+/// with derivatives, come for free.
+#[derive(Debug, Clone)]
+pub struct PointNode<N>(pub N);
+
+impl<N: Evaluate + Send + Sync + std::fmt::Debug> StepNode for PointNode<N> {
+    shape_methods!();
+    fn supports(&self, strategy: Strategy) -> std::result::Result<(), String> {
+        match strategy {
+            Strategy::Exact => Err(NO_EXACT.into()),
+            _ => Ok(()),
+        }
+    }
+    fn moments(
+        &self,
+        strategy: Strategy,
+        params: Option<&[f64]>,
+        input: &Gaussian,
+    ) -> Result<Moments<f64>> {
+        point_moments(&self.0, strategy, params, input)
+    }
+    fn jacobian(
+        &self,
+        strategy: Strategy,
+        params: Option<&[f64]>,
+        input: &Gaussian,
+    ) -> Result<MomentJacobian> {
+        point_jacobian(&self.0, strategy, params, input)
+    }
+}
+
+/// A node with exact moments and point evaluation: every strategy.
+#[derive(Debug, Clone)]
+pub struct FullNode<N>(pub N);
+
+impl<N: ExactMoments + Evaluate + Send + Sync + std::fmt::Debug> StepNode for FullNode<N> {
+    shape_methods!();
+    fn supports(&self, _strategy: Strategy) -> std::result::Result<(), String> {
+        Ok(())
+    }
+    fn moments(
+        &self,
+        strategy: Strategy,
+        params: Option<&[f64]>,
+        input: &Gaussian,
+    ) -> Result<Moments<f64>> {
+        match strategy {
+            Strategy::Exact => exact_moments(&self.0, params, input),
+            _ => point_moments(&self.0, strategy, params, input),
+        }
+    }
+    fn jacobian(
+        &self,
+        strategy: Strategy,
+        params: Option<&[f64]>,
+        input: &Gaussian,
+    ) -> Result<MomentJacobian> {
+        match strategy {
+            Strategy::Exact => exact_jacobian(&self.0, params, input),
+            _ => point_jacobian(&self.0, strategy, params, input),
+        }
     }
 }

@@ -1,14 +1,14 @@
 //! The full GP dynamics model: SE-ARD kernel, E independent outputs on shared inputs.
 
 use super::fast_moments::{MomentMatcher, MomentWorkspace};
-use super::moment_matching::{GpSummary, VarianceTerm, gp_moments};
+use super::moment_matching::{GpSummary, gp_moments, predict_summary};
 use super::posterior::full_posterior;
 use super::training::{FitReport, TrainingOptions};
 use crate::belief::{Gaussian, Moments};
 use crate::derivatives::MomentJacobian;
 use crate::error::{Error, Result};
 use crate::linalg::check_finite;
-use crate::node::{ExactMoments, Node, check_input};
+use crate::node::{Evaluate, ExactMoments, Node, Prediction, check_input, check_point};
 use crate::scalar::Scalar;
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
@@ -156,7 +156,7 @@ impl Gp {
     }
 }
 
-/// Predictive mean and latent variance of a GP summary at one point.
+/// Predictive mean and latent variance (clamped at 0) of a GP summary at one point.
 pub(crate) fn predict_point(
     g: &GpSummary<f64>,
     x: &DVector<f64>,
@@ -165,20 +165,12 @@ pub(crate) fn predict_point(
     if x.len() != d {
         return Err(Error::dims("GP prediction point", d, x.len()));
     }
-    let e = g.beta.len();
-    let xt = DMatrix::from_row_slice(1, d, x.as_slice());
-    let mut mean = DVector::zeros(e);
-    let mut var = DVector::zeros(e);
-    for a in 0..e {
-        let k = super::kernel::se_ard_cross(&g.centres[a], &xt, g.log_hyp.column(a));
-        mean[a] = k.column(0).dot(&g.beta[a]);
-        let sf2 = (2.0 * g.log_hyp[(d, a)]).exp();
-        var[a] = match &g.variance {
-            VarianceTerm::Model(w) => (sf2 - (k.transpose() * &w[a] * &k)[(0, 0)]).max(0.0),
-            VarianceTerm::MeanOnly(_) => 0.0,
-        };
-    }
-    Ok((mean, var))
+    let p = predict_summary::<f64, f64>(g, x);
+    let var = p
+        .variance
+        .unwrap_or_else(|| DVector::zeros(p.mean.len()))
+        .map(|v| v.max(0.0));
+    Ok((p.mean, var))
 }
 
 impl Node for Gp {
@@ -263,5 +255,24 @@ impl Gp {
         let gp = Gp::new(inputs, targets, log_hyp)?;
         let jitter = gp.jitter();
         Ok((gp, FitReport { outputs, jitter }))
+    }
+}
+
+impl Evaluate for Gp {
+    fn evaluate_with<T: Scalar>(&self, p: &[T], x: &DVector<T>) -> Result<Prediction<T>> {
+        check_point(self, x)?;
+        let hyp =
+            DMatrix::from_column_slice(self.data.log_hyp.nrows(), self.data.log_hyp.ncols(), p);
+        let post = full_posterior(
+            &self.data.inputs.map(T::cst),
+            &self.data.targets.map(T::cst),
+            &hyp,
+        )?;
+        Ok(predict_summary(&post.summary, x))
+    }
+
+    fn evaluate<T: Scalar>(&self, x: &DVector<T>) -> Result<Prediction<T>> {
+        check_point(self, x)?;
+        Ok(predict_summary(&self.summary, x))
     }
 }

@@ -1,12 +1,12 @@
 //! The posterior mean of a GP as a deterministic function (pilco-matlab's gp2): the
 //! core of the RBF-network policy.
 
-use super::moment_matching::gp_moments;
+use super::moment_matching::{gp_moments, predict_summary};
 use super::posterior::mean_posterior;
 use crate::belief::Moments;
 use crate::error::{Error, Result};
 use crate::linalg::check_finite;
-use crate::node::{ExactMoments, Node, check_input};
+use crate::node::{Evaluate, ExactMoments, Node, Prediction, check_input, check_point};
 use crate::scalar::Scalar;
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
@@ -112,4 +112,24 @@ impl ExactMoments for GpMean {
         let (hyp, inputs, targets) = split_params(p, d, n, self.targets.ncols());
         mean_gp_moments(&hyp, &inputs, &targets, m, s)
     }
+}
+
+impl Evaluate for GpMean {
+    fn evaluate_with<T: Scalar>(&self, p: &[T], x: &DVector<T>) -> Result<Prediction<T>> {
+        check_point(self, x)?;
+        let (n, d) = self.inputs.shape();
+        let (hyp, inputs, targets) = split_params(p, d, n, self.targets.ncols());
+        mean_gp_value(&hyp, &inputs, &targets, x)
+    }
+}
+
+/// The posterior mean at a point, given the parameters as matrices.
+pub(crate) fn mean_gp_value<T: Scalar>(
+    hyp: &DMatrix<T>,
+    inputs: &DMatrix<T>,
+    targets: &DMatrix<T>,
+    x: &DVector<T>,
+) -> Result<Prediction<T>> {
+    let summary = mean_posterior(inputs, targets, hyp, MEAN_ONLY_JITTER)?;
+    Ok(predict_summary(&summary, x))
 }

@@ -151,3 +151,51 @@ fn singular(what: &str) -> Error {
         format!("{what} is singular or has a non-positive determinant"),
     )
 }
+
+/// The GP prediction at a point over any scalar: mean Σ_i β_i k(x, c_i) and, for
+/// models with variance, σ_f² − kᵀ W k (the latent variance, without noise). The
+/// summary's numbers may be f64 constants or of the point's scalar type.
+pub fn predict_summary<S: Scalar, T: Scalar + From<S>>(
+    g: &GpSummary<S>,
+    x: &DVector<T>,
+) -> crate::node::Prediction<T> {
+    let d = x.len();
+    let e = g.beta.len();
+    let half = T::cst(0.5);
+    let mut mean = DVector::zeros(e);
+    let mut var = DVector::zeros(e);
+    for a in 0..e {
+        let c = &g.centres[a];
+        let inv_ell: Vec<T> = (0..d).map(|k| T::from(-g.log_hyp[(k, a)]).exp()).collect();
+        let sf2 = (T::from(g.log_hyp[(d, a)]) * T::cst(2.0)).exp();
+        let k = DVector::from_fn(c.nrows(), |i, _| {
+            let mut r2 = T::zero();
+            for kk in 0..d {
+                let u = (T::from(c[(i, kk)]) - x[kk]) * inv_ell[kk];
+                r2 += u * u;
+            }
+            sf2 * (-r2 * half).exp()
+        });
+        let mut m = T::zero();
+        for i in 0..k.len() {
+            m += k[i] * T::from(g.beta[a][i]);
+        }
+        mean[a] = m;
+        if let VarianceTerm::Model(w) = &g.variance {
+            let mut q = T::zero();
+            for j in 0..k.len() {
+                let mut row = T::zero();
+                for i in 0..k.len() {
+                    row += T::from(w[a][(i, j)]) * k[i];
+                }
+                q += row * k[j];
+            }
+            var[a] = sf2 - q;
+        }
+    }
+    let variance = match g.variance {
+        VarianceTerm::Model(_) => Some(var),
+        VarianceTerm::MeanOnly(_) => None,
+    };
+    crate::node::Prediction { mean, variance }
+}

@@ -3,14 +3,14 @@
 use super::fast_moments::{MomentMatcher, MomentWorkspace};
 use super::fitc_training::train_fitc;
 use super::gp::{GpData, predict_point};
-use super::moment_matching::{GpSummary, gp_moments};
+use super::moment_matching::{GpSummary, gp_moments, predict_summary};
 use super::posterior::fitc_posterior;
 use super::training::{FitReport, TrainingOptions};
 use crate::belief::{Gaussian, Moments};
 use crate::derivatives::MomentJacobian;
 use crate::error::{Error, Result};
 use crate::linalg::check_finite;
-use crate::node::{ExactMoments, Node, check_input};
+use crate::node::{Evaluate, ExactMoments, Node, Prediction, check_input, check_point};
 use crate::scalar::Scalar;
 use nalgebra::{DMatrix, DVector};
 use rand::SeedableRng;
@@ -250,5 +250,36 @@ impl SparseGp {
         let gp = SparseGp::new(inputs, targets, log_hyp, vec![z])?;
         let jitter = gp.jitter();
         Ok((gp, FitReport { outputs, jitter }))
+    }
+}
+
+impl Evaluate for SparseGp {
+    fn evaluate_with<T: Scalar>(&self, p: &[T], x: &DVector<T>) -> Result<Prediction<T>> {
+        check_point(self, x)?;
+        let (h, e) = self.data.gp.log_hyp.shape();
+        let hyp = DMatrix::from_column_slice(h, e, &p[..h * e]);
+        let mut k = h * e;
+        let mut induce = Vec::with_capacity(self.data.induce.len());
+        for z in &self.data.induce {
+            induce.push(DMatrix::from_column_slice(
+                z.nrows(),
+                z.ncols(),
+                &p[k..k + z.len()],
+            ));
+            k += z.len();
+        }
+        let g = &self.data.gp;
+        let post = fitc_posterior(
+            &g.inputs.map(T::cst),
+            &g.targets.map(T::cst),
+            &hyp,
+            &expand(&induce, e),
+        )?;
+        Ok(predict_summary(&post.summary, x))
+    }
+
+    fn evaluate<T: Scalar>(&self, x: &DVector<T>) -> Result<Prediction<T>> {
+        check_point(self, x)?;
+        Ok(predict_summary(&self.summary, x))
     }
 }

@@ -3,7 +3,7 @@
 use crate::belief::Moments;
 use crate::error::{Error, Result};
 use crate::linalg::check_finite;
-use crate::node::{ExactMoments, Node, check_input};
+use crate::node::{Evaluate, ExactMoments, Node, Prediction, check_input, check_point};
 use crate::scalar::Scalar;
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
@@ -63,5 +63,22 @@ impl ExactMoments for LinearPolicy {
         let b = DVector::from_column_slice(&p[..u]);
         let w = DMatrix::from_column_slice(u, d, &p[u..u + u * d]);
         Ok(crate::transforms::affine_moments(&w, &b, m, s))
+    }
+}
+
+impl Evaluate for LinearPolicy {
+    fn evaluate_with<T: Scalar>(&self, p: &[T], x: &DVector<T>) -> Result<Prediction<T>> {
+        check_point(self, x)?;
+        let (u, d) = self.w.shape();
+        if p.len() != u + u * d {
+            return Err(crate::error::Error::dims(
+                "LinearPolicy parameters",
+                u + u * d,
+                p.len(),
+            ));
+        }
+        let b = DVector::from_column_slice(&p[..u]);
+        let w = DMatrix::from_column_slice(u, d, &p[u..u + u * d]);
+        Ok(Prediction::point(w * x + b))
     }
 }

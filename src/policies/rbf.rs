@@ -3,7 +3,7 @@
 use crate::belief::Moments;
 use crate::error::Result;
 use crate::models::GpMean;
-use crate::node::{ExactMoments, Node, check_input};
+use crate::node::{Evaluate, ExactMoments, Node, Prediction, check_input, check_point};
 use crate::scalar::Scalar;
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
@@ -65,6 +65,14 @@ impl ExactMoments for RbfPolicy {
         s: &DMatrix<T>,
     ) -> Result<Moments<T>> {
         check_input(self, Some(p), m, s)?;
+        let (hyp, inputs, targets) = self.forced(p);
+        crate::models::gp_mean::mean_gp_moments(&hyp, &inputs, &targets, m, s)
+    }
+}
+
+impl RbfPolicy {
+    /// Splits θ and forces σ_f = 1, σ_n = 0.01.
+    fn forced<T: Scalar>(&self, p: &[T]) -> (DMatrix<T>, DMatrix<T>, DMatrix<T>) {
         let (n, d) = self.gp.inputs.shape();
         let u = self.gp.targets.ncols();
         let (mut hyp, inputs, targets) = crate::models::gp_mean::split_params(p, d, n, u);
@@ -72,6 +80,14 @@ impl ExactMoments for RbfPolicy {
             hyp[(d, a)] = T::cst(FORCED[0]);
             hyp[(d + 1, a)] = T::cst(FORCED[1]);
         }
-        crate::models::gp_mean::mean_gp_moments(&hyp, &inputs, &targets, m, s)
+        (hyp, inputs, targets)
+    }
+}
+
+impl Evaluate for RbfPolicy {
+    fn evaluate_with<T: Scalar>(&self, p: &[T], x: &DVector<T>) -> Result<Prediction<T>> {
+        check_point(self, x)?;
+        let (hyp, inputs, targets) = self.forced(p);
+        crate::models::gp_mean::mean_gp_value(&hyp, &inputs, &targets, x)
     }
 }

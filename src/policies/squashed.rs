@@ -2,7 +2,7 @@
 
 use crate::belief::{Moments, append_moments};
 use crate::error::{Error, Result};
-use crate::node::{ExactMoments, Node, check_input};
+use crate::node::{Evaluate, ExactMoments, Node, Prediction, check_input, check_point};
 use crate::scalar::Scalar;
 use crate::transforms::SinSat;
 use nalgebra::{DMatrix, DVector};
@@ -98,4 +98,14 @@ fn squash<T: Scalar>(
         cov: r.cov,
         io,
     })
+}
+
+impl<P: ExactMoments + Evaluate> Evaluate for Squashed<P> {
+    fn evaluate_with<T: Scalar>(&self, p: &[T], x: &DVector<T>) -> Result<Prediction<T>> {
+        check_point(self, x)?;
+        let v = self.inner.evaluate_with(p, x)?.mean;
+        Ok(Prediction::point(DVector::from_fn(v.len(), |j, _| {
+            (v[j].sin() * T::cst(9.0) + (v[j] * T::cst(3.0)).sin()) * T::cst(self.max_u[j] / 8.0)
+        })))
+    }
 }

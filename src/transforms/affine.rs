@@ -3,7 +3,7 @@
 use crate::belief::Moments;
 use crate::error::{Error, Result};
 use crate::linalg::check_finite;
-use crate::node::{ExactMoments, Node, check_input};
+use crate::node::{Evaluate, ExactMoments, Node, Prediction, check_input, check_point};
 use crate::scalar::Scalar;
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
@@ -83,6 +83,15 @@ impl ExactMoments for Affine {
             &self.b.map(T::cst),
             m,
             s,
+        ))
+    }
+}
+
+impl Evaluate for Affine {
+    fn evaluate_with<T: Scalar>(&self, _p: &[T], x: &DVector<T>) -> Result<Prediction<T>> {
+        check_point(self, x)?;
+        Ok(Prediction::point(
+            self.a.map(T::cst) * x + self.b.map(T::cst),
         ))
     }
 }

@@ -58,3 +58,11 @@ pub fn phase_moments<T: Scalar>(phases: &[Phase], m: &DVector<T>, s: &DMatrix<T>
     }
     Moments { mean, cov, io }
 }
+
+/// The values (e_k sin u_k)_k at a point x.
+pub fn phase_values<T: Scalar>(phases: &[Phase], x: &DVector<T>) -> DVector<T> {
+    DVector::from_fn(phases.len(), |k, _| {
+        let p = &phases[k];
+        (x[p.index] * T::cst(p.scale) + T::cst(p.shift)).sin() * T::cst(p.amplitude)
+    })
+}

@@ -1,9 +1,9 @@
 //! gSin: y_j = e_j sin(x_{i_j}).
 
-use super::phases::{Phase, phase_moments};
+use super::phases::{Phase, phase_moments, phase_values};
 use crate::belief::Moments;
 use crate::error::Result;
-use crate::node::{ExactMoments, Node, check_input};
+use crate::node::{Evaluate, ExactMoments, Node, Prediction, check_input, check_point};
 use crate::scalar::Scalar;
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
@@ -66,5 +66,12 @@ impl ExactMoments for Sin {
     ) -> Result<Moments<T>> {
         check_input(self, Some(p), m, s)?;
         Ok(phase_moments(&self.phases(), m, s))
+    }
+}
+
+impl Evaluate for Sin {
+    fn evaluate_with<T: Scalar>(&self, _p: &[T], x: &DVector<T>) -> Result<Prediction<T>> {
+        check_point(self, x)?;
+        Ok(Prediction::point(phase_values(&self.phases(), x)))
     }
 }

@@ -3,7 +3,7 @@
 use super::phases::{Phase, phase_moments};
 use crate::belief::Moments;
 use crate::error::Result;
-use crate::node::{ExactMoments, Node, check_input};
+use crate::node::{Evaluate, ExactMoments, Node, Prediction, check_input, check_point};
 use crate::scalar::Scalar;
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
@@ -92,5 +92,18 @@ impl ExactMoments for SinSat {
             cov: &sum * &h.cov * sum.transpose(),
             io: &h.io * sum.transpose(),
         })
+    }
+}
+
+impl Evaluate for SinSat {
+    fn evaluate_with<T: Scalar>(&self, _p: &[T], x: &DVector<T>) -> Result<Prediction<T>> {
+        check_point(self, x)?;
+        Ok(Prediction::point(DVector::from_fn(
+            self.indices.len(),
+            |j, _| {
+                let v = x[self.indices[j]];
+                (v.sin() * T::cst(9.0) + (v * T::cst(3.0)).sin()) * T::cst(self.amplitudes[j] / 8.0)
+            },
+        )))
     }
 }

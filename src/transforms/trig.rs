@@ -1,9 +1,9 @@
 //! gTrig: [e_j sin x_{i_j}, e_j cos x_{i_j}] interleaved per index.
 
-use super::phases::{Phase, phase_moments};
+use super::phases::{Phase, phase_moments, phase_values};
 use crate::belief::Moments;
 use crate::error::Result;
-use crate::node::{ExactMoments, Node, check_input};
+use crate::node::{Evaluate, ExactMoments, Node, Prediction, check_input, check_point};
 use crate::scalar::Scalar;
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
@@ -76,5 +76,12 @@ impl ExactMoments for Trig {
     ) -> Result<Moments<T>> {
         check_input(self, Some(p), m, s)?;
         Ok(phase_moments(&self.phases(), m, s))
+    }
+}
+
+impl Evaluate for Trig {
+    fn evaluate_with<T: Scalar>(&self, _p: &[T], x: &DVector<T>) -> Result<Prediction<T>> {
+        check_point(self, x)?;
+        Ok(Prediction::point(phase_values(&self.phases(), x)))
     }
 }
