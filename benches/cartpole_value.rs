@@ -2,7 +2,9 @@
 //! gradient: 10 RBF basis functions squashed to ±10 N, saturating cost of width 0.25,
 //! H = 40, a GP trained on n random transitions of the cart-pole ODE.
 //!
-//! Ids: `exact_J/<n>` (J alone) and `exact_J_grad/<n>` (J and dJ/dθ), n ∈ {100, 250}.
+//! Ids: `exact_J/<n>` (J alone) and `<strategy>_J_grad/<n>` (J and dJ/dθ) for the
+//! exact, linearize and unscented strategies, n ∈ {100, 250}. (The particle strategy
+//! is not implemented yet.)
 
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use nalgebra::{DMatrix, DVector};
@@ -55,7 +57,8 @@ fn step(z: [f64; 4], u: f64) -> [f64; 4] {
     x
 }
 
-fn plan(n: usize) -> (Plan, Gaussian) {
+/// The trained model, the policy, the cost and x₀ for n training transitions.
+fn setup(n: usize) -> (Gp, Squashed<RbfPolicy>, TrigSaturatingCost, Gaussian) {
     let mut rng = StdRng::seed_from_u64(11);
     let mut inputs = DMatrix::zeros(n, 6);
     let mut targets = DMatrix::zeros(n, 4);
@@ -97,30 +100,51 @@ fn plan(n: usize) -> (Plan, Gaussian) {
     let cost =
         TrigSaturatingCost::cart_pole(0.5, DVector::from_vec(vec![0.0, 0.0, 0.0, PI]), vec![0.25])
             .expect("cost");
-    let plan = pilco_graph(&PilcoLayout::cart_pole(), policy, gp, cost)
-        .and_then(|g| g.compile(&[Strategy::Exact]))
-        .expect("plan");
     let x0 = Gaussian::new(DVector::zeros(4), DMatrix::identity(4, 4) * 0.01).expect("x0");
-    (plan, x0)
+    (gp, policy, cost, x0)
+}
+
+fn compile(
+    parts: &(Gp, Squashed<RbfPolicy>, TrigSaturatingCost, Gaussian),
+    strategy: Strategy,
+) -> Plan {
+    let (gp, policy, cost, _) = parts;
+    pilco_graph(
+        &PilcoLayout::cart_pole(),
+        policy.clone(),
+        gp.clone(),
+        cost.clone(),
+    )
+    .and_then(|g| g.compile(&[strategy]))
+    .expect("plan")
 }
 
 fn bench(c: &mut Criterion) {
     let mut group = c.benchmark_group("cartpole_value");
     group.sample_size(20);
     for n in [100, 250] {
-        let (plan, x0) = plan(n);
+        let parts = setup(n);
+        let x0 = parts.3.clone();
+        let plan = compile(&parts, Strategy::Exact);
         group.bench_with_input(BenchmarkId::new("exact_J", n), &n, |b, _| {
             b.iter(|| black_box(plan.rollout(black_box(&x0), H).expect("rollout").value))
         });
-        group.bench_with_input(BenchmarkId::new("exact_J_grad", n), &n, |b, _| {
-            b.iter(|| {
-                black_box(
-                    plan.rollout_with_gradient(black_box(&x0), H)
-                        .expect("gradient")
-                        .1,
-                )
-            })
-        });
+        for (name, strategy) in [
+            ("exact", Strategy::Exact),
+            ("linearize", Strategy::Linearize),
+            ("unscented", Strategy::unscented()),
+        ] {
+            let plan = compile(&parts, strategy);
+            group.bench_with_input(BenchmarkId::new(format!("{name}_J_grad"), n), &n, |b, _| {
+                b.iter(|| {
+                    black_box(
+                        plan.rollout_with_gradient(black_box(&x0), H)
+                            .expect("gradient")
+                            .1,
+                    )
+                })
+            });
+        }
     }
     group.finish();
 }
