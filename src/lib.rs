@@ -14,48 +14,74 @@
 //! The numbers are checked against pilco-matlab (the `conformance` test), against
 //! Monte Carlo and against finite differences (the property tests).
 //!
-//! ## One PILCO step, by hand
+//! ## The PILCO cart-pole step, as a graph
 //!
-//! The engine that compiles such steps from a graph comes next; the pieces already
-//! compose through the joint-belief append rule:
+//! A step of PILCO's cart-pole: augment the state with the sine and cosine of the
+//! angle, apply a squashed RBF policy, predict the state difference with a GP, add it,
+//! and cost the next state. In the `graph!` macro:
 //!
 //! ```
-//! use nalgebra::{DMatrix, dmatrix, dvector};
+//! use nalgebra::{DMatrix, DVector};
 //! use propel::belief::Gaussian;
 //! use propel::costs::TrigSaturatingCost;
+//! use propel::graph::{GraphBuilder, Strategy};
 //! use propel::models::{Gp, TrainingOptions};
-//! use propel::node::ExactMoments;
 //! use propel::policies::{RbfPolicy, Squashed};
 //! use propel::transforms::Trig;
+//! # fn main() -> propel::Result<()> {
+//! # let inputs = DMatrix::from_fn(40, 6, |i, j| ((i * 7 + j * 3) as f64 * 0.37).sin());
+//! # let targets = DMatrix::from_fn(40, 4, |i, a| 0.1 * inputs[(i, a)] + 0.05 * inputs[(i, 5)]);
+//! # let (gp, _) = Gp::fit(inputs, targets, &TrainingOptions::default())?;
+//! # let centres = DMatrix::from_fn(10, 5, |i, j| ((i + 3 * j) as f64 * 0.9).sin());
+//! let trig = Trig::unit(4, vec![3])?;
+//! let policy = Squashed::new(RbfPolicy::new(DMatrix::zeros(7, 1), centres, DMatrix::from_element(10, 1, 0.3))?, vec![10.0])?;
+//! let dynamics = gp; // a trained Gp on [x_c, v, ω, sin θ, cos θ, u] → Δx
+//! let saturating = TrigSaturatingCost::cart_pole(0.5, DVector::from_vec(vec![0.0, 0.0, 0.0, std::f64::consts::PI]), vec![0.25])?;
+//! # let (trig2, policy2, dynamics2, saturating2) = (trig.clone(), policy.clone(), dynamics.clone(), saturating.clone());
 //!
-//! // State x = [angular velocity, angle] of a pendulum.
-//! let x = Gaussian::new(dvector![0.0, 0.1], dmatrix![0.01, 0.0; 0.0, 0.01]).unwrap();
-//! // 1. Augment with [sin θ, cos θ].
-//! let trig = Trig::unit(2, vec![1]).unwrap();
-//! let joint = x.append(&[0, 1], &trig.propagate(&x).unwrap()).unwrap();
-//! // 2. A squashed RBF policy on [ω, sin θ, cos θ].
-//! let centres = DMatrix::from_fn(5, 3, |i, j| ((i + 2 * j) as f64 * 0.7).sin());
-//! let rbf = RbfPolicy::new(DMatrix::zeros(5, 1), centres, DMatrix::from_element(5, 1, 0.5)).unwrap();
-//! let policy = Squashed::new(rbf, vec![2.5]).unwrap();
-//! let idx = [0, 2, 3];
-//! let joint = joint.append(&idx, &policy.propagate(&joint.marginal(&idx).unwrap()).unwrap()).unwrap();
-//! // 3. A GP dynamics model on [ω, sin θ, cos θ, u], trained on a few transitions.
-//! let inputs = DMatrix::from_fn(30, 4, |i, j| ((i * 3 + j * 7) as f64 * 0.37).sin());
-//! let targets = DMatrix::from_fn(30, 2, |i, a| 0.1 * inputs[(i, a + 1)] + 0.05 * inputs[(i, 3)]);
-//! let (gp, _) = Gp::fit(inputs, targets, &TrainingOptions::default()).unwrap();
-//! let ii = [0, 2, 3, 4];
-//! let delta = gp.propagate(&joint.marginal(&ii).unwrap()).unwrap();
-//! let joint = joint.append(&ii, &delta).unwrap();
-//! // 4. The next state x + Δ and its expected cost.
-//! let p = DMatrix::from_fn(2, 7, |r, c| if c == r || c == 5 + r { 1.0 } else { 0.0 });
-//! let next = Gaussian::new_unchecked(&p * joint.mean(), &p * joint.cov() * p.transpose());
-//! let cost = TrigSaturatingCost::pendulum(1.0, dvector![0.0, std::f64::consts::PI], vec![0.5]).unwrap();
-//! let c = cost.propagate(&next).unwrap();
-//! assert!(c.mean[0] > 0.0 && c.mean[0] < 1.0);
+//! let macro_plan = propel::graph! {
+//!     state x: 4;
+//!     angle = trig(x);
+//!     aug = [x, angle];
+//!     u = policy(aug[0, 1, 2, 4, 5]);
+//!     delta = dynamics([aug[0, 1, 2, 4, 5], u]);
+//!     x_next = x + delta;
+//!     next x_next;
+//!     cost saturating(x_next);
+//!     mark policy;
+//! }?
+//! .compile(&[Strategy::Exact])?;
+//! # let (trig, policy, dynamics, saturating) = (trig2, policy2, dynamics2, saturating2);
+//!
+//! // The same graph with the builder.
+//! let mut g = GraphBuilder::new(4);
+//! let x = g.state();
+//! let angle = g.node("trig", trig, &x)?;
+//! let aug = g.concat(&[&x, &angle]);
+//! let features = g.select(&aug, &[0, 1, 2, 4, 5])?;
+//! let u = g.node("policy", policy, &features)?;
+//! let model_input = g.concat(&[&features, &u]);
+//! let delta = g.node("dynamics", dynamics, &model_input)?;
+//! let x_next = g.add("x_next", &x, &delta)?;
+//! g.set_next_state(&x_next)?;
+//! g.cost("saturating", saturating, &x_next)?;
+//! g.mark("policy")?;
+//! let builder_plan = g.compile(&[Strategy::Exact])?;
+//!
+//! let x0 = Gaussian::new(DVector::zeros(4), DMatrix::identity(4, 4) * 0.01)?;
+//! let (a, grad) = macro_plan.rollout_with_gradient(&x0, 20)?;
+//! let (b, _) = builder_plan.rollout_with_gradient(&x0, 20)?;
+//! assert_eq!(a.value, b.value);
+//! assert_eq!(grad.len(), 7 + 10 * 5 + 10); // the policy's log length-scales, centres, targets
+//! println!("{}", macro_plan.explain());
+//! # Ok(())
+//! # }
 //! ```
 //!
 //! ## Modules
 //!
+//! * [`graph`]: the graph language, compiler, plans, rollouts and gradients;
+//! * [`propagation`]: the Linearize and Unscented strategies;
 //! * [`belief`]: the Gaussian belief and the append rule;
 //! * [`node`]: node capabilities;
 //! * [`models`], [`transforms`], [`policies`], [`costs`]: the nodes;
@@ -64,6 +90,9 @@
 //! * [`guide`]: notation and sharp bits.
 
 #![warn(missing_docs)]
+
+// The graph! macro names `::propel`, also inside this crate.
+extern crate self as propel;
 
 pub mod belief;
 pub mod costs;
@@ -89,3 +118,5 @@ pub mod guide {
 }
 
 pub use error::{Error, Result};
+/// A one-step graph in a few lines (see [`propel_macros`] for the grammar).
+pub use propel_macros::graph;

@@ -1,0 +1,12 @@
+use propel::costs::QuadraticCost;
+
+fn main() {
+    let quad = QuadraticCost::new(nalgebra::DVector::zeros(2), nalgebra::DMatrix::identity(2, 2)).unwrap();
+    let _ = propel::graph! {
+        state x: 2;
+        y = x[0, 1];
+        y = x[1, 0];
+        next y;
+        cost quad(y);
+    };
+}
