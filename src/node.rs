@@ -11,6 +11,7 @@
 use crate::belief::{Gaussian, Moments};
 use crate::derivatives::MomentJacobian;
 use crate::error::{Error, Result};
+use crate::models::fantasy::FunctionSampler;
 use crate::scalar::Scalar;
 use nalgebra::{DMatrix, DVector};
 
@@ -126,6 +127,14 @@ pub trait Evaluate: Node {
     fn evaluate<T: Scalar>(&self, x: &DVector<T>) -> Result<Prediction<T>> {
         let p: Vec<T> = self.params().into_iter().map(T::cst).collect();
         self.evaluate_with(&p, x)
+    }
+
+    /// For stochastic nodes that can draw function-consistent samples (a GP with
+    /// fantasy data): a sampler for `particles` particles at the node's own
+    /// parameters. `None`: draws at different points are independent given the
+    /// predictive mean and variance.
+    fn function_sampler(&self, _particles: usize) -> Option<Result<Box<dyn FunctionSampler>>> {
+        None
     }
 }
 

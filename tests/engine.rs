@@ -394,3 +394,121 @@ fn numerical_failures_name_the_node_and_step() {
         other => panic!("{other:?}"),
     }
 }
+
+/// Bonferroni-corrected 3σ threshold for `k` comparisons.
+fn z_crit(k: usize) -> f64 {
+    use statrs::distribution::{ContinuousCDF, Normal};
+    Normal::standard().inverse_cdf(1.0 - 0.0027 / (2.0 * k as f64))
+}
+
+/// Mean and covariance of the particles against a reference Gaussian, entry by entry,
+/// in standard errors (mean: √(Σ_ii/N); covariance: √((Σ_ii Σ_jj + Σ_ij²)/N)).
+fn check_particles(
+    what: &str,
+    got: &Gaussian,
+    want: &Gaussian,
+    n: usize,
+) -> Result<(), TestCaseError> {
+    let d = want.dim();
+    let (m, s) = (want.mean(), want.cov());
+    let z = z_crit(d + d * (d + 1) / 2);
+    let nn = n as f64;
+    for i in 0..d {
+        let se = (s[(i, i)] / nn).sqrt();
+        let dz = (got.mean()[i] - m[i]).abs() / se.max(1e-300);
+        prop_assert!(
+            dz <= z,
+            "{what}: mean {i}: {} vs {} ({dz:.2} SE > {z:.2})",
+            got.mean()[i],
+            m[i]
+        );
+        for j in 0..=i {
+            let se = ((s[(i, i)] * s[(j, j)] + s[(i, j)] * s[(i, j)]) / nn).sqrt();
+            let dz = (got.cov()[(i, j)] - s[(i, j)]).abs() / se.max(1e-300);
+            prop_assert!(
+                dz <= z,
+                "{what}: cov ({i},{j}): {} vs {} ({dz:.2} SE > {z:.2})",
+                got.cov()[(i, j)],
+                s[(i, j)]
+            );
+        }
+    }
+    Ok(())
+}
+
+proptest! {
+    #![proptest_config(config(6))]
+
+    #[test]
+    fn particles_reproduce_the_kalman_prediction_within_monte_carlo_error(seed in any::<u64>()) {
+        let mut rng = StdRng::seed_from_u64(seed);
+        let lin = linear_graph(&mut rng, Strategy::Exact);
+        let x0 = gaussian(&mut rng, lin.a.nrows(), 0.5);
+        let n = 20_000;
+        let exact = lin.plan.rollout(&x0, 3).expect("rollout");
+        let particles = lin.plan.rollout_particles(&x0, 3, n, seed).expect("particles");
+        // Each step's marginal is checked on its own: a 3σ family per step.
+        for t in 1..=3 {
+            check_particles(&format!("step {t}"), &particles.beliefs[t], &exact.beliefs[t], n)?;
+        }
+    }
+
+    #[test]
+    fn gp_particles_agree_with_exact_moments(seed in any::<u64>()) {
+        let mut rng = StdRng::seed_from_u64(seed);
+        let d = rng.random_range(1..3);
+        let n_train = 12;
+        let inputs = random(&mut rng, n_train, d, 1.5);
+        let targets = DMatrix::from_fn(n_train, d, |i, a| (inputs[(i, a)] * 1.3).sin());
+        let mut hyp = DMatrix::zeros(d + 2, d);
+        for a in 0..d {
+            for k in 0..d {
+                hyp[(k, a)] = uniform(&mut rng, -0.3, 0.3);
+            }
+            hyp[(d, a)] = uniform(&mut rng, -0.5, 0.0);
+            hyp[(d + 1, a)] = -2.5;
+        }
+        let gp = Gp::new(inputs, targets, hyp).expect("gp");
+        let mut g = GraphBuilder::new(d);
+        let x = g.state();
+        let y = g.node("gp", gp, &x).expect("node");
+        g.set_next_state(&y).expect("next");
+        g.cost("cost", QuadraticCost::new(DVector::zeros(d), DMatrix::identity(d, d)).expect("cost"), &y).expect("cost");
+        let plan = g.compile(&[Strategy::Exact]).expect("compile");
+        let x0 = gaussian(&mut rng, d, 0.3);
+        let n = 1_000_000;
+        let exact = plan.rollout(&x0, 1).expect("exact");
+        let particles = plan.rollout_particles(&x0, 1, n, seed).expect("particles");
+        check_particles("GP step", &particles.beliefs[1], &exact.beliefs[1], n)?;
+    }
+}
+
+#[test]
+fn fantasy_draws_are_function_consistent() {
+    use propel::models::fantasy::{FunctionSampler, GpFantasySampler};
+    let mut rng = StdRng::seed_from_u64(2);
+    let inputs = random(&mut rng, 10, 2, 1.5);
+    let targets = DMatrix::from_fn(10, 1, |i, _| inputs[(i, 0)].sin());
+    let gp = Gp::new(
+        inputs,
+        targets,
+        DMatrix::from_column_slice(4, 1, &[0.0, 0.0, -0.5, -3.0]),
+    )
+    .expect("gp");
+    let mut s = GpFantasySampler::new(gp.summary().clone(), 3).expect("sampler");
+    let far = DMatrix::from_row_slice(3, 2, &[4.0, 4.0, 4.0, 4.0, 4.0, 4.0]); // far from data: uncertain
+    let z1 = DMatrix::from_row_slice(3, 1, &[1.0, -1.0, 0.5]);
+    let first = s.draw(&far, &z1).expect("draw");
+    // Revisiting the same point: the same value, whatever the new random numbers.
+    let z2 = DMatrix::from_row_slice(3, 1, &[-2.0, 2.0, 0.0]);
+    let again = s.draw(&far, &z2).expect("draw");
+    assert!((&first - &again).amax() < 1e-3, "{first} vs {again}");
+    // Different particles drew different functions.
+    assert!((first[(0, 0)] - first[(1, 0)]).abs() > 0.1);
+    // A nearby point is strongly correlated with the earlier draw.
+    let near = far.map(|v| v + 0.01);
+    let close_by = s
+        .draw(&near, &DMatrix::from_row_slice(3, 1, &[3.0, 3.0, 3.0]))
+        .expect("draw");
+    assert!((&close_by - &first).amax() < 0.05, "{close_by} vs {first}");
+}

@@ -9,7 +9,8 @@
 //!   node from a preference list; [`Plan::explain`] says which and why;
 //! * [`Plan::rollout`] returns per-step beliefs, expected costs and their variances and
 //!   J; [`Plan::rollout_with_gradient`] also dJ/dθ, chaining the nodes' local Jacobians
-//!   in reverse (adjoint) order over the horizon.
+//!   in reverse (adjoint) order over the horizon; [`Plan::rollout_particles`] rolls
+//!   samples instead, with function-consistent GP draws (fantasy data).
 //!
 //! ```
 //! use nalgebra::{dmatrix, dvector, DMatrix, DVector};
@@ -37,6 +38,7 @@
 //! ```
 
 mod builder;
+mod particles;
 mod pilco;
 mod plan;
 mod port;
@@ -45,6 +47,7 @@ mod step_node;
 mod strategy;
 
 pub use builder::GraphBuilder;
+pub use particles::ParticleRollout;
 pub use pilco::{PilcoLayout, pilco_graph};
 pub use plan::Plan;
 pub use port::Port;

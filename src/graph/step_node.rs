@@ -5,10 +5,12 @@ use super::Strategy;
 use crate::belief::{Gaussian, Moments};
 use crate::derivatives::{MomentJacobian, moment_jacobian_at};
 use crate::error::{Error, Result};
+use crate::models::fantasy::FunctionSampler;
 use crate::node::{Evaluate, ExactMoments};
 use crate::propagation::{
     linearized_jacobian, linearized_moments, unscented_jacobian, unscented_moments,
 };
+use nalgebra::DMatrix;
 
 /// A node as the engine sees it: shape, parameters, capabilities, and its moments and
 /// local Jacobian under a strategy. Object safe, so that a graph holds nodes of any
@@ -40,6 +42,35 @@ pub trait StepNode: Send + Sync + std::fmt::Debug {
         params: Option<&[f64]>,
         input: &Gaussian,
     ) -> Result<MomentJacobian>;
+    /// Point predictions for the rows of `xs` (N×D): means (N×E) and, for stochastic
+    /// nodes, predictive variances (N×E). Needs point evaluation.
+    fn evaluate_batch(&self, params: Option<&[f64]>, xs: &DMatrix<f64>) -> Result<Batch>;
+    /// A function-consistent sampler for `particles` particles, for stochastic nodes
+    /// that have one (at the node's own parameters).
+    fn sampler(&self, particles: usize) -> Option<Result<Box<dyn FunctionSampler>>>;
+}
+
+/// Means (N×E) and, for stochastic nodes, variances (N×E) of a batch of predictions.
+pub type Batch = (DMatrix<f64>, Option<DMatrix<f64>>);
+
+fn batch<N: Evaluate>(n: &N, params: Option<&[f64]>, xs: &DMatrix<f64>) -> Result<Batch> {
+    let e = n.output_dim();
+    let mut mean = DMatrix::zeros(xs.nrows(), e);
+    let mut var: Option<DMatrix<f64>> = None;
+    for r in 0..xs.nrows() {
+        let x = xs.row(r).transpose();
+        let p = match params {
+            Some(p) => n.evaluate_with(p, &x)?,
+            None => n.evaluate(&x)?,
+        };
+        mean.row_mut(r).copy_from(&p.mean.transpose());
+        if let Some(v) = p.variance {
+            var.get_or_insert_with(|| DMatrix::zeros(xs.nrows(), e))
+                .row_mut(r)
+                .copy_from(&v.transpose());
+        }
+    }
+    Ok((mean, var))
 }
 
 const NO_EXACT: &str = "no exact moments (the node does not implement ExactMoments)";
@@ -153,6 +184,16 @@ impl<N: ExactMoments + Send + Sync + std::fmt::Debug> StepNode for ExactNode<N> 
             .map_err(|m| unsupported(self.kind(), strategy, &m))?;
         exact_jacobian(&self.0, params, input)
     }
+    fn evaluate_batch(&self, _params: Option<&[f64]>, _xs: &DMatrix<f64>) -> Result<Batch> {
+        Err(Error::UnsupportedStrategy {
+            node: self.kind().to_string(),
+            requested: "particles".into(),
+            missing: NO_POINT.into(),
+        })
+    }
+    fn sampler(&self, _particles: usize) -> Option<Result<Box<dyn FunctionSampler>>> {
+        None
+    }
 }
 
 /// A node written only as a point function ([`Evaluate`]): Linearize and Unscented,
@@ -183,6 +224,12 @@ impl<N: Evaluate + Send + Sync + std::fmt::Debug> StepNode for PointNode<N> {
         input: &Gaussian,
     ) -> Result<MomentJacobian> {
         point_jacobian(&self.0, strategy, params, input)
+    }
+    fn evaluate_batch(&self, params: Option<&[f64]>, xs: &DMatrix<f64>) -> Result<Batch> {
+        batch(&self.0, params, xs)
+    }
+    fn sampler(&self, particles: usize) -> Option<Result<Box<dyn FunctionSampler>>> {
+        self.0.function_sampler(particles)
     }
 }
 
@@ -216,5 +263,11 @@ impl<N: ExactMoments + Evaluate + Send + Sync + std::fmt::Debug> StepNode for Fu
             Strategy::Exact => exact_jacobian(&self.0, params, input),
             _ => point_jacobian(&self.0, strategy, params, input),
         }
+    }
+    fn evaluate_batch(&self, params: Option<&[f64]>, xs: &DMatrix<f64>) -> Result<Batch> {
+        batch(&self.0, params, xs)
+    }
+    fn sampler(&self, particles: usize) -> Option<Result<Box<dyn FunctionSampler>>> {
+        self.0.function_sampler(particles)
     }
 }

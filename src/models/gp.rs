@@ -275,4 +275,14 @@ impl Evaluate for Gp {
         check_point(self, x)?;
         Ok(predict_summary(&self.summary, x))
     }
+
+    fn function_sampler(
+        &self,
+        particles: usize,
+    ) -> Option<Result<Box<dyn super::fantasy::FunctionSampler>>> {
+        Some(
+            super::fantasy::GpFantasySampler::new(self.summary.clone(), particles)
+                .map(|s| Box::new(s) as Box<dyn super::fantasy::FunctionSampler>),
+        )
+    }
 }

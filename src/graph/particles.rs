@@ -1,0 +1,201 @@
+//! Particle rollouts: every node evaluated on samples, GP nodes drawing
+//! function-consistent trajectories by fantasy data.
+
+use super::Plan;
+use crate::belief::Gaussian;
+use crate::error::{Error, Result};
+use crate::linalg::{JitteredCholesky, symmetrise};
+use crate::models::fantasy::FunctionSampler;
+use nalgebra::{DMatrix, DVector};
+use rand::rngs::StdRng;
+use rand::{RngExt, SeedableRng};
+use rand_distr::StandardNormal;
+use serde::{Deserialize, Serialize};
+
+/// Particles are processed in independent batches of at most this many (memory of
+/// the fantasy data grows with particles × steps × training points).
+const BATCH: usize = 1024;
+
+/// The outcome of [`Plan::rollout_particles`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ParticleRollout {
+    /// Moment-matched Gaussians of the particles, x₀ … x_H.
+    pub beliefs: Vec<Gaussian>,
+    /// Sample mean of the step cost, t = 1 … H.
+    pub cost_mean: Vec<f64>,
+    /// Sample variance of the step cost.
+    pub cost_var: Vec<f64>,
+    /// The Monte-Carlo estimate of J = Σₜ γᵗ E[cₜ].
+    pub value: f64,
+    /// Number of particles.
+    pub particles: usize,
+}
+
+/// Running sums of a step's particles.
+#[derive(Clone)]
+struct Sums {
+    n: f64,
+    x: DVector<f64>,
+    xx: DMatrix<f64>,
+    c: f64,
+    cc: f64,
+}
+
+impl Plan {
+    /// Rolls `particles` samples of `x0` forward `horizon` steps, evaluating every
+    /// node on every particle: deterministic nodes by their point function, GP nodes
+    /// by function-consistent draws (each particle conditioned on its own earlier
+    /// draws: fantasy data), other stochastic nodes by independent draws from their
+    /// predictive distribution. The random numbers come from `seed` (common random
+    /// numbers: the same seed gives the same particles). Nodes need point evaluation;
+    /// GP nodes are sampled at their own parameters, so their parameters must not be
+    /// marked.
+    pub fn rollout_particles(
+        &self,
+        x0: &Gaussian,
+        horizon: usize,
+        particles: usize,
+        seed: u64,
+    ) -> Result<ParticleRollout> {
+        if particles < 2 {
+            return Err(Error::invalid("particles", "need at least two particles"));
+        }
+        let d0 = self.state_dim();
+        if x0.dim() != d0 {
+            return Err(Error::dims("state belief", d0, x0.dim()));
+        }
+        let l0 = JitteredCholesky::factor("initial state covariance", x0.cov())?.factor_l();
+        let mut sums = vec![
+            Sums {
+                n: 0.0,
+                x: DVector::zeros(d0),
+                xx: DMatrix::zeros(d0, d0),
+                c: 0.0,
+                cc: 0.0,
+            };
+            horizon
+        ];
+        let mut start = 0;
+        let mut batch_index = 0u64;
+        while start < particles {
+            let b = BATCH.min(particles - start);
+            let mut rng = StdRng::seed_from_u64(
+                seed.wrapping_add(batch_index.wrapping_mul(0x9E37_79B9_7F4A_7C15)),
+            );
+            self.batch(x0, &l0, b, horizon, &mut rng, &mut sums)?;
+            start += b;
+            batch_index += 1;
+        }
+        let mut beliefs = vec![x0.clone()];
+        let (mut cost_mean, mut cost_var) =
+            (Vec::with_capacity(horizon), Vec::with_capacity(horizon));
+        let mut value = 0.0;
+        for (t, s) in sums.iter().enumerate() {
+            let mean = &s.x / s.n;
+            let mut cov = (&s.xx - &mean * mean.transpose() * s.n) / (s.n - 1.0);
+            symmetrise(&mut cov);
+            beliefs.push(Gaussian::new_unchecked(mean, cov));
+            let cm = s.c / s.n;
+            cost_mean.push(cm);
+            cost_var.push(((s.cc - s.n * cm * cm) / (s.n - 1.0)).max(0.0));
+            value += self.discount().powi(t as i32 + 1) * cm;
+        }
+        Ok(ParticleRollout {
+            beliefs,
+            cost_mean,
+            cost_var,
+            value,
+            particles,
+        })
+    }
+
+    fn batch(
+        &self,
+        x0: &Gaussian,
+        l0: &DMatrix<f64>,
+        b: usize,
+        horizon: usize,
+        rng: &mut StdRng,
+        sums: &mut [Sums],
+    ) -> Result<()> {
+        let d0 = self.state_dim();
+        let z0 = DMatrix::from_fn(d0, b, |_, _| rng.sample::<f64, _>(StandardNormal));
+        let mut state = (l0 * z0).transpose();
+        for mut row in state.row_iter_mut() {
+            row += x0.mean().transpose();
+        }
+        let mut samplers: Vec<Option<Box<dyn FunctionSampler>>> =
+            Vec::with_capacity(self.nodes.len());
+        for n in &self.nodes {
+            let s = match n.node.sampler(b) {
+                Some(Ok(s)) if n.params.is_some() => {
+                    drop(s);
+                    return Err(Error::UnsupportedStrategy {
+                        node: n.name.clone(),
+                        requested: "particles".into(),
+                        missing: "function samples at marked (changing) parameters".into(),
+                    });
+                }
+                Some(Ok(s)) => Some(s),
+                Some(Err(e)) => return Err(e),
+                None => None,
+            };
+            samplers.push(s);
+        }
+        for (t, sum) in sums.iter_mut().enumerate().take(horizon) {
+            let total: usize = d0
+                + self
+                    .nodes
+                    .iter()
+                    .map(|n| n.node.output_dim())
+                    .sum::<usize>();
+            let mut joint = DMatrix::zeros(b, total);
+            joint.columns_mut(0, d0).copy_from(&state);
+            for (n, sampler) in self.nodes.iter().zip(samplers.iter_mut()) {
+                let e = n.node.output_dim();
+                let xs = DMatrix::from_fn(b, n.input.len(), |p, k| joint[(p, n.input[k])]);
+                let wrap = |err: Error| Error::Rollout {
+                    node: n.name.clone(),
+                    step: t + 1,
+                    source: Box::new(err),
+                };
+                let z = DMatrix::from_fn(b, e, |_, _| rng.sample::<f64, _>(StandardNormal));
+                let ys = match sampler {
+                    Some(s) => s.draw(&xs, &z).map_err(wrap)?,
+                    None => {
+                        let params = n.params.map(|(o, l)| &self.params()[o..o + l]);
+                        let (mean, var) = n.node.evaluate_batch(params, &xs).map_err(wrap)?;
+                        match var {
+                            Some(v) => mean + v.map(|x| x.max(0.0).sqrt()).component_mul(&z),
+                            None => mean,
+                        }
+                    }
+                };
+                if let Some(i) = ys.iter().position(|v| !v.is_finite()) {
+                    return Err(wrap(Error::NonFinite {
+                        context: "particle values".into(),
+                        index: i,
+                        value: ys[i],
+                    }));
+                }
+                joint.columns_mut(n.output_start, e).copy_from(&ys);
+            }
+            state = DMatrix::from_fn(b, d0, |p, k| joint[(p, self.next_state[k])]);
+            sum.n += b as f64;
+            for p in 0..b {
+                let x = state.row(p).transpose();
+                sum.x += &x;
+                sum.xx += &x * x.transpose();
+                let c: f64 = self
+                    .nodes
+                    .iter()
+                    .filter(|n| n.is_cost)
+                    .map(|n| joint[(p, n.output_start)])
+                    .sum();
+                sum.c += c;
+                sum.cc += c * c;
+            }
+        }
+        Ok(())
+    }
+}
