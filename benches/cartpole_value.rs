@@ -10,6 +10,7 @@ use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use nalgebra::{DMatrix, DVector};
 use propel::belief::Gaussian;
 use propel::costs::TrigSaturatingCost;
+use propel::env::{CartPole, rk4_step};
 use propel::graph::{PilcoLayout, Plan, Strategy, pilco_graph};
 use propel::models::{Gp, TrainingOptions};
 use propel::optim::MinimizeOptions;
@@ -21,63 +22,26 @@ use std::hint::black_box;
 
 const H: usize = 40;
 
-/// pilco-matlab's cart-pole: x = [x_c, v, ω, θ], force u.
-fn cart_pole(z: [f64; 4], u: f64) -> [f64; 4] {
-    let (l, m, mc, b, g) = (0.5, 0.5, 0.5, 0.1, 9.82);
-    let (s, c) = (z[3].sin(), z[3].cos());
-    let dv = (2.0 * m * l * z[2] * z[2] * s + 3.0 * m * g * s * c + 4.0 * u - 4.0 * b * z[1])
-        / (4.0 * (mc + m) - 3.0 * m * c * c);
-    let dw =
-        (-3.0 * m * l * z[2] * z[2] * s * c - 6.0 * (mc + m) * g * s - 6.0 * (u - b * z[1]) * c)
-            / (4.0 * l * (m + mc) - 3.0 * m * l * c * c);
-    [z[1], dv, dw, z[2]]
-}
-
-/// One 0.1 s zero-order-hold step, RK4 with 10 substeps.
-fn step(z: [f64; 4], u: f64) -> [f64; 4] {
-    let h = 0.01;
-    let mut x = z;
-    let add = |a: [f64; 4], b: [f64; 4], t: f64| {
-        [
-            a[0] + t * b[0],
-            a[1] + t * b[1],
-            a[2] + t * b[2],
-            a[3] + t * b[3],
-        ]
-    };
-    for _ in 0..10 {
-        let k1 = cart_pole(x, u);
-        let k2 = cart_pole(add(x, k1, h / 2.0), u);
-        let k3 = cart_pole(add(x, k2, h / 2.0), u);
-        let k4 = cart_pole(add(x, k3, h), u);
-        for i in 0..4 {
-            x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
-        }
-    }
-    x
-}
-
 /// The trained model, the policy, the cost and x₀ for n training transitions.
 fn setup(n: usize) -> (Gp, Squashed<RbfPolicy>, TrigSaturatingCost, Gaussian) {
     let mut rng = StdRng::seed_from_u64(11);
-    let mut inputs = DMatrix::zeros(n, 6);
-    let mut targets = DMatrix::zeros(n, 4);
-    for i in 0..n {
-        let z = [
-            rng.random_range(-1.0..1.0),
-            rng.random_range(-2.0..2.0),
-            rng.random_range(-6.0..6.0),
-            rng.random_range(-PI..PI),
-        ];
-        let u = rng.random_range(-10.0..10.0);
-        let next = step(z, u);
-        inputs
-            .row_mut(i)
-            .copy_from_slice(&[z[0], z[1], z[2], z[3].sin(), z[3].cos(), u]);
+    let cart_pole = CartPole::default();
+    let states = DMatrix::from_fn(n, 4, |_, k| {
+        let half = [1.0, 2.0, 6.0, PI][k];
+        rng.random_range(-half..half)
+    });
+    let actions = DMatrix::from_fn(n, 1, |_, _| rng.random_range(-10.0..10.0));
+    let mut next = DMatrix::zeros(n, 4);
+    for r in 0..n {
+        let x: Vec<f64> = states.row(r).iter().copied().collect();
+        let x1 = rk4_step(&cart_pole, &x, &[actions[(r, 0)]], 0.1, 10);
         for k in 0..4 {
-            targets[(i, k)] = next[k] - z[k] + 0.01 * rng.random_range(-1.0..1.0);
+            next[(r, k)] = x1[k] + 0.01 * rng.random_range(-1.0..1.0);
         }
     }
+    let (inputs, targets) = PilcoLayout::cart_pole()
+        .model_data(&states, &actions, &next)
+        .expect("data");
     let options = TrainingOptions {
         optimizer: MinimizeOptions {
             max_iterations: 100,

@@ -97,6 +97,7 @@ extern crate self as propel;
 pub mod belief;
 pub mod costs;
 pub mod derivatives;
+pub mod env;
 pub mod error;
 pub mod fixtures;
 pub mod graph;

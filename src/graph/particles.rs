@@ -10,10 +10,11 @@ use nalgebra::{DMatrix, DVector};
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 use rand_distr::StandardNormal;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-/// Particles are processed in independent batches of at most this many (memory of
-/// the fantasy data grows with particles × steps × training points).
+/// Particles are processed in independent batches of at most this many, in parallel
+/// (memory of the fantasy data grows with particles × steps × training points).
 const BATCH: usize = 1024;
 
 /// The outcome of [`Plan::rollout_particles`].
@@ -65,26 +66,36 @@ impl Plan {
             return Err(Error::dims("state belief", d0, x0.dim()));
         }
         let l0 = JitteredCholesky::factor("initial state covariance", x0.cov())?.factor_l();
-        let mut sums = vec![
-            Sums {
-                n: 0.0,
-                x: DVector::zeros(d0),
-                xx: DMatrix::zeros(d0, d0),
-                c: 0.0,
-                cc: 0.0,
-            };
-            horizon
-        ];
-        let mut start = 0;
-        let mut batch_index = 0u64;
-        while start < particles {
-            let b = BATCH.min(particles - start);
-            let mut rng = StdRng::seed_from_u64(
-                seed.wrapping_add(batch_index.wrapping_mul(0x9E37_79B9_7F4A_7C15)),
-            );
-            self.batch(x0, &l0, b, horizon, &mut rng, &mut sums)?;
-            start += b;
-            batch_index += 1;
+        let empty = Sums {
+            n: 0.0,
+            x: DVector::zeros(d0),
+            xx: DMatrix::zeros(d0, d0),
+            c: 0.0,
+            cc: 0.0,
+        };
+        // Independent batches, in parallel; each has its own seeded random numbers.
+        let batches: Vec<(u64, usize)> = (0..particles.div_ceil(BATCH))
+            .map(|k| (k as u64, BATCH.min(particles - k * BATCH)))
+            .collect();
+        let partial: Vec<Vec<Sums>> = batches
+            .par_iter()
+            .map(|&(k, b)| {
+                let mut rng =
+                    StdRng::seed_from_u64(seed.wrapping_add(k.wrapping_mul(0x9E37_79B9_7F4A_7C15)));
+                let mut sums = vec![empty.clone(); horizon];
+                self.batch(x0, &l0, b, horizon, &mut rng, &mut sums)?;
+                Ok(sums)
+            })
+            .collect::<Result<_>>()?;
+        let mut sums = vec![empty; horizon];
+        for part in partial {
+            for (s, p) in sums.iter_mut().zip(part) {
+                s.n += p.n;
+                s.x += p.x;
+                s.xx += p.xx;
+                s.c += p.c;
+                s.cc += p.cc;
+            }
         }
         let mut beliefs = vec![x0.clone()];
         let (mut cost_mean, mut cost_var) =

@@ -35,6 +35,66 @@ impl PilcoLayout {
         }
     }
 
+    /// [x; sin θ₁, cos θ₁, …]: the state augmented as the graph's `trig` node does.
+    pub fn augment(&self, x: &[f64]) -> Vec<f64> {
+        let mut a = x.to_vec();
+        for &i in &self.angles {
+            a.push(x[i].sin());
+            a.push(x[i].cos());
+        }
+        a
+    }
+
+    /// GP training data from transitions (xₜ, uₜ) → xₜ₊₁ (rows of `states`,
+    /// `actions`, `next`): inputs [augment(xₜ)[dynamics_inputs]; uₜ], targets
+    /// xₜ₊₁ − xₜ on `differences` and xₜ₊₁ elsewhere.
+    pub fn model_data(
+        &self,
+        states: &DMatrix<f64>,
+        actions: &DMatrix<f64>,
+        next: &DMatrix<f64>,
+    ) -> Result<(DMatrix<f64>, DMatrix<f64>)> {
+        let (n, d0) = states.shape();
+        if d0 != self.state_dim || next.ncols() != d0 {
+            return Err(crate::Error::dims("transition states", self.state_dim, d0));
+        }
+        if actions.nrows() != n || next.nrows() != n {
+            return Err(crate::Error::dims(
+                "transitions (rows)",
+                n,
+                actions.nrows().min(next.nrows()),
+            ));
+        }
+        let u = actions.ncols();
+        let k = self.dynamics_inputs.len();
+        let mut inputs = DMatrix::zeros(n, k + u);
+        let mut targets = DMatrix::zeros(n, d0);
+        for r in 0..n {
+            let x: Vec<f64> = states.row(r).iter().copied().collect();
+            let aug = self.augment(&x);
+            for (c, &i) in self.dynamics_inputs.iter().enumerate() {
+                inputs[(r, c)] = *aug.get(i).ok_or_else(|| {
+                    crate::Error::invalid(
+                        "dynamics_inputs",
+                        format!("index {i} outside the augmented state"),
+                    )
+                })?;
+            }
+            for c in 0..u {
+                inputs[(r, k + c)] = actions[(r, c)];
+            }
+            for c in 0..d0 {
+                let base = if self.differences.contains(&c) {
+                    x[c]
+                } else {
+                    0.0
+                };
+                targets[(r, c)] = next[(r, c)] - base;
+            }
+        }
+        Ok((inputs, targets))
+    }
+
     /// The pendulum: x = [angular velocity, angle]; [ω, sin θ, cos θ] is read.
     pub fn pendulum() -> Self {
         PilcoLayout {

@@ -1,0 +1,64 @@
+//! Simulated systems: continuous-time dynamics ẋ = f(x, u) integrated under a
+//! zero-order-hold action.
+//!
+//! ```
+//! use propel::env::{CartPole, Dynamics, rk4_step};
+//! let cp = CartPole::default();
+//! // Hanging still with no force stays still.
+//! let x = rk4_step(&cp, &[0.0; 4], &[0.0], 0.1, 10);
+//! assert!(x.iter().all(|v| v.abs() < 1e-12));
+//! ```
+
+mod cart_pole;
+
+pub use cart_pole::CartPole;
+
+/// Continuous-time dynamics ẋ = f(x, u).
+pub trait Dynamics {
+    /// Dimension of the state.
+    fn state_dim(&self) -> usize;
+    /// Dimension of the action.
+    fn action_dim(&self) -> usize;
+    /// Writes f(x, u) into `dx`.
+    fn derivative(&self, x: &[f64], u: &[f64], dx: &mut [f64]);
+}
+
+/// One zero-order-hold step of length `dt`: classical fourth-order Runge–Kutta with
+/// `substeps` equal substeps (the action is held constant).
+pub fn rk4_step<D: Dynamics + ?Sized>(
+    sys: &D,
+    x: &[f64],
+    u: &[f64],
+    dt: f64,
+    substeps: usize,
+) -> Vec<f64> {
+    let n = x.len();
+    let h = dt / substeps.max(1) as f64;
+    let mut s = x.to_vec();
+    let (mut k1, mut k2, mut k3, mut k4, mut tmp) = (
+        vec![0.0; n],
+        vec![0.0; n],
+        vec![0.0; n],
+        vec![0.0; n],
+        vec![0.0; n],
+    );
+    for _ in 0..substeps.max(1) {
+        sys.derivative(&s, u, &mut k1);
+        for i in 0..n {
+            tmp[i] = s[i] + 0.5 * h * k1[i];
+        }
+        sys.derivative(&tmp, u, &mut k2);
+        for i in 0..n {
+            tmp[i] = s[i] + 0.5 * h * k2[i];
+        }
+        sys.derivative(&tmp, u, &mut k3);
+        for i in 0..n {
+            tmp[i] = s[i] + h * k3[i];
+        }
+        sys.derivative(&tmp, u, &mut k4);
+        for i in 0..n {
+            s[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+        }
+    }
+    s
+}
