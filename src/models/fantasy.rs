@@ -22,8 +22,9 @@ pub trait FunctionSampler: Send {
     fn draw(&mut self, xs: &DMatrix<f64>, z: &DMatrix<f64>) -> Result<DMatrix<f64>>;
 }
 
-/// Relative jitter on the conditional variance when a fantasy point is appended.
-const FANTASY_JITTER: f64 = 1e-10;
+/// Conditional variances below this (relative to σ_f²) mean the value is determined
+/// by the particle's fantasy data already: the point is not appended.
+const FANTASY_JITTER: f64 = 1e-8;
 
 /// One particle's fantasy data for one output.
 #[derive(Debug, Clone, Default)]
@@ -127,13 +128,17 @@ impl FunctionSampler for GpFantasySampler {
                 let cond_mean = mean[p] + wv.iter().zip(&f.r).map(|(a, b)| a * b).sum::<f64>();
                 let cond_var = (prior_var - wv.iter().map(|x| x * x).sum::<f64>()).max(0.0);
                 let value = cond_mean + cond_var.sqrt() * z[(p, a)];
-                let diag = (cond_var + FANTASY_JITTER * sf2).sqrt();
-                let mut row = wv;
-                row.push(diag);
-                f.l.push(row);
-                f.r.push((value - cond_mean) / diag);
-                f.xs.push(x);
-                f.v.push(vp);
+                // A point whose value the fantasy data already determine adds no
+                // information; appending it would make K̃_FF singular.
+                if cond_var > FANTASY_JITTER * sf2 {
+                    let diag = cond_var.sqrt();
+                    let mut row = wv;
+                    row.push(diag);
+                    f.l.push(row);
+                    f.r.push((value - cond_mean) / diag);
+                    f.xs.push(x);
+                    f.v.push(vp);
+                }
                 out[(p, a)] = value;
             }
         }
