@@ -10,7 +10,7 @@ use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use nalgebra::{DMatrix, DVector};
 use propel::belief::Gaussian;
 use propel::costs::TrigSaturatingCost;
-use propel::env::{CartPole, rk4_step};
+use propel::env::{CartPole, random_transitions};
 use propel::graph::{PilcoLayout, Plan, Strategy, pilco_graph};
 use propel::models::{Gp, TrainingOptions};
 use propel::optim::MinimizeOptions;
@@ -26,19 +26,10 @@ const H: usize = 40;
 fn setup(n: usize) -> (Gp, Squashed<RbfPolicy>, TrigSaturatingCost, Gaussian) {
     let mut rng = StdRng::seed_from_u64(11);
     let cart_pole = CartPole::default();
-    let states = DMatrix::from_fn(n, 4, |_, k| {
-        let half = [1.0, 2.0, 6.0, PI][k];
-        rng.random_range(-half..half)
-    });
-    let actions = DMatrix::from_fn(n, 1, |_, _| rng.random_range(-10.0..10.0));
-    let mut next = DMatrix::zeros(n, 4);
-    for r in 0..n {
-        let x: Vec<f64> = states.row(r).iter().copied().collect();
-        let x1 = rk4_step(&cart_pole, &x, &[actions[(r, 0)]], 0.1, 10);
-        for k in 0..4 {
-            next[(r, k)] = x1[k] + 0.01 * rng.random_range(-1.0..1.0);
-        }
-    }
+    let (states, actions, mut next) =
+        random_transitions(&cart_pole, n, &[1.0, 2.0, 6.0, PI], 10.0, 0.1, &mut rng);
+    next.iter_mut()
+        .for_each(|v| *v += 0.01 * rng.random_range(-1.0..1.0));
     let (inputs, targets) = PilcoLayout::cart_pole()
         .model_data(&states, &actions, &next)
         .expect("data");

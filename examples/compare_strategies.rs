@@ -13,7 +13,7 @@ use clap::Parser;
 use nalgebra::{DMatrix, DVector};
 use propel::belief::Gaussian;
 use propel::costs::TrigSaturatingCost;
-use propel::env::{CartPole, rk4_step};
+use propel::env::{CartPole, random_transitions};
 use propel::graph::{PilcoLayout, Plan, Strategy, pilco_graph};
 use propel::models::{Gp, TrainingOptions};
 use propel::optim::MinimizeOptions;
@@ -65,19 +65,8 @@ fn main() -> propel::Result<()> {
 
     // 1. A GP on n random transitions of the cart-pole.
     let cart_pole = CartPole::default();
-    let states = DMatrix::from_fn(n, 4, |_, k| {
-        let half = [1.0, 2.0, 6.0, PI][k];
-        rng.random_range(-half..half)
-    });
-    let actions = DMatrix::from_fn(n, 1, |_, _| rng.random_range(-10.0..10.0));
-    let mut next = DMatrix::zeros(n, 4);
-    for r in 0..n {
-        let x: Vec<f64> = states.row(r).iter().copied().collect();
-        let x1 = rk4_step(&cart_pole, &x, &[actions[(r, 0)]], 0.1, 10);
-        for k in 0..4 {
-            next[(r, k)] = x1[k];
-        }
-    }
+    let (states, actions, next) =
+        random_transitions(&cart_pole, n, &[1.0, 2.0, 6.0, PI], 10.0, 0.1, &mut rng);
     let layout = PilcoLayout::cart_pole();
     let (inputs, targets) = layout.model_data(&states, &actions, &next)?;
     let options = TrainingOptions {

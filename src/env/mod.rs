@@ -11,6 +11,9 @@
 
 mod cart_pole;
 
+use nalgebra::DMatrix;
+use rand::{Rng, RngExt};
+
 pub use cart_pole::CartPole;
 
 /// Continuous-time dynamics ẋ = f(x, u).
@@ -61,4 +64,41 @@ pub fn rk4_step<D: Dynamics + ?Sized>(
         }
     }
     s
+}
+
+/// `n` transitions from states drawn uniformly from [−h_k, h_k] (`state_half_widths`)
+/// and actions uniformly from [−u_max, u_max], one zero-order-hold step of `dt` each
+/// (RK4, 10 substeps): the rows of (states, actions, next states).
+pub fn random_transitions<D: Dynamics + ?Sized, R: Rng + ?Sized>(
+    sys: &D,
+    n: usize,
+    state_half_widths: &[f64],
+    u_max: f64,
+    dt: f64,
+    rng: &mut R,
+) -> (DMatrix<f64>, DMatrix<f64>, DMatrix<f64>) {
+    let (d, u) = (sys.state_dim(), sys.action_dim());
+    let states = DMatrix::from_fn(n, d, |_, k| {
+        let h = state_half_widths.get(k).copied().unwrap_or(1.0).abs();
+        if h > 0.0 {
+            rng.random_range(-h..h)
+        } else {
+            0.0
+        }
+    });
+    let actions = DMatrix::from_fn(n, u, |_, _| {
+        if u_max > 0.0 {
+            rng.random_range(-u_max..u_max)
+        } else {
+            0.0
+        }
+    });
+    let mut next = DMatrix::zeros(n, d);
+    for r in 0..n {
+        let x: Vec<f64> = states.row(r).iter().copied().collect();
+        let a: Vec<f64> = actions.row(r).iter().copied().collect();
+        let x1 = rk4_step(sys, &x, &a, dt, 10);
+        next.row_mut(r).copy_from_slice(&x1);
+    }
+    (states, actions, next)
 }

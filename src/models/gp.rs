@@ -150,6 +150,20 @@ impl Gp {
         self.matcher.jacobian(input.mean(), input.cov(), ws)
     }
 
+    /// The posterior at log hyper-parameters `p` (vec of a (D+2)×E matrix) over any
+    /// scalar, recomputed from the training data: the path for derivatives with
+    /// respect to the hyper-parameters.
+    fn summary_at<T: Scalar>(&self, p: &[T]) -> Result<GpSummary<T>> {
+        let hyp =
+            DMatrix::from_column_slice(self.data.log_hyp.nrows(), self.data.log_hyp.ncols(), p);
+        Ok(full_posterior(
+            &self.data.inputs.map(T::cst),
+            &self.data.targets.map(T::cst),
+            &hyp,
+        )?
+        .summary)
+    }
+
     /// Latent predictive mean and variance (without noise) at the point `x`.
     pub fn predict(&self, x: &DVector<f64>) -> Result<(DVector<f64>, DVector<f64>)> {
         predict_point(&self.summary, x)
@@ -196,14 +210,7 @@ impl ExactMoments for Gp {
         s: &DMatrix<T>,
     ) -> Result<Moments<T>> {
         check_input(self, Some(p), m, s)?;
-        let hyp =
-            DMatrix::from_column_slice(self.data.log_hyp.nrows(), self.data.log_hyp.ncols(), p);
-        let post = full_posterior(
-            &self.data.inputs.map(T::cst),
-            &self.data.targets.map(T::cst),
-            &hyp,
-        )?;
-        gp_moments(&post.summary, m, s)
+        gp_moments(&self.summary_at(p)?, m, s)
     }
 
     fn moments<T: Scalar>(&self, m: &DVector<T>, s: &DMatrix<T>) -> Result<Moments<T>> {
@@ -261,14 +268,7 @@ impl Gp {
 impl Evaluate for Gp {
     fn evaluate_with<T: Scalar>(&self, p: &[T], x: &DVector<T>) -> Result<Prediction<T>> {
         check_point(self, x)?;
-        let hyp =
-            DMatrix::from_column_slice(self.data.log_hyp.nrows(), self.data.log_hyp.ncols(), p);
-        let post = full_posterior(
-            &self.data.inputs.map(T::cst),
-            &self.data.targets.map(T::cst),
-            &hyp,
-        )?;
-        Ok(predict_summary(&post.summary, x))
+        Ok(predict_summary(&self.summary_at(p)?, x))
     }
 
     fn evaluate<T: Scalar>(&self, x: &DVector<T>) -> Result<Prediction<T>> {

@@ -137,6 +137,32 @@ impl SparseGp {
         self.matcher.jacobian(input.mean(), input.cov(), ws)
     }
 
+    /// The FITC posterior at parameters `p` ([`Node::params`] layout) over any scalar,
+    /// recomputed from the data: the path for derivatives with respect to the
+    /// hyper-parameters and inducing inputs.
+    fn summary_at<T: Scalar>(&self, p: &[T]) -> Result<GpSummary<T>> {
+        let (h, e) = self.data.gp.log_hyp.shape();
+        let hyp = DMatrix::from_column_slice(h, e, &p[..h * e]);
+        let mut k = h * e;
+        let mut induce = Vec::with_capacity(self.data.induce.len());
+        for z in &self.data.induce {
+            induce.push(DMatrix::from_column_slice(
+                z.nrows(),
+                z.ncols(),
+                &p[k..k + z.len()],
+            ));
+            k += z.len();
+        }
+        let g = &self.data.gp;
+        Ok(fitc_posterior(
+            &g.inputs.map(T::cst),
+            &g.targets.map(T::cst),
+            &hyp,
+            &expand(&induce, e),
+        )?
+        .summary)
+    }
+
     /// Latent predictive mean and variance at the point `x`.
     pub fn predict(&self, x: &DVector<f64>) -> Result<(DVector<f64>, DVector<f64>)> {
         predict_point(&self.summary, x)
@@ -170,27 +196,7 @@ impl ExactMoments for SparseGp {
         s: &DMatrix<T>,
     ) -> Result<Moments<T>> {
         check_input(self, Some(p), m, s)?;
-        let (h, e) = self.data.gp.log_hyp.shape();
-        let hyp = DMatrix::from_column_slice(h, e, &p[..h * e]);
-        let mut k = h * e;
-        let mut induce = Vec::with_capacity(self.data.induce.len());
-        for z in &self.data.induce {
-            let len = z.len();
-            induce.push(DMatrix::from_column_slice(
-                z.nrows(),
-                z.ncols(),
-                &p[k..k + len],
-            ));
-            k += len;
-        }
-        let g = &self.data.gp;
-        let post = fitc_posterior(
-            &g.inputs.map(T::cst),
-            &g.targets.map(T::cst),
-            &hyp,
-            &expand(&induce, e),
-        )?;
-        gp_moments(&post.summary, m, s)
+        gp_moments(&self.summary_at(p)?, m, s)
     }
 
     fn moments<T: Scalar>(&self, m: &DVector<T>, s: &DMatrix<T>) -> Result<Moments<T>> {
@@ -256,26 +262,7 @@ impl SparseGp {
 impl Evaluate for SparseGp {
     fn evaluate_with<T: Scalar>(&self, p: &[T], x: &DVector<T>) -> Result<Prediction<T>> {
         check_point(self, x)?;
-        let (h, e) = self.data.gp.log_hyp.shape();
-        let hyp = DMatrix::from_column_slice(h, e, &p[..h * e]);
-        let mut k = h * e;
-        let mut induce = Vec::with_capacity(self.data.induce.len());
-        for z in &self.data.induce {
-            induce.push(DMatrix::from_column_slice(
-                z.nrows(),
-                z.ncols(),
-                &p[k..k + z.len()],
-            ));
-            k += z.len();
-        }
-        let g = &self.data.gp;
-        let post = fitc_posterior(
-            &g.inputs.map(T::cst),
-            &g.targets.map(T::cst),
-            &hyp,
-            &expand(&induce, e),
-        )?;
-        Ok(predict_summary(&post.summary, x))
+        Ok(predict_summary(&self.summary_at(p)?, x))
     }
 
     fn evaluate<T: Scalar>(&self, x: &DVector<T>) -> Result<Prediction<T>> {
