@@ -80,7 +80,7 @@
 //!
 //! ## Modules
 //!
-//! * [`graph`]: the graph language, compiler, plans, rollouts and gradients;
+//! * [`graph`](mod@graph): the graph language, compiler, plans, rollouts and gradients;
 //! * [`propagation`]: the Linearize and Unscented strategies;
 //! * [`belief`]: the Gaussian belief and the append rule;
 //! * [`node`]: node capabilities;

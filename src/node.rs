@@ -3,7 +3,7 @@
 //! A node is a typed map with a fixed input and output dimension and a flat parameter
 //! vector (its order is documented on each node; it follows pilco-matlab wherever
 //! pilco-matlab has one). Capabilities are separate traits: [`ExactMoments`] is the
-//! one every node of this crate implements so far — the exact E[y], Cov[y] and
+//! one every node of this crate implements so far — the exact E\[y\], Cov\[y\] and
 //! Σ⁻¹Cov[x, y] of y = f(x) for a Gaussian x, written once over any
 //! [`Scalar`], so that [`moment_jacobian`](crate::derivatives::moment_jacobian) gets
 //! every derivative from dual numbers.

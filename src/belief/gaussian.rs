@@ -81,7 +81,7 @@ impl Gaussian {
     }
 
     /// The append rule: the joint of the current variables z and a node's outputs y,
-    /// where the node read the variables `indices` (x = z[indices]) and returned
+    /// where the node read the variables `indices` (x = z\[indices\]) and returned
     /// `moments` for N(x).
     ///
     /// Cov[z, y] = Cov[z, x] C with C = Σx⁻¹ Cov[x, y] the node's input-output term.

@@ -3,7 +3,7 @@
 use crate::scalar::Scalar;
 use nalgebra::{DMatrix, DVector};
 
-/// Moments of y = f(x) for x ~ N(m, Σ): E[y], Cov[y] and the input-output term
+/// Moments of y = f(x) for x ~ N(m, Σ): E\[y\], Cov\[y\] and the input-output term
 /// `C = Σ⁻¹ Cov[x, y]` (PILCO's `V`/`C`).
 ///
 /// `C` is returned instead of Cov[x, y] because it never needs Σ⁻¹: for Gaussian x,
@@ -11,9 +11,9 @@ use nalgebra::{DMatrix, DVector};
 /// append rule only ever needs Cov[z, x]·C. Multiply by Σ to get Cov[x, y].
 #[derive(Debug, Clone, PartialEq)]
 pub struct Moments<T: Scalar> {
-    /// E[y], length E.
+    /// E\[y\], length E.
     pub mean: DVector<T>,
-    /// Cov[y], E×E.
+    /// Cov\[y\], E×E.
     pub cov: DMatrix<T>,
     /// Σ⁻¹ Cov[x, y], D×E.
     pub io: DMatrix<T>,
@@ -56,7 +56,7 @@ impl<T: Scalar> Moments<T> {
 }
 
 /// The append rule over any scalar: the joint of z ~ N(`mean`, `cov`) and the outputs y
-/// of a node that read x = z[`indices`] and returned `y` for N(x): mean `[μ; M]`,
+/// of a node that read x = z\[`indices`\] and returned `y` for N(x): mean `[μ; M]`,
 /// covariance `[[Σ, Σ[:, idx] C], [·ᵀ, S]]`. Indices must be in range (checked by
 /// callers).
 pub fn append_moments<T: Scalar>(

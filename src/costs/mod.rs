@@ -3,7 +3,7 @@
 //! fixed) and [`TrigSaturatingCost`], the scenario costs loss_cp (cart-pole) and
 //! loss_pendulum: a saturating cost on the distance of the pendulum tip to its target.
 //!
-//! A cost is a node with one output: `mean[0]` = E[c], `cov[(0, 0)]` = Var[c],
+//! A cost is a node with one output: `mean[0]` = E\[c\], `cov[(0, 0)]` = Var\[c\],
 //! `io` = Σ⁻¹Cov[x, c].
 //!
 //! ```

@@ -8,7 +8,7 @@ use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 
 /// c(x) = (x − z)ᵀ W (x − z) with W symmetric; under x ~ N(m, s):
-/// E[c] = tr(Ws) + (m − z)ᵀW(m − z), Var[c] = 2 tr(WsWs) + 4 (m − z)ᵀ WsW (m − z),
+/// E\[c\] = tr(Ws) + (m − z)ᵀW(m − z), Var\[c\] = 2 tr(WsWs) + 4 (m − z)ᵀ WsW (m − z),
 /// Σ⁻¹Cov[x, c] = 2W(m − z). Derivatives come from dual numbers, so they do not share
 /// pilco-matlab's bug in dS/dm and dS/ds (see the conformance README, §5.7).
 /// No parameters.

@@ -12,11 +12,11 @@ pub const VARIANCE_FLOOR: f64 = 1e-12;
 
 /// c(x) = 1 − exp(−½ (x − z)ᵀ W (x − z)), with exact moments under x ~ N(m, s):
 ///
-/// * A = W (I + sW)⁻¹, E[c] = 1 − |I + sW|^{-½} exp(−½ (m − z)ᵀ A (m − z))
-/// * Var[c] = |I + 2sW|^{-½} exp(−(m − z)ᵀ W (I + 2sW)⁻¹ (m − z)) − (1 − E[c])²,
+/// * A = W (I + sW)⁻¹, E\[c\] = 1 − |I + sW|^{-½} exp(−½ (m − z)ᵀ A (m − z))
+/// * Var\[c\] = |I + 2sW|^{-½} exp(−(m − z)ᵀ W (I + 2sW)⁻¹ (m − z)) − (1 − E\[c\])²,
 ///   set to 0 below 1e-12 (the value only: derivatives are those of the formula, as
 ///   pilco-matlab's)
-/// * Σ⁻¹Cov[x, c] = (1 − E[c]) A (m − z).
+/// * Σ⁻¹Cov\[x, c\] = (1 − E\[c\]) A (m − z).
 ///
 /// No parameters.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

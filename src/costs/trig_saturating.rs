@@ -18,7 +18,7 @@ use serde::{Deserialize, Serialize};
 /// 2. for each width w, a saturating cost with W = Q / w² and target
 ///    z = [x*; sin θ*; cos θ*] is applied to x̃, where (x̃ − z)ᵀ Q (x̃ − z) is the
 ///    squared distance of the pendulum tip to the target tip;
-/// 3. E[c], Var[c] and the input-output term are the averages over the widths (the
+/// 3. E\[c\], Var\[c\] and the input-output term are the averages over the widths (the
 ///    variance too, as pilco-matlab: it is the mean of the per-width variances, not
 ///    the variance of the mean cost).
 ///

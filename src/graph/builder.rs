@@ -190,7 +190,7 @@ impl GraphBuilder {
         Ok(())
     }
 
-    /// Adds a cost node (one output) reading `input`: J sums γᵗ E[c] over the steps.
+    /// Adds a cost node (one output) reading `input`: J sums γᵗ E\[c\] over the steps.
     pub fn cost<N>(&mut self, name: &str, node: N, input: &Port) -> Result<()>
     where
         N: ExactMoments + Evaluate + Send + Sync + std::fmt::Debug + 'static,

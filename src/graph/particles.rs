@@ -26,7 +26,7 @@ pub struct ParticleRollout {
     pub cost_mean: Vec<f64>,
     /// Sample variance of the step cost.
     pub cost_var: Vec<f64>,
-    /// The Monte-Carlo estimate of J = Σₜ γᵗ E[cₜ].
+    /// The Monte-Carlo estimate of J = Σₜ γᵗ E\[cₜ\].
     pub value: f64,
     /// Number of particles.
     pub particles: usize,

@@ -46,7 +46,7 @@ impl PilcoLayout {
     }
 
     /// GP training data from transitions (xₜ, uₜ) → xₜ₊₁ (rows of `states`,
-    /// `actions`, `next`): inputs [augment(xₜ)[dynamics_inputs]; uₜ], targets
+    /// `actions`, `next`): inputs [augment(xₜ)\[dynamics_inputs\]; uₜ], targets
     /// xₜ₊₁ − xₜ on `differences` and xₜ₊₁ elsewhere.
     pub fn model_data(
         &self,

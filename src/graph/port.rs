@@ -1,8 +1,8 @@
 //! Typed handles to variables of the joint belief.
 
 /// A handle to variables of a step's joint belief: their positions in the joint, in
-/// order. Its dimension is fixed when it is created; only a [`GraphBuilder`]
-/// (crate::graph::GraphBuilder) makes ports, and a port can only be used with the
+/// order. Its dimension is fixed when it is created; only a [`GraphBuilder`](crate::graph::GraphBuilder)
+/// makes ports, and a port can only be used with the
 /// builder that made it (checked at compile time of the graph).
 #[derive(Debug, Clone, PartialEq, Eq, Hash)]
 pub struct Port {

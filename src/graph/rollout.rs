@@ -14,11 +14,11 @@ use serde::{Deserialize, Serialize};
 pub struct Rollout {
     /// x₀ … x_H.
     pub beliefs: Vec<Gaussian>,
-    /// E[cₜ] for t = 1 … H (undiscounted; the sum over the graph's costs).
+    /// E\[cₜ\] for t = 1 … H (undiscounted; the sum over the graph's costs).
     pub cost_mean: Vec<f64>,
-    /// Var[cₜ] for t = 1 … H.
+    /// Var\[cₜ\] for t = 1 … H.
     pub cost_var: Vec<f64>,
-    /// J = Σₜ γᵗ E[cₜ].
+    /// J = Σₜ γᵗ E\[cₜ\].
     pub value: f64,
 }
 

@@ -6,7 +6,7 @@
 //! * The same factorisation generic over [`Scalar`](crate::scalar::Scalar)
 //!   ([`cholesky_generic`]) serves the dual-number paths (derivatives with respect to
 //!   hyper-parameters and training data).
-//! * Small D×D belief blocks use nalgebra directly; [`checks`] validates covariances.
+//! * Small D×D belief blocks use nalgebra directly; [`check_psd`] and friends validate covariances.
 
 mod checks;
 mod cholesky;

@@ -17,7 +17,7 @@ use nalgebra::{DMatrix, DVector};
 /// Draws of a stochastic node's function for a batch of particles, each consistent
 /// with that particle's earlier draws.
 pub trait FunctionSampler: Send {
-    /// Draws f(xs[k]) for every particle k (rows of `xs`, N×D) from standard normals
+    /// Draws f(xs\[k\]) for every particle k (rows of `xs`, N×D) from standard normals
     /// `z` (N×E), conditioned on and then added to each particle's history.
     fn draw(&mut self, xs: &DMatrix<f64>, z: &DMatrix<f64>) -> Result<DMatrix<f64>>;
 }

@@ -8,7 +8,7 @@
 //! * the E(E+1)/2 n×n matrices Q_ab are never stored: with ζ_i = Λ_a⁻¹ν_i and
 //!   T = (I + sΛ_ab)⁻¹s, log Q_ab(i, j) = α_i + γ_j + (Tζ_a,i)·ζ_b,j, a rank-D product
 //!   plus one exponential per entry, evaluated row by row with a vectorised exp
-//!   ([`exp_slice`]) and folded at once into the sums the moments and derivatives need;
+//!   ([`exp_approx`]) and folded at once into the sums the moments and derivatives need;
 //! * for the derivatives, each pair needs only the row sums r, column sums c and the
 //!   n×D product (ΩQ)ζ_b of the weighted matrix ΩQ (Ω = β_aβ_bᵀ, minus W on the
 //!   diagonal pairs), accumulated in the same pass:

@@ -15,7 +15,7 @@ use serde::{Deserialize, Serialize};
 pub const MEAN_ONLY_JITTER: f64 = 1e-6;
 
 /// y = μ(x) = Σ_i β_i k(x, x_i), the posterior mean of an SE-ARD GP treated as a
-/// deterministic regularised RBF network (no model uncertainty; Cov[y] gets a fixed
+/// deterministic regularised RBF network (no model uncertainty; Cov\[y\] gets a fixed
 /// 1e-6 on the diagonal, as pilco-matlab's gp2).
 ///
 /// Parameters ([`Node::params`]): `[vec(log_hyp); vec(inputs); vec(targets)]`

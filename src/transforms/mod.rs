@@ -3,7 +3,7 @@
 //! the smooth saturation e(9 sin x + sin 3x)/8 that squashes a policy to its bounds).
 //!
 //! All three are sums of amplitude-weighted sines of affine "phases" a·x_i + b, so
-//! they share one kernel ([`phases`]).
+//! they share one kernel (`phase_moments`, over [`Phase`]s).
 //!
 //! ```
 //! use nalgebra::{dmatrix, dvector};

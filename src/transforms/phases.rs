@@ -11,7 +11,7 @@ use crate::belief::Moments;
 use crate::scalar::Scalar;
 use nalgebra::{DMatrix, DVector};
 
-/// One phase u = scale·x[index] + shift with amplitude e: the term e·sin(u).
+/// One phase u = scale·x\[index\] + shift with amplitude e: the term e·sin(u).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Phase {
     /// Index of the input variable.
