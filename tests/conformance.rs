@@ -664,25 +664,34 @@ fn check_file(path: &Path) -> Summary {
     s
 }
 
-#[test]
-fn conformance() {
+/// Runs as a plain program (`harness = false` in Cargo.toml), so that its one line per
+/// function is always shown, also when every case passes; exits non-zero on any
+/// failure.
+fn main() {
     let dir = std::env::var_os("PROPEL_CONFORMANCE_DIR")
         .map(PathBuf::from)
         .unwrap_or_else(|| {
             Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/conformance")
         });
     let out = std::env::var_os("PROPEL_CONFORMANCE_OUT").map(PathBuf::from);
-    let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
-        .unwrap_or_else(|e| panic!("cannot read {}: {e}", dir.display()))
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.extension().is_some_and(|x| x == "json"))
-        .collect();
+    let mut files: Vec<PathBuf> = match std::fs::read_dir(&dir) {
+        Ok(entries) => entries
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| p.extension().is_some_and(|x| x == "json"))
+            .collect(),
+        Err(e) => fail(&format!("cannot read {}: {e}", dir.display())),
+    };
     files.sort();
-    assert!(!files.is_empty(), "no fixture files in {}", dir.display());
-    if let Some(o) = &out {
-        std::fs::create_dir_all(o).expect("create PROPEL_CONFORMANCE_OUT");
+    if files.is_empty() {
+        fail(&format!("no fixture files in {}", dir.display()));
+    }
+    if let Some(o) = &out
+        && let Err(e) = std::fs::create_dir_all(o)
+    {
+        fail(&format!("cannot create {}: {e}", o.display()));
     }
     let mut failures = Vec::new();
+    let (mut passed, mut failed) = (0, 0);
     for path in &files {
         let s = check_file(path);
         println!(
@@ -693,16 +702,26 @@ fn conformance() {
             s.cases - s.passed,
             s.max_err
         );
+        passed += s.passed;
+        failed += s.cases - s.passed;
         if let Some(o) = &out {
-            let target = o.join(path.file_name().expect("file name"));
-            std::fs::write(&target, serde_json::to_string(&s.written).expect("encode"))
-                .unwrap_or_else(|e| panic!("cannot write {}: {e}", target.display()));
+            let target = o.join(path.file_name().unwrap_or_default());
+            let written = serde_json::to_string(&s.written).map_err(|e| e.to_string());
+            if let Err(e) =
+                written.and_then(|t| std::fs::write(&target, t).map_err(|e| e.to_string()))
+            {
+                failures.push(format!("cannot write {}: {e}", target.display()));
+            }
         }
         failures.extend(s.messages);
     }
-    assert!(
-        failures.is_empty(),
-        "conformance failures:\n{}",
-        failures.join("\n")
-    );
+    println!("conformance: {passed} passed, {failed} failed");
+    if !failures.is_empty() {
+        fail(&format!("conformance failures:\n{}", failures.join("\n")));
+    }
+}
+
+fn fail(message: &str) -> ! {
+    eprintln!("{message}");
+    std::process::exit(1)
 }
