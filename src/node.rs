@@ -138,6 +138,19 @@ pub trait Evaluate: Node {
     }
 }
 
+/// Checks the length of a parameter vector against the node's.
+pub fn check_params<N: Node + ?Sized, T>(node: &N, params: &[T]) -> Result<()> {
+    let want = node.params().len();
+    if params.len() != want {
+        return Err(Error::dims(
+            format!("{} parameters", node.name()),
+            want,
+            params.len(),
+        ));
+    }
+    Ok(())
+}
+
 /// Checks the dimension of a point.
 pub fn check_point<N: Node + ?Sized, T: Scalar>(node: &N, x: &DVector<T>) -> Result<()> {
     if x.len() != node.input_dim() {

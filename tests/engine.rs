@@ -512,3 +512,36 @@ fn fantasy_draws_are_function_consistent() {
         .expect("draw");
     assert!((&close_by - &first).amax() < 0.05, "{close_by} vs {first}");
 }
+
+#[test]
+fn wrong_parameter_lengths_are_typed_errors() {
+    use propel::node::Evaluate;
+    let mut rng = StdRng::seed_from_u64(4);
+    let rbf = RbfPolicy::new(
+        DMatrix::zeros(4, 1),
+        random(&mut rng, 3, 2, 1.0),
+        random(&mut rng, 3, 1, 1.0),
+    )
+    .expect("rbf");
+    let x = DVector::zeros(2);
+    assert!(matches!(
+        rbf.evaluate_with(&[0.0; 3], &x),
+        Err(Error::DimensionMismatch { .. })
+    ));
+    let lin = LinearPolicy::new(DMatrix::zeros(1, 2), DVector::zeros(1)).expect("lin");
+    assert!(matches!(
+        lin.evaluate_with(&[0.0; 2], &x),
+        Err(Error::DimensionMismatch { .. })
+    ));
+    let lin_plan = linear_graph(&mut rng, Strategy::Exact);
+    let mut plan = lin_plan.plan;
+    let n = plan.params().len();
+    assert!(matches!(
+        plan.set_params(&vec![0.0; n + 1]),
+        Err(Error::DimensionMismatch { .. })
+    ));
+    assert!(matches!(
+        plan.set_params(&vec![f64::NAN; n]),
+        Err(Error::NonFinite { .. })
+    ));
+}

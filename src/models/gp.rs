@@ -8,7 +8,9 @@ use crate::belief::{Gaussian, Moments};
 use crate::derivatives::MomentJacobian;
 use crate::error::{Error, Result};
 use crate::linalg::check_finite;
-use crate::node::{Evaluate, ExactMoments, Node, Prediction, check_input, check_point};
+use crate::node::{
+    Evaluate, ExactMoments, Node, Prediction, check_input, check_params, check_point,
+};
 use crate::scalar::Scalar;
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
@@ -268,6 +270,7 @@ impl Gp {
 impl Evaluate for Gp {
     fn evaluate_with<T: Scalar>(&self, p: &[T], x: &DVector<T>) -> Result<Prediction<T>> {
         check_point(self, x)?;
+        check_params(self, p)?;
         Ok(predict_summary(&self.summary_at(p)?, x))
     }
 

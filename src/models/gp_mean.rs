@@ -6,7 +6,9 @@ use super::posterior::mean_posterior;
 use crate::belief::Moments;
 use crate::error::{Error, Result};
 use crate::linalg::check_finite;
-use crate::node::{Evaluate, ExactMoments, Node, Prediction, check_input, check_point};
+use crate::node::{
+    Evaluate, ExactMoments, Node, Prediction, check_input, check_params, check_point,
+};
 use crate::scalar::Scalar;
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
@@ -117,6 +119,7 @@ impl ExactMoments for GpMean {
 impl Evaluate for GpMean {
     fn evaluate_with<T: Scalar>(&self, p: &[T], x: &DVector<T>) -> Result<Prediction<T>> {
         check_point(self, x)?;
+        check_params(self, p)?;
         let (n, d) = self.inputs.shape();
         let (hyp, inputs, targets) = split_params(p, d, n, self.targets.ncols());
         mean_gp_value(&hyp, &inputs, &targets, x)

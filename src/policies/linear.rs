@@ -3,7 +3,9 @@
 use crate::belief::Moments;
 use crate::error::{Error, Result};
 use crate::linalg::check_finite;
-use crate::node::{Evaluate, ExactMoments, Node, Prediction, check_input, check_point};
+use crate::node::{
+    Evaluate, ExactMoments, Node, Prediction, check_input, check_params, check_point,
+};
 use crate::scalar::Scalar;
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
@@ -69,14 +71,8 @@ impl ExactMoments for LinearPolicy {
 impl Evaluate for LinearPolicy {
     fn evaluate_with<T: Scalar>(&self, p: &[T], x: &DVector<T>) -> Result<Prediction<T>> {
         check_point(self, x)?;
+        check_params(self, p)?;
         let (u, d) = self.w.shape();
-        if p.len() != u + u * d {
-            return Err(crate::error::Error::dims(
-                "LinearPolicy parameters",
-                u + u * d,
-                p.len(),
-            ));
-        }
         let b = DVector::from_column_slice(&p[..u]);
         let w = DMatrix::from_column_slice(u, d, &p[u..u + u * d]);
         Ok(Prediction::point(w * x + b))

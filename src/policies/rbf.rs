@@ -3,7 +3,9 @@
 use crate::belief::Moments;
 use crate::error::Result;
 use crate::models::GpMean;
-use crate::node::{Evaluate, ExactMoments, Node, Prediction, check_input, check_point};
+use crate::node::{
+    Evaluate, ExactMoments, Node, Prediction, check_input, check_params, check_point,
+};
 use crate::scalar::Scalar;
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
@@ -87,6 +89,7 @@ impl RbfPolicy {
 impl Evaluate for RbfPolicy {
     fn evaluate_with<T: Scalar>(&self, p: &[T], x: &DVector<T>) -> Result<Prediction<T>> {
         check_point(self, x)?;
+        check_params(self, p)?;
         let (hyp, inputs, targets) = self.forced(p);
         crate::models::gp_mean::mean_gp_value(&hyp, &inputs, &targets, x)
     }

@@ -2,7 +2,9 @@
 
 use crate::belief::{Moments, append_moments};
 use crate::error::{Error, Result};
-use crate::node::{Evaluate, ExactMoments, Node, Prediction, check_input, check_point};
+use crate::node::{
+    Evaluate, ExactMoments, Node, Prediction, check_input, check_params, check_point,
+};
 use crate::scalar::Scalar;
 use crate::transforms::SinSat;
 use nalgebra::{DMatrix, DVector};
@@ -103,6 +105,7 @@ fn squash<T: Scalar>(
 impl<P: ExactMoments + Evaluate> Evaluate for Squashed<P> {
     fn evaluate_with<T: Scalar>(&self, p: &[T], x: &DVector<T>) -> Result<Prediction<T>> {
         check_point(self, x)?;
+        check_params(self, p)?;
         let v = self.inner.evaluate_with(p, x)?.mean;
         Ok(Prediction::point(DVector::from_fn(v.len(), |j, _| {
             (v[j].sin() * T::cst(9.0) + (v[j] * T::cst(3.0)).sin()) * T::cst(self.max_u[j] / 8.0)
