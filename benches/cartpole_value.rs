@@ -2,9 +2,10 @@
 //! gradient: 10 RBF basis functions squashed to ±10 N, saturating cost of width 0.25,
 //! H = 40, a GP trained on n random transitions of the cart-pole ODE.
 //!
-//! Ids: `exact_J/<n>` (J alone) and `<strategy>_J_grad/<n>` (J and dJ/dθ) for the
-//! exact, linearize and unscented strategies, n ∈ {100, 250}. (The particle strategy
-//! is not implemented yet.)
+//! Ids: `exact_J/<n>` (J alone), `<strategy>_J_grad/<n>` (J and dJ/dθ) for the
+//! exact, linearize, unscented and particles (100 particles on every node)
+//! strategies, and `exact_J_grad_forward/<n>` (the exact gradient by forward
+//! sensitivities instead of reverse chaining), n ∈ {100, 250}.
 
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use nalgebra::{DMatrix, DVector};
@@ -88,6 +89,7 @@ fn bench(c: &mut Criterion) {
             ("exact", Strategy::Exact),
             ("linearize", Strategy::Linearize),
             ("unscented", Strategy::unscented()),
+            ("particles", Strategy::particles(100, 1)),
         ] {
             let plan = compile(&parts, strategy);
             group.bench_with_input(BenchmarkId::new(format!("{name}_J_grad"), n), &n, |b, _| {
@@ -100,6 +102,17 @@ fn bench(c: &mut Criterion) {
                 })
             });
         }
+        // The same gradient by forward sensitivities, against the reverse chaining
+        // that `rollout_with_gradient` uses for Gaussian plans.
+        group.bench_with_input(BenchmarkId::new("exact_J_grad_forward", n), &n, |b, _| {
+            b.iter(|| {
+                black_box(
+                    plan.rollout_with_forward_sensitivities(black_box(&x0), H)
+                        .expect("gradient")
+                        .1,
+                )
+            })
+        });
     }
     group.finish();
 }

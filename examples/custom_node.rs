@@ -1,5 +1,5 @@
 //! A user's own node, written only as a generic point function — no derivative code,
-//! no moment code — gets Linearize, Unscented and gradients for free.
+//! no moment code — gets Linearize, Unscented, Particles and gradients for free.
 //!
 //! The node is one 0.05 s Euler step of a damped, torqued pendulum, with its damping
 //! coefficient as a parameter. It sits in a graph with a linear policy and a
@@ -92,7 +92,13 @@ fn main() -> propel::Result<()> {
             ));
         }
     }
-    for strategy in [Strategy::Linearize, Strategy::unscented()] {
+    // Particles: 200 samples with fixed random numbers, so J is a smooth function of
+    // θ and its reparameterised gradient is checked the same way.
+    for strategy in [
+        Strategy::Linearize,
+        Strategy::unscented(),
+        Strategy::particles(200, 7),
+    ] {
         let mut plan = graph(strategy)?;
         println!("{}", plan.explain());
         let (rollout, grad) = plan.rollout_with_gradient(&x0, 30)?;

@@ -132,8 +132,12 @@ pub trait Evaluate: Node {
     /// For stochastic nodes that can draw function-consistent samples (a GP with
     /// fantasy data): a sampler for `particles` particles at the node's own
     /// parameters. `None`: draws at different points are independent given the
-    /// predictive mean and variance.
-    fn function_sampler(&self, _particles: usize) -> Option<Result<Box<dyn FunctionSampler>>> {
+    /// predictive mean and variance. Over any scalar, so that draws carry
+    /// derivatives with respect to their inputs.
+    fn function_sampler<T: Scalar>(
+        &self,
+        _particles: usize,
+    ) -> Option<Result<Box<dyn FunctionSampler<T>>>> {
         None
     }
 }

@@ -31,6 +31,15 @@ pub trait Scalar: RealField + Copy + From<f64> {
     fn cst(x: f64) -> Self {
         Self::from(x)
     }
+
+    /// Σᵢ aᵢ bᵢ for constants b: the inner loop of kernels that multiply by a fixed
+    /// (data) vector. Dual numbers accumulate their derivative vector directly.
+    #[inline]
+    fn dot_real(a: &[Self], b: &[f64]) -> Self {
+        a.iter()
+            .zip(b)
+            .fold(Self::zero(), |acc, (x, y)| acc + *x * Self::cst(*y))
+    }
 }
 
 impl Scalar for f64 {
@@ -51,6 +60,21 @@ impl<const N: usize> Scalar for DualSVec64<N> {
     #[inline]
     fn re(&self) -> f64 {
         self.re
+    }
+
+    fn dot_real(a: &[Self], b: &[f64]) -> Self {
+        let mut re = 0.0;
+        let mut eps = nalgebra::SVector::<f64, N>::zeros();
+        let mut any = false;
+        for (x, &y) in a.iter().zip(b) {
+            re += x.re * y;
+            if let Some(e) = &x.eps.0 {
+                eps.axpy(y, e, 1.0);
+                any = true;
+            }
+        }
+        let eps = if any { Some(eps) } else { None };
+        DualSVec64::new(re, num_dual::Derivative::new(eps))
     }
 }
 

@@ -158,7 +158,10 @@ fn check_psd(what: &str, c: &DMatrix<f64>) -> Result<(), TestCaseError> {
 }
 
 /// dJ/dθ by Richardson-extrapolated central differences.
+/// Particle values curve more (each particle's trajectory is a sharp function of θ),
+/// so they get a smaller step.
 fn fd_gradient(plan: &mut Plan, x0: &Gaussian, horizon: usize) -> Vec<f64> {
+    let h = if plan.has_particles() { 1e-4 } else { 1e-3 };
     let theta = plan.params().to_vec();
     let mut j = |p: &[f64]| {
         plan.set_params(p).expect("params");
@@ -172,7 +175,7 @@ fn fd_gradient(plan: &mut Plan, x0: &Gaussian, horizon: usize) -> Vec<f64> {
             b[k] -= h;
             (j(&a) - j(&b)) / (2.0 * h)
         };
-        let (d1, d2) = (central(1e-3), central(5e-4));
+        let (d1, d2) = (central(h), central(h / 2.0));
         grad.push((4.0 * d2 - d1) / 3.0);
     }
     plan.set_params(&theta).expect("params");
@@ -195,14 +198,14 @@ proptest! {
 
     #[test]
     fn gaussian_strategies_reproduce_the_kalman_prediction(seed in any::<u64>()) {
-        for strategy in [Strategy::Exact, Strategy::Linearize, Strategy::unscented()] {
+        for strategy in [Strategy::Exact, Strategy::Linearize, Strategy::unscented(), Strategy::particles(40, seed)] {
             kalman_case(seed, strategy)?;
         }
     }
 
     #[test]
     fn linear_gradients_match_finite_differences(seed in any::<u64>()) {
-        for strategy in [Strategy::Exact, Strategy::Linearize, Strategy::unscented()] {
+        for strategy in [Strategy::Exact, Strategy::Linearize, Strategy::unscented(), Strategy::particles(40, seed)] {
             let mut rng = StdRng::seed_from_u64(seed);
             let mut lin = linear_graph(&mut rng, strategy);
             let x0 = gaussian(&mut rng, lin.a.nrows(), 0.5);
@@ -258,7 +261,7 @@ proptest! {
 
     #[test]
     fn pilco_gradients_match_finite_differences(seed in any::<u64>()) {
-        for strategy in [Strategy::Exact, Strategy::Linearize, Strategy::unscented()] {
+        for strategy in [Strategy::Exact, Strategy::Linearize, Strategy::unscented(), Strategy::particles(50, seed)] {
             pilco_gradient_case(seed, strategy)?;
         }
     }
@@ -282,6 +285,23 @@ fn pilco_gradient_case(seed: u64, strategy: Strategy) -> Result<(), TestCaseErro
         }
         let fd = fd_gradient(&mut plan, &x0, 5);
         close(&format!("PILCO dJ/dθ ({strategy})"), &grad, &fd, 1e-5)?;
+        // Forward sensitivities and reverse chaining are the same derivative.
+        let (fr, fgrad) = plan
+            .rollout_with_forward_sensitivities(&x0, 5)
+            .expect("forward");
+        close(
+            &format!("forward vs reverse dJ/dθ ({strategy})"),
+            &fgrad,
+            &grad,
+            1e-10,
+        )?;
+        prop_assert!((fr.value - r.value).abs() <= 1e-12 * r.value.abs().max(1.0));
+        close(
+            "forward vs reverse Var[c]",
+            &fr.cost_var,
+            &r.cost_var,
+            1e-10,
+        )?;
     }
     Ok(())
 }
@@ -469,17 +489,24 @@ proptest! {
             hyp[(d + 1, a)] = -2.5;
         }
         let gp = Gp::new(inputs, targets, hyp).expect("gp");
-        let mut g = GraphBuilder::new(d);
-        let x = g.state();
-        let y = g.node("gp", gp, &x).expect("node");
-        g.set_next_state(&y).expect("next");
-        g.cost("cost", QuadraticCost::new(DVector::zeros(d), DMatrix::identity(d, d)).expect("cost"), &y).expect("cost");
-        let plan = g.compile(&[Strategy::Exact]).expect("compile");
+        let plan = |strategy: Strategy| {
+            let mut g = GraphBuilder::new(d);
+            let x = g.state();
+            let y = g.node("gp", gp.clone(), &x).expect("node");
+            g.set_next_state(&y).expect("next");
+            g.cost("cost", QuadraticCost::new(DVector::zeros(d), DMatrix::identity(d, d)).expect("cost"), &y).expect("cost");
+            g.prefer("cost", &[Strategy::Exact]);
+            g.compile(&[strategy]).expect("compile")
+        };
         let x0 = gaussian(&mut rng, d, 0.3);
         let n = 1_000_000;
-        let exact = plan.rollout(&x0, 1).expect("exact");
-        let particles = plan.rollout_particles(&x0, 1, n, seed).expect("particles");
-        check_particles("GP step", &particles.beliefs[1], &exact.beliefs[1], n)?;
+        let exact = plan(Strategy::Exact).rollout(&x0, 1).expect("exact");
+        let whole = plan(Strategy::Exact).rollout_particles(&x0, 1, n, seed).expect("particles");
+        check_particles("GP step (whole graph on particles)", &whole.beliefs[1], &exact.beliefs[1], n)?;
+        // The Particles strategy on the GP node alone, between exact nodes: the
+        // Gaussian enters by sampling and leaves moment matched.
+        let mixed = plan(Strategy::particles(n, seed)).rollout(&x0, 1).expect("mixed");
+        check_particles("GP step (particle node)", &mixed.beliefs[1], &exact.beliefs[1], n)?;
     }
 }
 
@@ -544,4 +571,58 @@ fn wrong_parameter_lengths_are_typed_errors() {
         plan.set_params(&vec![f64::NAN; n]),
         Err(Error::NonFinite { .. })
     ));
+}
+
+#[test]
+fn particle_strategy_requirements_are_compile_errors() {
+    let mut rng = StdRng::seed_from_u64(5);
+    // A marked GP cannot draw function samples at changing parameters.
+    let build = |count: usize, mark_gp: bool| {
+        let mut rng = StdRng::seed_from_u64(5);
+        let gp = Gp::new(
+            random(&mut rng, 8, 2, 1.0),
+            random(&mut rng, 8, 2, 1.0),
+            DMatrix::from_column_slice(4, 2, &[0.0, 0.0, -0.5, -3.0, 0.0, 0.0, -0.5, -3.0]),
+        )
+        .expect("gp");
+        let mut g = GraphBuilder::new(2);
+        let x = g.state();
+        let y = g.node("gp", gp, &x).expect("node");
+        g.set_next_state(&y).expect("next");
+        g.cost(
+            "cost",
+            QuadraticCost::new(DVector::zeros(2), DMatrix::identity(2, 2)).expect("cost"),
+            &y,
+        )
+        .expect("cost");
+        if mark_gp {
+            g.mark("gp").expect("mark");
+        }
+        g.compile(&[Strategy::particles(count, 1)])
+    };
+    match build(50, true) {
+        Err(Error::UnsupportedStrategy { node, missing, .. }) => {
+            assert_eq!(node, "gp");
+            assert!(missing.contains("marked"), "{missing}");
+        }
+        other => panic!("{other:?}"),
+    }
+    match build(2, false) {
+        Err(Error::UnsupportedStrategy { node, missing, .. }) => {
+            assert_eq!(node, "gp");
+            assert!(missing.contains("2 particles"), "{missing}");
+        }
+        other => panic!("{other:?}"),
+    }
+    let plan = build(50, false).expect("compile");
+    assert!(plan.explain().contains("particles(N=50, seed=1)"));
+    // The reverse chaining of local Jacobians refuses particle nodes by name.
+    let x0 = gaussian(&mut rng, 2, 0.2);
+    match plan.step_jacobian(&x0) {
+        Err(Error::UnsupportedStrategy { node, missing, .. }) => {
+            assert_eq!(node, "gp");
+            assert!(missing.contains("forward sensitivities"), "{missing}");
+        }
+        other => panic!("{other:?}"),
+    }
 }

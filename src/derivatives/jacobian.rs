@@ -6,7 +6,10 @@ use nalgebra::{Const, DMatrix, U1};
 use num_dual::DualSVec64;
 
 /// Directions per forward pass.
-const CHUNK: usize = 8;
+pub const CHUNK: usize = 8;
+
+/// The dual number of one forward pass: a value and [`CHUNK`] directional derivatives.
+pub type Chunk = DualSVec64<CHUNK>;
 
 /// A function ℝⁿ → ℝᵐ written once over any scalar.
 pub trait VectorFn {

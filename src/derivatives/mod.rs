@@ -11,7 +11,7 @@
 mod jacobian;
 mod moment_jacobian;
 
-pub use jacobian::{VectorFn, jacobian};
+pub use jacobian::{CHUNK, Chunk, VectorFn, jacobian};
 pub use moment_jacobian::{
     GaussianMap, MomentJacobian, gaussian_map_jacobian, moment_jacobian, moment_jacobian_at,
     pack_lower, packed_to_full_columns, unpack_lower,

@@ -280,8 +280,13 @@ impl GraphBuilder {
                 .unwrap_or(preferences);
             let mut missing = Vec::new();
             let mut chosen = None;
+            let marked = self.marked.contains(&n.name);
             for &s in prefs {
-                match n.node.supports(s) {
+                match n
+                    .node
+                    .supports(s)
+                    .and_then(|()| particle_check(&n, s, marked))
+                {
                     Ok(()) => {
                         chosen = Some(s);
                         break;
@@ -307,7 +312,7 @@ impl GraphBuilder {
             } else {
                 format!("{strategy}; skipped {}", missing.join("; "))
             };
-            let params = if self.marked.contains(&n.name) {
+            let params = if marked {
                 let p = n.node.params();
                 let block = (offset, p.len());
                 offset += p.len();
@@ -335,4 +340,23 @@ impl GraphBuilder {
             theta,
         ))
     }
+}
+
+/// What the Particles strategy needs beyond point evaluation: more particles than
+/// input dimensions, and function samples (GP nodes) only at fixed parameters.
+fn particle_check(n: &BuiltNode, s: Strategy, marked: bool) -> std::result::Result<(), String> {
+    let Strategy::Particles(p) = s else {
+        return Ok(());
+    };
+    let d = n.node.input_dim();
+    if p.count <= d {
+        return Err(format!(
+            "{} particles cannot represent its {d}-dimensional input (use more than {d})",
+            p.count
+        ));
+    }
+    if marked && n.node.sampler(2).is_some() {
+        return Err("function-consistent samples at marked (changing) parameters".into());
+    }
+    Ok(())
 }

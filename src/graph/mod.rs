@@ -9,8 +9,15 @@
 //!   node from a preference list; [`Plan::explain`] says which and why;
 //! * [`Plan::rollout`] returns per-step beliefs, expected costs and their variances and
 //!   J; [`Plan::rollout_with_gradient`] also dJ/dθ, chaining the nodes' local Jacobians
-//!   in reverse (adjoint) order over the horizon; [`Plan::rollout_particles`] rolls
-//!   samples instead, with function-consistent GP draws (fantasy data).
+//!   in reverse (adjoint) order over the horizon — or, when a node uses
+//!   [`Strategy::Particles`] (whose fantasy data couple the steps), by forward
+//!   sensitivities ([`Plan::rollout_with_forward_sensitivities`]): reparameterised
+//!   gradients with the same random numbers;
+//! * [`Plan::rollout_particles`] keeps the whole graph on samples instead (no moment
+//!   matching between nodes), with function-consistent GP draws (fantasy data).
+//!
+//! Strategies mix in one graph: a Gaussian belief enters a particle node by sampling
+//! and leaves it moment matched, so a GP node may use particles between exact nodes.
 //!
 //! ```
 //! use nalgebra::{dmatrix, dvector, DMatrix, DVector};
@@ -38,11 +45,13 @@
 //! ```
 
 mod builder;
+mod particle_node;
 mod particles;
 mod pilco;
 mod plan;
 mod port;
 mod rollout;
+mod sensitivities;
 mod step_node;
 mod strategy;
 
@@ -53,4 +62,4 @@ pub use plan::Plan;
 pub use port::Port;
 pub use rollout::{Rollout, StepJacobian};
 pub use step_node::{ExactNode, FullNode, PointNode, StepNode};
-pub use strategy::Strategy;
+pub use strategy::{ParticleParams, Strategy};

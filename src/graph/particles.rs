@@ -135,7 +135,7 @@ impl Plan {
         for mut row in state.row_iter_mut() {
             row += x0.mean().transpose();
         }
-        let mut samplers: Vec<Option<Box<dyn FunctionSampler>>> =
+        let mut samplers: Vec<Option<Box<dyn FunctionSampler<f64>>>> =
             Vec::with_capacity(self.nodes.len());
         for n in &self.nodes {
             let s = match n.node.sampler(b) {

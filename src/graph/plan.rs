@@ -1,6 +1,7 @@
 //! A compiled graph: one strategy per node, ready to roll beliefs forward.
 
 use super::Strategy;
+use super::particle_node::{ParticleNoise, ParticleStates, particle_moments};
 use super::step_node::StepNode;
 use crate::belief::{Gaussian, append_moments};
 use crate::derivatives::MomentJacobian;
@@ -81,6 +82,13 @@ impl Plan {
         self.discount
     }
 
+    /// Whether some node is propagated by particles.
+    pub fn has_particles(&self) -> bool {
+        self.nodes
+            .iter()
+            .any(|n| matches!(n.strategy, Strategy::Particles(_)))
+    }
+
     /// node → strategy and why, one line per node, in execution order.
     pub fn explain(&self) -> String {
         let mut out = String::new();
@@ -134,7 +142,13 @@ impl Plan {
 
     /// One step from xₜ: the joint is built node by node with the append rule; with
     /// `record` every node's local Jacobian is kept for the backward pass.
-    pub(crate) fn step(&self, x: &Gaussian, t: usize, record: bool) -> Result<StepRecord> {
+    pub(crate) fn step(
+        &self,
+        x: &Gaussian,
+        t: usize,
+        record: bool,
+        particles: &mut ParticleStates<f64>,
+    ) -> Result<StepRecord> {
         if x.dim() != self.state_dim {
             return Err(Error::dims("state belief", self.state_dim, x.dim()));
         }
@@ -142,7 +156,7 @@ impl Plan {
         let mut cov = x.cov().clone();
         let mut records = Vec::with_capacity(if record { self.nodes.len() } else { 0 });
         let mut cost_idx = Vec::new();
-        for n in &self.nodes {
+        for (index, n) in self.nodes.iter().enumerate() {
             let d_old = mean.len();
             let idx = &n.input;
             let input = Gaussian::new_unchecked(
@@ -155,7 +169,29 @@ impl Plan {
                 step: t,
                 source: Box::new(e),
             };
-            let (moments, jac) = if record {
+            let (moments, jac) = if let Strategy::Particles(p) = n.strategy {
+                if record {
+                    return Err(Error::UnsupportedStrategy {
+                        node: n.name.clone(),
+                        requested: n.strategy.to_string(),
+                        missing: "reverse chaining of local Jacobians (fantasy data couple \
+                                  the steps; rollout_with_gradient uses forward sensitivities)"
+                            .into(),
+                    });
+                }
+                let noise = ParticleNoise::draw(p, index, t, idx.len(), n.node.output_dim())
+                    .map_err(wrap)?;
+                let m = particle_moments(
+                    n.node.as_ref(),
+                    params,
+                    input.mean(),
+                    input.cov(),
+                    &noise,
+                    particles.sampler(index),
+                )
+                .map_err(wrap)?;
+                (m, None)
+            } else if record {
                 let j = n.node.jacobian(n.strategy, params, &input).map_err(wrap)?;
                 (j.moments.clone(), Some(j))
             } else {

@@ -2,6 +2,7 @@
 //! chaining of the nodes' local Jacobians.
 
 use super::Plan;
+use super::particle_node::ParticleStates;
 use super::plan::StepRecord;
 use crate::belief::Gaussian;
 use crate::error::Result;
@@ -35,8 +36,9 @@ impl Plan {
         let (mut cost_mean, mut cost_var) =
             (Vec::with_capacity(horizon), Vec::with_capacity(horizon));
         let mut value = 0.0;
+        let mut particles = ParticleStates::new(self)?;
         for t in 1..=horizon {
-            let mut r = self.step(&beliefs[t - 1], t, record)?;
+            let mut r = self.step(&beliefs[t - 1], t, record, &mut particles)?;
             value += self.discount().powi(t as i32) * r.cost_mean;
             cost_mean.push(r.cost_mean);
             cost_var.push(r.cost_var);
@@ -70,6 +72,9 @@ impl Plan {
         x0: &Gaussian,
         horizon: usize,
     ) -> Result<(Rollout, Vec<f64>)> {
+        if self.has_particles() {
+            return self.rollout_with_forward_sensitivities(x0, horizon);
+        }
         let (rollout, records) = self.forward(x0, horizon, true)?;
         let mut grad = vec![0.0; self.params().len()];
         let d0 = self.state_dim();
@@ -86,7 +91,7 @@ impl Plan {
     /// to the state's mean and covariance and to θ (pilco's `propagated` layout:
     /// rows vec(·), covariance columns in the symmetric-split convention).
     pub fn step_jacobian(&self, x: &Gaussian) -> Result<StepJacobian> {
-        let rec = self.step(x, 1, true)?;
+        let rec = self.step(x, 1, true, &mut ParticleStates::new(self)?)?;
         let d = self.state_dim();
         let np = self.params().len();
         let rows = d + d * d;

@@ -3,13 +3,14 @@
 
 use super::Strategy;
 use crate::belief::{Gaussian, Moments};
-use crate::derivatives::{MomentJacobian, moment_jacobian_at};
+use crate::derivatives::{Chunk, MomentJacobian, moment_jacobian_at};
 use crate::error::{Error, Result};
 use crate::models::fantasy::FunctionSampler;
 use crate::node::{Evaluate, ExactMoments};
 use crate::propagation::{
     linearized_jacobian, linearized_moments, unscented_jacobian, unscented_moments,
 };
+use crate::scalar::Scalar;
 use nalgebra::DMatrix;
 
 /// A node as the engine sees it: shape, parameters, capabilities, and its moments and
@@ -44,19 +45,28 @@ pub trait StepNode: Send + Sync + std::fmt::Debug {
     ) -> Result<MomentJacobian>;
     /// Point predictions for the rows of `xs` (N×D): means (N×E) and, for stochastic
     /// nodes, predictive variances (N×E). Needs point evaluation.
-    fn evaluate_batch(&self, params: Option<&[f64]>, xs: &DMatrix<f64>) -> Result<Batch>;
+    fn evaluate_batch(&self, params: Option<&[f64]>, xs: &DMatrix<f64>) -> Result<Batch<f64>>;
+    /// [`evaluate_batch`](Self::evaluate_batch) on dual numbers (one forward pass of
+    /// [`CHUNK`](crate::derivatives::CHUNK) directions).
+    fn evaluate_batch_dual(
+        &self,
+        params: Option<&[Chunk]>,
+        xs: &DMatrix<Chunk>,
+    ) -> Result<Batch<Chunk>>;
     /// A function-consistent sampler for `particles` particles, for stochastic nodes
     /// that have one (at the node's own parameters).
-    fn sampler(&self, particles: usize) -> Option<Result<Box<dyn FunctionSampler>>>;
+    fn sampler(&self, particles: usize) -> Option<Result<Box<dyn FunctionSampler<f64>>>>;
+    /// [`sampler`](Self::sampler) on dual numbers.
+    fn sampler_dual(&self, particles: usize) -> Option<Result<Box<dyn FunctionSampler<Chunk>>>>;
 }
 
 /// Means (N×E) and, for stochastic nodes, variances (N×E) of a batch of predictions.
-pub type Batch = (DMatrix<f64>, Option<DMatrix<f64>>);
+pub type Batch<T> = (DMatrix<T>, Option<DMatrix<T>>);
 
-fn batch<N: Evaluate>(n: &N, params: Option<&[f64]>, xs: &DMatrix<f64>) -> Result<Batch> {
+fn batch<N: Evaluate, T: Scalar>(n: &N, params: Option<&[T]>, xs: &DMatrix<T>) -> Result<Batch<T>> {
     let e = n.output_dim();
     let mut mean = DMatrix::zeros(xs.nrows(), e);
-    let mut var: Option<DMatrix<f64>> = None;
+    let mut var: Option<DMatrix<T>> = None;
     for r in 0..xs.nrows() {
         let x = xs.row(r).transpose();
         let p = match params {
@@ -75,6 +85,14 @@ fn batch<N: Evaluate>(n: &N, params: Option<&[f64]>, xs: &DMatrix<f64>) -> Resul
 
 const NO_EXACT: &str = "no exact moments (the node does not implement ExactMoments)";
 const NO_POINT: &str = "no point evaluation (the node does not implement Evaluate)";
+
+/// Particle nodes keep sampler state over the horizon: the plan propagates them.
+fn plan_only() -> Error {
+    Error::invalid(
+        "strategy",
+        "particles are propagated by a compiled plan (they keep fantasy state over the horizon)",
+    )
+}
 
 fn unsupported(node: &str, strategy: Strategy, missing: &str) -> Error {
     Error::UnsupportedStrategy {
@@ -118,6 +136,7 @@ fn point_moments<N: Evaluate>(
         Strategy::Linearize => linearized_moments(n, params, input.mean(), input.cov()),
         Strategy::Unscented(up) => unscented_moments(n, params, input.mean(), input.cov(), &up),
         Strategy::Exact => Err(unsupported(n.name(), strategy, NO_EXACT)),
+        Strategy::Particles(_) => Err(plan_only()),
     }
 }
 
@@ -131,6 +150,7 @@ fn point_jacobian<N: Evaluate>(
         Strategy::Linearize => linearized_jacobian(n, params, input.mean(), input.cov()),
         Strategy::Unscented(up) => unscented_jacobian(n, params, input.mean(), input.cov(), &up),
         Strategy::Exact => Err(unsupported(n.name(), strategy, NO_EXACT)),
+        Strategy::Particles(_) => Err(plan_only()),
     }
 }
 
@@ -184,14 +204,28 @@ impl<N: ExactMoments + Send + Sync + std::fmt::Debug> StepNode for ExactNode<N> 
             .map_err(|m| unsupported(self.kind(), strategy, &m))?;
         exact_jacobian(&self.0, params, input)
     }
-    fn evaluate_batch(&self, _params: Option<&[f64]>, _xs: &DMatrix<f64>) -> Result<Batch> {
-        Err(Error::UnsupportedStrategy {
-            node: self.kind().to_string(),
-            requested: "particles".into(),
-            missing: NO_POINT.into(),
-        })
+    fn evaluate_batch(&self, _params: Option<&[f64]>, _xs: &DMatrix<f64>) -> Result<Batch<f64>> {
+        Err(unsupported(
+            self.kind(),
+            Strategy::particles(0, 0),
+            NO_POINT,
+        ))
     }
-    fn sampler(&self, _particles: usize) -> Option<Result<Box<dyn FunctionSampler>>> {
+    fn evaluate_batch_dual(
+        &self,
+        _params: Option<&[Chunk]>,
+        _xs: &DMatrix<Chunk>,
+    ) -> Result<Batch<Chunk>> {
+        Err(unsupported(
+            self.kind(),
+            Strategy::particles(0, 0),
+            NO_POINT,
+        ))
+    }
+    fn sampler(&self, _particles: usize) -> Option<Result<Box<dyn FunctionSampler<f64>>>> {
+        None
+    }
+    fn sampler_dual(&self, _particles: usize) -> Option<Result<Box<dyn FunctionSampler<Chunk>>>> {
         None
     }
 }
@@ -225,10 +259,20 @@ impl<N: Evaluate + Send + Sync + std::fmt::Debug> StepNode for PointNode<N> {
     ) -> Result<MomentJacobian> {
         point_jacobian(&self.0, strategy, params, input)
     }
-    fn evaluate_batch(&self, params: Option<&[f64]>, xs: &DMatrix<f64>) -> Result<Batch> {
+    fn evaluate_batch(&self, params: Option<&[f64]>, xs: &DMatrix<f64>) -> Result<Batch<f64>> {
         batch(&self.0, params, xs)
     }
-    fn sampler(&self, particles: usize) -> Option<Result<Box<dyn FunctionSampler>>> {
+    fn evaluate_batch_dual(
+        &self,
+        params: Option<&[Chunk]>,
+        xs: &DMatrix<Chunk>,
+    ) -> Result<Batch<Chunk>> {
+        batch(&self.0, params, xs)
+    }
+    fn sampler(&self, particles: usize) -> Option<Result<Box<dyn FunctionSampler<f64>>>> {
+        self.0.function_sampler(particles)
+    }
+    fn sampler_dual(&self, particles: usize) -> Option<Result<Box<dyn FunctionSampler<Chunk>>>> {
         self.0.function_sampler(particles)
     }
 }
@@ -264,10 +308,20 @@ impl<N: ExactMoments + Evaluate + Send + Sync + std::fmt::Debug> StepNode for Fu
             _ => point_jacobian(&self.0, strategy, params, input),
         }
     }
-    fn evaluate_batch(&self, params: Option<&[f64]>, xs: &DMatrix<f64>) -> Result<Batch> {
+    fn evaluate_batch(&self, params: Option<&[f64]>, xs: &DMatrix<f64>) -> Result<Batch<f64>> {
         batch(&self.0, params, xs)
     }
-    fn sampler(&self, particles: usize) -> Option<Result<Box<dyn FunctionSampler>>> {
+    fn evaluate_batch_dual(
+        &self,
+        params: Option<&[Chunk]>,
+        xs: &DMatrix<Chunk>,
+    ) -> Result<Batch<Chunk>> {
+        batch(&self.0, params, xs)
+    }
+    fn sampler(&self, particles: usize) -> Option<Result<Box<dyn FunctionSampler<f64>>>> {
+        self.0.function_sampler(particles)
+    }
+    fn sampler_dual(&self, particles: usize) -> Option<Result<Box<dyn FunctionSampler<Chunk>>>> {
         self.0.function_sampler(particles)
     }
 }

@@ -279,13 +279,13 @@ impl Evaluate for Gp {
         Ok(predict_summary(&self.summary, x))
     }
 
-    fn function_sampler(
+    fn function_sampler<T: Scalar>(
         &self,
         particles: usize,
-    ) -> Option<Result<Box<dyn super::fantasy::FunctionSampler>>> {
+    ) -> Option<Result<Box<dyn super::fantasy::FunctionSampler<T>>>> {
         Some(
-            super::fantasy::GpFantasySampler::new(self.summary.clone(), particles)
-                .map(|s| Box::new(s) as Box<dyn super::fantasy::FunctionSampler>),
+            super::fantasy::GpFantasySampler::<T>::new(self.summary.clone(), particles)
+                .map(|s| Box::new(s) as Box<dyn super::fantasy::FunctionSampler<T>>),
         )
     }
 }
