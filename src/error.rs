@@ -107,6 +107,14 @@ pub enum Error {
         /// Why it failed.
         reason: String,
     },
+    /// A file (a checkpoint, a report) could not be written.
+    #[error("cannot write {path}: {reason}")]
+    Write {
+        /// The file or folder.
+        path: String,
+        /// Why it failed.
+        reason: String,
+    },
 }
 
 /// The result type of every fallible propel operation.

@@ -101,6 +101,7 @@ pub mod env;
 pub mod error;
 pub mod fixtures;
 pub mod graph;
+pub mod learning;
 pub mod linalg;
 pub mod models;
 pub mod node;

@@ -60,6 +60,24 @@ impl Dynamics for CartPole {
     }
 }
 
+impl CartPole {
+    /// The system of pilco-matlab's scenario: dt 0.1 s (20 RK4 substeps),
+    /// x₀ ~ N(0, 0.1² I) hanging down at rest, measurement noise 0.01 per state.
+    pub fn pilco_system() -> crate::Result<super::OdeSystem<Self>> {
+        let d = 4;
+        super::OdeSystem::new(
+            Self::default(),
+            0.1,
+            20,
+            crate::belief::Gaussian::new(
+                nalgebra::DVector::from_vec(vec![0.0; 4]),
+                nalgebra::DMatrix::identity(d, d) * 0.01,
+            )?,
+            vec![0.01; d],
+        )
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

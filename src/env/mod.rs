@@ -9,12 +9,20 @@
 //! assert!(x.iter().all(|v| v.abs() < 1e-12));
 //! ```
 
+mod cart_double_pendulum;
 mod cart_pole;
+mod double_pendulum;
+mod pendulum;
+mod system;
 
 use nalgebra::DMatrix;
 use rand::{Rng, RngExt};
 
+pub use cart_double_pendulum::CartDoublePendulum;
 pub use cart_pole::CartPole;
+pub use double_pendulum::DoublePendulum;
+pub use pendulum::Pendulum;
+pub use system::{OdeSystem, System};
 
 /// Continuous-time dynamics ẋ = f(x, u).
 pub trait Dynamics {

@@ -1,0 +1,262 @@
+//! What the PILCO examples share: command-line options, the screen (a per-trial
+//! table and a progress bar while the policy is optimised), plots and the report.
+
+use clap::Parser;
+use indicatif::{ProgressBar, ProgressStyle};
+use plotters::prelude::*;
+use propel::learning::{Observer, PilcoConfig, RunReport, Trial};
+use std::error::Error;
+use std::path::{Path, PathBuf};
+
+/// Options of the PILCO examples.
+#[derive(Parser, Debug)]
+pub struct Args {
+    /// Seed of the run.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Learning trials after the initial random one.
+    #[arg(long, default_value_t = 15)]
+    pub trials: usize,
+    /// Folder for the plots and the checkpoint.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Continue the run whose checkpoint is in this folder (plots go there too).
+    #[arg(long)]
+    pub resume: Option<PathBuf>,
+    /// Write the run's summary as JSON to this file.
+    #[arg(long)]
+    pub report: Option<PathBuf>,
+    /// A small budget for CI: the whole pipeline, checked for degenerate results.
+    #[arg(long)]
+    pub smoke: bool,
+}
+
+impl Args {
+    /// Where plots and checkpoints go.
+    pub fn out_dir(&self, name: &str) -> PathBuf {
+        self.resume
+            .clone()
+            .or_else(|| self.out.clone())
+            .unwrap_or_else(|| PathBuf::from(format!("pilco_out/{name}-seed{}", self.seed)))
+    }
+}
+
+/// The smoke budget: a small policy and few iterations, two learning trials.
+pub fn smoke_config(mut config: PilcoConfig) -> PilcoConfig {
+    config.basis_functions = 5;
+    config.restarts = 0;
+    config.policy_optimizer.max_iterations = 8;
+    config.model_training.optimizer.max_iterations = 30;
+    config
+}
+
+/// The table, the progress bar and the plots.
+pub struct Screen {
+    out: PathBuf,
+    labels: Vec<&'static str>,
+    bar: Option<ProgressBar>,
+    /// Per learning trial: the first and the best J the optimiser saw.
+    pub improvement: Vec<(f64, f64)>,
+    first: Option<f64>,
+    best: f64,
+}
+
+impl Screen {
+    /// A screen writing plots into `out`, with one label per state dimension.
+    pub fn new(out: &Path, labels: Vec<&'static str>) -> Self {
+        println!(
+            "{:>5} {:>6} {:>7} {:>9} {:>6} {:>17} {:>9}  solved",
+            "trial", "data", "GP s", "policy s", "iters", "predicted J ± sd", "real J"
+        );
+        Screen {
+            out: out.to_path_buf(),
+            labels,
+            bar: None,
+            improvement: Vec::new(),
+            first: None,
+            best: f64::INFINITY,
+        }
+    }
+
+    /// Writes the learning curve and the report, and says where everything is.
+    pub fn finish(&self, report: &RunReport, path: Option<&Path>) -> Result<(), Box<dyn Error>> {
+        let curve = self.out.join("learning_curve.svg");
+        learning_curve(report, &curve)?;
+        match report.solved_at_trial {
+            Some(k) => println!("solved at trial {k}"),
+            None => println!("not solved"),
+        }
+        println!(
+            "{:.0} s; plots and checkpoint in {}",
+            report.wall_seconds,
+            self.out.display()
+        );
+        if let Some(path) = path {
+            std::fs::write(path, serde_json::to_string_pretty(&report.summary_json())?)?;
+            println!("report: {}", path.display());
+        }
+        Ok(())
+    }
+
+    /// Fails when the smoke run is degenerate: NaN anywhere, or an optimisation that
+    /// never improved J.
+    pub fn check_smoke(&self, report: &RunReport) -> Result<(), Box<dyn Error>> {
+        for t in &report.trials[1..] {
+            let s = &t.summary;
+            if !(s.predicted_cost.is_finite() && s.real_cost.is_finite()) {
+                return Err(format!("trial {}: non-finite cost", s.trial).into());
+            }
+        }
+        if self.improvement.is_empty() || self.improvement.iter().any(|(f, b)| b >= f) {
+            return Err(format!("J did not improve: {:?}", self.improvement).into());
+        }
+        Ok(())
+    }
+}
+
+impl Observer for Screen {
+    fn optimisation_started(&mut self, restart: usize, budget: usize) {
+        let bar = ProgressBar::new(budget as u64);
+        bar.set_style(
+            ProgressStyle::with_template("  start {prefix} [{bar:30}] {pos}/{len} {msg}")
+                .unwrap_or_else(|_| ProgressStyle::default_bar()),
+        );
+        bar.set_prefix(restart.to_string());
+        self.bar = Some(bar);
+    }
+
+    fn evaluation(&mut self, value: f64, best: f64) {
+        if self.first.is_none() {
+            self.first = Some(value);
+        }
+        self.best = self.best.min(best);
+        if let Some(bar) = &self.bar {
+            bar.inc(1);
+            bar.set_message(format!("J = {value:.3} (best {best:.3})"));
+        }
+    }
+
+    fn trial_finished(&mut self, trial: &Trial) {
+        if let Some(bar) = self.bar.take() {
+            bar.finish_and_clear();
+        }
+        if let Some(first) = self.first.take() {
+            self.improvement.push((first, self.best));
+        }
+        self.best = f64::INFINITY;
+        let s = &trial.summary;
+        println!(
+            "{:>5} {:>6} {:>7.1} {:>9.1} {:>6} {:>8.2} ± {:>6.2} {:>9.2}  {}",
+            s.trial,
+            s.data_points,
+            s.gp_seconds,
+            s.policy_seconds,
+            s.policy_iterations,
+            s.predicted_cost,
+            s.predicted_cost_std,
+            s.real_cost,
+            if s.solved { "yes" } else { "no" }
+        );
+        for note in &trial.notes {
+            println!("        note: {note}");
+        }
+        if let Err(e) = trial_plot(trial, &self.labels, &self.out) {
+            println!("        (plot failed: {e})");
+        }
+    }
+}
+
+/// Predicted state mean ± 2σ against the real trajectory, one panel per state.
+fn trial_plot(trial: &Trial, labels: &[&str], out: &Path) -> Result<(), Box<dyn Error>> {
+    std::fs::create_dir_all(out)?;
+    let path = out.join(format!("trial_{:02}.svg", trial.summary.trial));
+    let root = SVGBackend::new(&path, (1000, 700)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let d = labels.len();
+    let panels = root.split_evenly((d.div_ceil(2), 2));
+    let steps = trial.states.len();
+    for (k, panel) in panels.iter().enumerate().take(d) {
+        let real: Vec<(f64, f64)> = (0..steps).map(|t| (t as f64, trial.states[t][k])).collect();
+        let band: Vec<(f64, f64, f64)> = trial
+            .predicted
+            .iter()
+            .enumerate()
+            .map(|(t, b)| {
+                let sd = b.cov()[(k, k)].max(0.0).sqrt();
+                (t as f64, b.mean()[k] - 2.0 * sd, b.mean()[k] + 2.0 * sd)
+            })
+            .collect();
+        let lo = real
+            .iter()
+            .map(|p| p.1)
+            .chain(band.iter().map(|b| b.1))
+            .fold(f64::INFINITY, f64::min);
+        let hi = real
+            .iter()
+            .map(|p| p.1)
+            .chain(band.iter().map(|b| b.2))
+            .fold(f64::NEG_INFINITY, f64::max);
+        let pad = 0.05 * (hi - lo).max(1e-3);
+        let mut chart = ChartBuilder::on(panel)
+            .caption(labels[k], ("sans-serif", 18))
+            .margin(10)
+            .x_label_area_size(25)
+            .y_label_area_size(45)
+            .build_cartesian_2d(0.0..(steps.max(2) - 1) as f64, (lo - pad)..(hi + pad))?;
+        chart.configure_mesh().x_desc("step").draw()?;
+        if !band.is_empty() {
+            let mut area: Vec<(f64, f64)> = band.iter().map(|b| (b.0, b.2)).collect();
+            area.extend(band.iter().rev().map(|b| (b.0, b.1)));
+            chart.draw_series(std::iter::once(Polygon::new(area, BLUE.mix(0.2))))?;
+            chart.draw_series(LineSeries::new(
+                trial
+                    .predicted
+                    .iter()
+                    .enumerate()
+                    .map(|(t, b)| (t as f64, b.mean()[k])),
+                &BLUE,
+            ))?;
+        }
+        chart.draw_series(LineSeries::new(real, &RED))?;
+    }
+    root.present()?;
+    Ok(())
+}
+
+/// Predicted and real J per trial.
+fn learning_curve(report: &RunReport, path: &Path) -> Result<(), Box<dyn Error>> {
+    if let Some(dir) = path.parent() {
+        std::fs::create_dir_all(dir)?;
+    }
+    let root = SVGBackend::new(path, (800, 500)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let pts = |f: &dyn Fn(&Trial) -> f64| -> Vec<(f64, f64)> {
+        report
+            .trials
+            .iter()
+            .filter(|t| f(t).is_finite())
+            .map(|t| (t.summary.trial as f64, f(t)))
+            .collect()
+    };
+    let real = pts(&|t| t.summary.real_cost);
+    let predicted = pts(&|t| t.summary.predicted_cost);
+    let hi = real
+        .iter()
+        .chain(&predicted)
+        .map(|p| p.1)
+        .fold(1.0, f64::max);
+    let mut chart = ChartBuilder::on(&root)
+        .caption(
+            "J per trial: predicted (blue), real (red)",
+            ("sans-serif", 20),
+        )
+        .margin(10)
+        .x_label_area_size(30)
+        .y_label_area_size(45)
+        .build_cartesian_2d(0.0..(report.trials.len().max(2) - 1) as f64, 0.0..hi * 1.05)?;
+    chart.configure_mesh().x_desc("trial").y_desc("J").draw()?;
+    chart.draw_series(LineSeries::new(predicted, &BLUE))?;
+    chart.draw_series(LineSeries::new(real, &RED))?;
+    root.present()?;
+    Ok(())
+}

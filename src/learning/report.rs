@@ -1,0 +1,71 @@
+//! What a trial and a run report.
+
+use crate::belief::Gaussian;
+use serde::{Deserialize, Serialize};
+
+/// The summary line of one trial (the `--report` schema of the examples).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrialSummary {
+    /// Trial number: 0 is the initial exploration, learning trials count from 1.
+    pub trial: usize,
+    /// Transitions the model was trained on (0 for the exploration trial).
+    pub data_points: usize,
+    /// Seconds spent fitting the dynamics model.
+    pub gp_seconds: f64,
+    /// Seconds spent optimising the policy.
+    pub policy_seconds: f64,
+    /// L-BFGS iterations of the policy optimisation (all restarts).
+    pub policy_iterations: u64,
+    /// The predicted J = Σₜ E\[c(xₜ)\] of the applied policy (NaN before a model).
+    pub predicted_cost: f64,
+    /// √(Σₜ Var\[c(xₜ)\]): the spread of the prediction, ignoring correlations between
+    /// steps (pilco's per-step error bars, summed in quadrature).
+    pub predicted_cost_std: f64,
+    /// Σₜ c(xₜ) of the real trajectory.
+    pub real_cost: f64,
+    /// Whether the real cost stayed below the threshold over the trial's end.
+    pub solved: bool,
+}
+
+/// Everything one trial produced: the summary, the prediction and the real
+/// trajectory.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Trial {
+    /// The summary line.
+    pub summary: TrialSummary,
+    /// The predicted state beliefs x₀ … x_H (empty for the exploration trial).
+    pub predicted: Vec<Gaussian>,
+    /// The real states x₀ … x_H.
+    pub states: Vec<Vec<f64>>,
+    /// The actions applied, u₀ … u_{H−1}.
+    pub actions: Vec<Vec<f64>>,
+    /// The real step costs c(x₁) … c(x_H).
+    pub costs: Vec<f64>,
+    /// Notes on what went wrong and how it was handled (restarts, line searches).
+    pub notes: Vec<String>,
+}
+
+/// A whole run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunReport {
+    /// The run's seed.
+    pub seed: u64,
+    /// The first solved learning trial, if any.
+    pub solved_at_trial: Option<usize>,
+    /// Wall-clock seconds of the run (resumed runs add up).
+    pub wall_seconds: f64,
+    /// Every trial, the exploration trial first.
+    pub trials: Vec<Trial>,
+}
+
+impl RunReport {
+    /// The `--report` JSON: seed, solved_at_trial, wall_seconds and the summaries.
+    pub fn summary_json(&self) -> serde_json::Value {
+        serde_json::json!({
+            "seed": self.seed,
+            "solved_at_trial": self.solved_at_trial,
+            "wall_seconds": self.wall_seconds,
+            "trials": self.trials.iter().map(|t| &t.summary).collect::<Vec<_>>(),
+        })
+    }
+}
