@@ -12,42 +12,16 @@
 mod common;
 
 use clap::Parser;
-use common::{Args, Screen, smoke_config};
-use propel::learning::{Pilco, PilcoConfig, Runner, Scenario};
+use propel::learning::{Pilco, Scenario};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let args = Args::parse();
-    let config = PilcoConfig::default();
-    let config = if args.smoke {
-        smoke_config(config)
-    } else {
-        config
-    };
-    let mut pilco = Pilco::new(Scenario::cart_pole()?, config);
-
-    let out = args.out_dir("cart-pole");
-    let mut runner = Runner::new(args.seed, if args.smoke { 2 } else { args.trials });
-    runner.checkpoint_dir = Some(out.clone());
-    let mut screen = Screen::new(
-        &out,
-        vec![
-            "cart position x (m)",
-            "cart velocity (m/s)",
-            "angular velocity (rad/s)",
-            "angle θ (rad)",
-        ],
-    );
-    let report = match &args.resume {
-        Some(dir) => {
-            let checkpoint = Runner::load(dir)?;
-            runner.seed = checkpoint.runner.seed;
-            runner.resume(&mut pilco, &mut screen, checkpoint)?
-        }
-        None => runner.run(&mut pilco, &mut screen)?,
-    };
-    screen.finish(&report, args.report.as_deref())?;
-    if args.smoke {
-        screen.check_smoke(&report)?;
-    }
-    Ok(())
+    let args = common::Args::parse();
+    let mut pilco = Pilco::new(Scenario::cart_pole()?, common::config(&args));
+    let labels = vec![
+        "cart position x (m)",
+        "cart velocity (m/s)",
+        "angular velocity (rad/s)",
+        "angle θ (rad)",
+    ];
+    common::run(&args, "cart-pole", &mut pilco, labels)
 }

@@ -4,7 +4,7 @@
 use clap::Parser;
 use indicatif::{ProgressBar, ProgressStyle};
 use plotters::prelude::*;
-use propel::learning::{Observer, PilcoConfig, RunReport, Trial};
+use propel::learning::{Algorithm, Observer, PilcoConfig, RunReport, Runner, Trial};
 use std::error::Error;
 use std::path::{Path, PathBuf};
 
@@ -41,8 +41,46 @@ impl Args {
     }
 }
 
+/// Runs (or, with `--resume`, continues) `algorithm` with checkpoints, the table and
+/// the plots; writes the report; under `--smoke` fails on a degenerate result.
+pub fn run<A: Algorithm>(
+    args: &Args,
+    name: &str,
+    algorithm: &mut A,
+    labels: Vec<&'static str>,
+) -> Result<(), Box<dyn Error>> {
+    let out = args.out_dir(name);
+    let mut runner = Runner::new(args.seed, if args.smoke { 2 } else { args.trials });
+    runner.checkpoint_dir = Some(out.clone());
+    let mut screen = Screen::new(&out, labels);
+    let report = match &args.resume {
+        Some(dir) => {
+            let checkpoint = Runner::load(dir)?;
+            runner.seed = checkpoint.runner.seed;
+            runner.resume(algorithm, &mut screen, checkpoint)?
+        }
+        None => runner.run(algorithm, &mut screen)?,
+    };
+    screen.finish(&report, args.report.as_deref())?;
+    if args.smoke {
+        screen.check_smoke(&report)?;
+    }
+    Ok(())
+}
+
+/// PILCO's settings: the defaults (10 RBF basis functions — the policy gradient's
+/// cost grows with the square of the basis: pilco's 50 take 1.5 s per J(θ)
+/// evaluation, 10 take 40 ms), or the smoke budget under `--smoke`.
+pub fn config(args: &Args) -> PilcoConfig {
+    if args.smoke {
+        smoke_config(PilcoConfig::default())
+    } else {
+        PilcoConfig::default()
+    }
+}
+
 /// The smoke budget: a small policy and few iterations, two learning trials.
-pub fn smoke_config(mut config: PilcoConfig) -> PilcoConfig {
+fn smoke_config(mut config: PilcoConfig) -> PilcoConfig {
     config.basis_functions = 5;
     config.restarts = 0;
     config.policy_optimizer.max_iterations = 8;
@@ -103,7 +141,7 @@ impl Screen {
     pub fn check_smoke(&self, report: &RunReport) -> Result<(), Box<dyn Error>> {
         for t in &report.trials[1..] {
             let s = &t.summary;
-            if !(s.predicted_cost.is_finite() && s.real_cost.is_finite()) {
+            if !(s.predicted_cost.is_some_and(f64::is_finite) && s.real_cost.is_finite()) {
                 return Err(format!("trial {}: non-finite cost", s.trial).into());
             }
         }
@@ -146,14 +184,16 @@ impl Observer for Screen {
         self.best = f64::INFINITY;
         let s = &trial.summary;
         println!(
-            "{:>5} {:>6} {:>7.1} {:>9.1} {:>6} {:>8.2} ± {:>6.2} {:>9.2}  {}",
+            "{:>5} {:>6} {:>7.1} {:>9.1} {:>6} {:>17} {:>9.2}  {}",
             s.trial,
             s.data_points,
             s.gp_seconds,
             s.policy_seconds,
             s.policy_iterations,
-            s.predicted_cost,
-            s.predicted_cost_std,
+            match (s.predicted_cost, s.predicted_cost_std) {
+                (Some(j), Some(sd)) => format!("{j:.2} ± {sd:.2}"),
+                _ => "—".into(),
+            },
             s.real_cost,
             if s.solved { "yes" } else { "no" }
         );
@@ -239,7 +279,7 @@ fn learning_curve(report: &RunReport, path: &Path) -> Result<(), Box<dyn Error>>
             .collect()
     };
     let real = pts(&|t| t.summary.real_cost);
-    let predicted = pts(&|t| t.summary.predicted_cost);
+    let predicted = pts(&|t| t.summary.predicted_cost.unwrap_or(f64::NAN));
     let hi = real
         .iter()
         .chain(&predicted)

@@ -52,10 +52,12 @@ impl Default for PilcoConfig {
                 ..TrainingOptions::default()
             },
             policy_optimizer: MinimizeOptions {
-                max_iterations: 100,
+                max_iterations: 150,
+                initial_step: Some(0.5),
+                retries: 3,
                 ..MinimizeOptions::default()
             },
-            restarts: 1,
+            restarts: 0,
         }
     }
 }
@@ -268,7 +270,9 @@ where
         let x0 = self.system().initial().clone();
         let mut best: Option<Minimum> = None;
         let (mut iterations, mut notes) = (0, Vec::new());
-        for (restart, theta0) in starts.into_iter().enumerate() {
+        let mut restart = 0;
+        while restart < starts.len() {
+            let theta0 = starts[restart].clone();
             let plan = self.plan(model, &theta0)?;
             let budget = self.config.policy_optimizer.max_iterations as usize;
             observer.optimisation_started(restart, budget);
@@ -290,8 +294,16 @@ where
                         best = Some(m);
                     }
                 }
-                Err(e) => notes.push(format!("start {restart} failed: {e}")),
+                Err(e) => {
+                    notes.push(format!("start {restart} failed: {e}"));
+                    // The previous policy may be unusable under the new model: a
+                    // fresh random start takes its place (a few times at most).
+                    if best.is_none() && restart < 3 + self.config.restarts {
+                        starts.push(self.random_policy(rng)?);
+                    }
+                }
             }
+            restart += 1;
         }
         let best = best.ok_or_else(|| Error::Optimisation {
             reason: format!("no policy start could be evaluated: {}", notes.join("; ")),
@@ -350,8 +362,8 @@ where
                     gp_seconds: 0.0,
                     policy_seconds: 0.0,
                     policy_iterations: 0,
-                    predicted_cost: f64::NAN,
-                    predicted_cost_std: f64::NAN,
+                    predicted_cost: None,
+                    predicted_cost_std: None,
                     real_cost,
                     solved: self.solved(&costs),
                 },
@@ -424,8 +436,8 @@ where
                 gp_seconds,
                 policy_seconds,
                 policy_iterations: iterations,
-                predicted_cost: prediction.value,
-                predicted_cost_std: prediction.cost_var.iter().sum::<f64>().max(0.0).sqrt(),
+                predicted_cost: Some(prediction.value),
+                predicted_cost_std: Some(prediction.cost_var.iter().sum::<f64>().max(0.0).sqrt()),
                 real_cost: costs.iter().sum(),
                 solved: self.solved(&costs),
             },

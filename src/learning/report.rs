@@ -16,11 +16,11 @@ pub struct TrialSummary {
     pub policy_seconds: f64,
     /// L-BFGS iterations of the policy optimisation (all restarts).
     pub policy_iterations: u64,
-    /// The predicted J = Σₜ E\[c(xₜ)\] of the applied policy (NaN before a model).
-    pub predicted_cost: f64,
+    /// The predicted J = Σₜ E\[c(xₜ)\] of the applied policy (none before a model).
+    pub predicted_cost: Option<f64>,
     /// √(Σₜ Var\[c(xₜ)\]): the spread of the prediction, ignoring correlations between
     /// steps (pilco's per-step error bars, summed in quadrature).
-    pub predicted_cost_std: f64,
+    pub predicted_cost_std: Option<f64>,
     /// Σₜ c(xₜ) of the real trajectory.
     pub real_cost: f64,
     /// Whether the real cost stayed below the threshold over the trial's end.

@@ -58,7 +58,7 @@ impl<T: Scalar> Default for Fantasy<T> {
 
 /// The fantasy sampler of a GP summary with a variance term (full GP or FITC). With
 /// dual numbers its draws carry exact first derivatives (not second: the quadratic
-/// forms in W are evaluated by [`bilinear`]).
+/// forms in W are evaluated by a bilinear identity that is exact to first order).
 #[derive(Debug, Clone)]
 pub struct GpFantasySampler<T: Scalar> {
     summary: GpSummary<f64>,

@@ -22,6 +22,17 @@ pub struct MinimizeOptions {
     pub memory: usize,
     /// Stop when ‖∇f‖ falls below this (default 1e-6).
     pub tolerance_grad: f64,
+    /// The length of the first step. L-BFGS's first step is −∇f unscaled, which
+    /// overshoots wildly when the gradient is large; with `Some(δ)` the problem is
+    /// rescaled, x = x₀ + c·y with c² = δ/‖∇f(x₀)‖, so that the first step has length δ
+    /// (default `None`: unscaled).
+    #[serde(default)]
+    pub initial_step: Option<f64>,
+    /// When a line search fails (a non-finite value, no descent), start again from
+    /// the best point, rescaled, up to this many times within the iteration budget
+    /// (default 0).
+    #[serde(default)]
+    pub retries: usize,
 }
 
 impl Default for MinimizeOptions {
@@ -30,6 +41,8 @@ impl Default for MinimizeOptions {
             max_iterations: 300,
             memory: 10,
             tolerance_grad: 1e-6,
+            initial_step: None,
+            retries: 0,
         }
     }
 }
@@ -135,6 +148,93 @@ pub fn minimize<O: Objective>(
     x0: Vec<f64>,
     options: &MinimizeOptions,
 ) -> Result<Minimum> {
+    let mut best = scaled_run(objective, x0, options, options.max_iterations)?;
+    let (mut iterations, mut evaluations) = (best.iterations, best.evaluations);
+    let mut notes = vec![best.termination.clone()];
+    for _ in 0..options.retries {
+        let left = options.max_iterations.saturating_sub(iterations);
+        if !best.termination.starts_with("Line search") || left == 0 {
+            break;
+        }
+        let next = scaled_run(objective, best.x.clone(), options, left)?;
+        iterations += next.iterations.max(1);
+        evaluations += next.evaluations;
+        notes.push(format!(
+            "restarted from the best point: {}",
+            next.termination
+        ));
+        let improved = next.value < best.value;
+        if improved {
+            best = next;
+        } else {
+            best.termination = next.termination;
+            break;
+        }
+    }
+    best.iterations = iterations;
+    best.evaluations = evaluations;
+    best.termination = notes.join("; ");
+    Ok(best)
+}
+
+/// f(x₀ + c·y) over y, for the initial-step scaling.
+struct Scaled<'a, O> {
+    inner: &'a O,
+    origin: Vec<f64>,
+    scale: f64,
+}
+
+impl<O: Objective> Objective for Scaled<'_, O> {
+    fn value_and_gradient(&self, y: &[f64]) -> Result<(f64, Vec<f64>)> {
+        let x: Vec<f64> = self
+            .origin
+            .iter()
+            .zip(y)
+            .map(|(o, v)| o + self.scale * v)
+            .collect();
+        let (f, g) = self.inner.value_and_gradient(&x)?;
+        Ok((f, g.into_iter().map(|v| v * self.scale).collect()))
+    }
+}
+
+/// One L-BFGS run from `x0`, rescaled when the options ask for it.
+fn scaled_run<O: Objective>(
+    objective: &O,
+    x0: Vec<f64>,
+    options: &MinimizeOptions,
+    max_iterations: u64,
+) -> Result<Minimum> {
+    let Some(step) = options.initial_step else {
+        return run(objective, x0, options, max_iterations);
+    };
+    let (_, g) = objective
+        .value_and_gradient(&x0)
+        .map_err(|e| Error::Optimisation {
+            reason: format!("cannot evaluate the starting point: {e}"),
+        })?;
+    let norm = g.iter().map(|v| v * v).sum::<f64>().sqrt();
+    let scale = if norm > 0.0 && norm.is_finite() {
+        (step / norm).sqrt()
+    } else {
+        1.0
+    };
+    let scaled = Scaled {
+        inner: objective,
+        origin: x0.clone(),
+        scale,
+    };
+    let mut m = run(&scaled, vec![0.0; x0.len()], options, max_iterations)?;
+    m.x = x0.iter().zip(&m.x).map(|(o, v)| o + scale * v).collect();
+    m.evaluations += 1;
+    Ok(m)
+}
+
+fn run<O: Objective>(
+    objective: &O,
+    x0: Vec<f64>,
+    options: &MinimizeOptions,
+    max_iterations: u64,
+) -> Result<Minimum> {
     let seen = Tracker::default();
     let memo = Memo {
         objective,
@@ -147,7 +247,7 @@ pub fn minimize<O: Objective>(
         .with_tolerance_grad(options.tolerance_grad)
         .map_err(|e| Error::invalid("tolerance_grad", e.to_string()))?;
     let outcome = Executor::new(memo, solver)
-        .configure(|s| s.param(x0).max_iters(options.max_iterations))
+        .configure(|s| s.param(x0).max_iters(max_iterations))
         .run();
     let (iterations, termination) = match &outcome {
         Ok(res) => (

@@ -43,10 +43,14 @@ pub fn phase_moments<T: Scalar>(phases: &[Phase], m: &DVector<T>, s: &DMatrix<T>
     let mut cov = DMatrix::zeros(k, k);
     for j in 0..k {
         for l in 0..=j {
+            // q (e^{±v} − 1) with q = e^{−h}, h = (σ_jj + σ_ll)/2, written as
+            // e^{±v − h} − q: for large variances q underflows and e^v overflows, and
+            // their product would be 0·∞.
+            let h = (sig[(j, j)] + sig[(l, l)]) * half;
             let q = damp[j] * damp[l];
             let v = sig[(j, l)];
-            let c = (q * (v.exp() - T::one()) * (mu[j] - mu[l]).cos()
-                - q * ((-v).exp() - T::one()) * (mu[j] + mu[l]).cos())
+            let c = (((v - h).exp() - q) * (mu[j] - mu[l]).cos()
+                - ((-v - h).exp() - q) * (mu[j] + mu[l]).cos())
                 * T::cst(0.5 * phases[j].amplitude * phases[l].amplitude);
             cov[(j, l)] = c;
             cov[(l, j)] = c;
@@ -65,4 +69,32 @@ pub fn phase_values<T: Scalar>(phases: &[Phase], x: &DVector<T>) -> DVector<T> {
         let p = &phases[k];
         (x[p.index] * T::cst(p.scale) + T::cst(p.shift)).sin() * T::cst(p.amplitude)
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::node::ExactMoments;
+    use crate::transforms::Trig;
+
+    /// For a huge angle variance sin and cos become independent with variance ½; the
+    /// factors e^{−σ} and e^{σ} of the covariance must not be formed separately.
+    #[test]
+    fn huge_variances_give_the_uniform_limit() {
+        let trig = Trig::unit(1, vec![0]).expect("trig");
+        for s in [700.0, 800.0, 1e5] {
+            let g = crate::belief::Gaussian::new(
+                DVector::from_vec(vec![0.3]),
+                DMatrix::from_element(1, 1, s),
+            )
+            .expect("belief");
+            let m = trig.propagate(&g).expect("moments");
+            assert!(m.mean.amax() < 1e-100, "{s}: {}", m.mean);
+            assert!(
+                (&m.cov - DMatrix::identity(2, 2) * 0.5).amax() < 1e-12,
+                "{s}: {}",
+                m.cov
+            );
+        }
+    }
 }

@@ -1,0 +1,22 @@
+//! PILCO learns the pendulum swing-up from scratch: one trial of random actions,
+//! then per trial a GP dynamics model, a policy optimised on the model's predicted
+//! cost, and a 4 s trial on the simulated system with it.
+//!
+//! Prints a table per trial, shows a progress bar while the policy is optimised and
+//! writes, per trial, the predicted state (mean ± 2σ) against the real trajectory,
+//! plus the learning curve, into `pilco_out/pendulum-seed<seed>/` (or `--out`), with
+//! a checkpoint from which `--resume DIR` continues.
+//!
+//! Run: `cargo run --release --example pilco_pendulum [-- --seed 2 --report run.json]`.
+
+mod common;
+
+use clap::Parser;
+use propel::learning::{Pilco, Scenario};
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let args = common::Args::parse();
+    let mut pilco = Pilco::new(Scenario::pendulum()?, common::config(&args));
+    let labels = vec!["angular velocity (rad/s)", "angle θ (rad)"];
+    common::run(&args, "pendulum", &mut pilco, labels)
+}

@@ -1,0 +1,153 @@
+//! The learning loop: checkpoints keep every finished trial, a resumed run continues
+//! exactly, and PILCO's pipeline gives finite, improving predictions.
+
+use propel::Error;
+use propel::learning::{
+    Algorithm, Observer, Pilco, PilcoConfig, Runner, Scenario, Silent, Trial, TrialSummary,
+};
+use rand::RngExt;
+use rand::rngs::StdRng;
+use std::path::PathBuf;
+
+fn temp_dir(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("propel-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
+fn tiny() -> PilcoConfig {
+    let mut c = PilcoConfig {
+        basis_functions: 4,
+        restarts: 0,
+        ..PilcoConfig::default()
+    };
+    c.policy_optimizer.max_iterations = 4;
+    c.model_training.optimizer.max_iterations = 20;
+    c
+}
+
+/// Without timings, which differ between runs.
+fn trajectory(t: &Trial) -> (Vec<Vec<f64>>, Vec<f64>, Option<f64>) {
+    (t.states.clone(), t.costs.clone(), t.summary.predicted_cost)
+}
+
+#[test]
+fn a_resumed_run_continues_exactly() {
+    let scenario = || Scenario::pendulum().expect("scenario");
+    let dir = temp_dir("resume");
+    let mut whole = Runner::new(4, 2);
+    whole.checkpoint_dir = Some(dir.join("whole"));
+    let full = whole
+        .run(&mut Pilco::new(scenario(), tiny()), &mut Silent)
+        .expect("run");
+    assert_eq!(full.trials.len(), 3);
+
+    let mut first = Runner::new(4, 1);
+    first.checkpoint_dir = Some(dir.join("part"));
+    first
+        .run(&mut Pilco::new(scenario(), tiny()), &mut Silent)
+        .expect("run");
+    let checkpoint = Runner::load(&dir.join("part")).expect("checkpoint");
+    let mut rest = checkpoint.runner.clone();
+    rest.trials = 2;
+    let resumed = rest
+        .resume(&mut Pilco::new(scenario(), tiny()), &mut Silent, checkpoint)
+        .expect("resume");
+    assert_eq!(resumed.trials.len(), 3);
+    for (a, b) in full.trials.iter().zip(&resumed.trials) {
+        assert_eq!(trajectory(a), trajectory(b));
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn pilco_predictions_are_finite_and_the_policy_search_improves_j() {
+    struct Watch(Vec<(f64, f64)>);
+    impl Observer for Watch {
+        fn evaluation(&mut self, value: f64, best: f64) {
+            self.0.push((value, best));
+        }
+    }
+    let mut watch = Watch(Vec::new());
+    let mut config = tiny();
+    config.policy_optimizer.max_iterations = 10;
+    let report = Runner::new(2, 1)
+        .run(
+            &mut Pilco::new(Scenario::cart_pole().expect("scenario"), config),
+            &mut watch,
+        )
+        .expect("run");
+    let t = &report.trials[1];
+    let (predicted, sd) = (
+        t.summary.predicted_cost.expect("prediction"),
+        t.summary.predicted_cost_std.expect("prediction"),
+    );
+    assert!(predicted.is_finite() && sd >= 0.0);
+    assert_eq!(t.predicted.len(), 41);
+    assert_eq!(t.states.len(), 41);
+    assert_eq!(t.summary.data_points, 40);
+    let (first, last) = (watch.0[0].0, watch.0.last().expect("evaluations").1);
+    assert!(last < first, "J did not improve: {first} → {last}");
+    // The predicted J is that of the applied (best) policy.
+    assert!((predicted - last).abs() < 1e-9 * last);
+}
+
+/// Fails at trial 2: the checkpoint still holds trials 0 and 1.
+struct Flaky;
+
+impl Algorithm for Flaky {
+    type State = usize;
+    fn trial(
+        &mut self,
+        trial: usize,
+        rng: &mut StdRng,
+        _: &mut dyn Observer,
+    ) -> propel::Result<Trial> {
+        if trial == 2 {
+            return Err(Error::Optimisation {
+                reason: "a failing trial".into(),
+            });
+        }
+        Ok(Trial {
+            summary: TrialSummary {
+                trial,
+                data_points: trial,
+                gp_seconds: 0.0,
+                policy_seconds: 0.0,
+                policy_iterations: 0,
+                predicted_cost: Some(1.0),
+                predicted_cost_std: Some(0.0),
+                real_cost: rng.random_range(0.0..1.0),
+                solved: false,
+            },
+            predicted: Vec::new(),
+            states: Vec::new(),
+            actions: Vec::new(),
+            costs: Vec::new(),
+            notes: Vec::new(),
+        })
+    }
+    fn state(&self) -> usize {
+        7
+    }
+    fn restore(&mut self, _: usize) -> propel::Result<()> {
+        Ok(())
+    }
+}
+
+#[test]
+fn a_failing_trial_keeps_every_finished_one_in_the_checkpoint() {
+    let dir = temp_dir("flaky");
+    let mut runner = Runner::new(1, 5);
+    runner.checkpoint_dir = Some(dir.clone());
+    assert!(runner.run(&mut Flaky, &mut Silent).is_err());
+    let checkpoint = Runner::load::<usize>(&dir).expect("checkpoint");
+    assert_eq!(checkpoint.report.trials.len(), 2);
+    assert_eq!(checkpoint.state, 7);
+    // A missing checkpoint is a typed error.
+    assert!(matches!(
+        Runner::load::<usize>(&dir.join("nowhere")),
+        Err(Error::Load { .. })
+    ));
+    let _ = std::fs::remove_dir_all(&dir);
+}
