@@ -199,7 +199,7 @@ fn run_trig(case: &Value, kind: &str) -> Res<Outputs> {
     Ok(moment_outputs(&j, ["M", "V", "C"], ["m", "v"]))
 }
 
-fn policy_outputs<P: ExactMoments>(p: &P, case: &Value) -> Res<Outputs> {
+fn policy_outputs<P: ExactMoments + Sync>(p: &P, case: &Value) -> Res<Outputs> {
     let g = gaussian(case, "inputs.m", "inputs.s")?;
     let want = vector(case, "inputs.p_vector")?;
     if want.as_slice() != p.params().as_slice() {
@@ -232,7 +232,7 @@ fn max_u(case: &Value) -> Res<Vec<f64>> {
     Ok(mat(case, "inputs.policy.maxU")?.as_slice().to_vec())
 }
 
-fn run_cost<C: ExactMoments>(c: &C, case: &Value) -> Res<Outputs> {
+fn run_cost<C: ExactMoments + Sync>(c: &C, case: &Value) -> Res<Outputs> {
     let g = gaussian(case, "inputs.m", "inputs.s")?;
     let d = g.dim();
     let j = moment_jacobian(c, &g, false).map_err(err)?;

@@ -221,7 +221,7 @@ fn finite_differences<N: ExactMoments>(
     }
 }
 
-fn check_fd<N: ExactMoments>(
+fn check_fd<N: ExactMoments + Sync>(
     name: &str,
     node: &N,
     g: &Gaussian,

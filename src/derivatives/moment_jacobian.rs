@@ -118,7 +118,7 @@ impl<F: GaussianMap> VectorFn for Adapter<'_, F> {
 /// // dE[sin x]/dm = exp(-s/2) cos m
 /// assert!((j.dm[(0, 0)] - (-0.1f64).exp() * 0.3f64.cos()).abs() < 1e-14);
 /// ```
-pub fn moment_jacobian<N: ExactMoments>(
+pub fn moment_jacobian<N: ExactMoments + Sync>(
     node: &N,
     input: &Gaussian,
     with_params: bool,
@@ -135,7 +135,7 @@ pub fn moment_jacobian<N: ExactMoments>(
 /// Like [`moment_jacobian`] for x ~ N(m, s) given as matrices; with `params =
 /// Some(θ)` the node is evaluated at θ (instead of its own parameters) and `dp` holds
 /// the derivatives with respect to θ, otherwise `dp` has no columns.
-pub fn moment_jacobian_at<N: ExactMoments>(
+pub fn moment_jacobian_at<N: ExactMoments + Sync>(
     node: &N,
     m: &DVector<f64>,
     s: &DMatrix<f64>,
@@ -146,7 +146,7 @@ pub fn moment_jacobian_at<N: ExactMoments>(
 
 /// Moments of any [`GaussianMap`] for N(m, s) and their Jacobians with respect to m,
 /// s and (when given) `params`, by dual numbers, in the layout of [`MomentJacobian`].
-pub fn gaussian_map_jacobian<F: GaussianMap>(
+pub fn gaussian_map_jacobian<F: GaussianMap + Sync>(
     map: &F,
     m: &DVector<f64>,
     s: &DMatrix<f64>,

@@ -113,7 +113,7 @@ fn exact_moments<N: ExactMoments>(
     }
 }
 
-fn exact_jacobian<N: ExactMoments>(
+fn exact_jacobian<N: ExactMoments + Sync>(
     n: &N,
     params: Option<&[f64]>,
     input: &Gaussian,
@@ -126,7 +126,7 @@ fn exact_jacobian<N: ExactMoments>(
     moment_jacobian_at(n, input.mean(), input.cov(), params)
 }
 
-fn point_moments<N: Evaluate>(
+fn point_moments<N: Evaluate + Sync>(
     n: &N,
     strategy: Strategy,
     params: Option<&[f64]>,
@@ -140,7 +140,7 @@ fn point_moments<N: Evaluate>(
     }
 }
 
-fn point_jacobian<N: Evaluate>(
+fn point_jacobian<N: Evaluate + Sync>(
     n: &N,
     strategy: Strategy,
     params: Option<&[f64]>,

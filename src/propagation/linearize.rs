@@ -37,7 +37,7 @@ impl<N: Evaluate> VectorFn for Mean<'_, N> {
 }
 
 /// Linearised moments of `node` for x ~ N(m, s), at `params` when given.
-pub fn linearized_moments<N: Evaluate>(
+pub fn linearized_moments<N: Evaluate + Sync>(
     node: &N,
     params: Option<&[f64]>,
     m: &DVector<f64>,
@@ -63,7 +63,7 @@ pub fn linearized_moments<N: Evaluate>(
 
 /// Linearised moments and their Jacobian with respect to m, s and (when given)
 /// `params`, in the layout of [`MomentJacobian`].
-pub fn linearized_jacobian<N: Evaluate>(
+pub fn linearized_jacobian<N: Evaluate + Sync>(
     node: &N,
     params: Option<&[f64]>,
     m: &DVector<f64>,

@@ -130,7 +130,7 @@ impl<N: Evaluate> GaussianMap for Unscented<'_, N> {
 
 /// Unscented moments and their Jacobian with respect to m, s and (when given)
 /// `params`, by dual numbers through the whole transform.
-pub fn unscented_jacobian<N: Evaluate>(
+pub fn unscented_jacobian<N: Evaluate + Sync>(
     node: &N,
     params: Option<&[f64]>,
     m: &DVector<f64>,
