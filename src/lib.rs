@@ -14,6 +14,11 @@
 //! The numbers are checked against pilco-matlab (the `conformance` test), against
 //! Monte Carlo and against finite differences (the property tests).
 //!
+//! Nodes are composed into a one-step [`graph`] that is compiled to a plan (one
+//! propagation strategy per node: exact, linearised, unscented or particles) and
+//! rolled over a horizon with gradients; [`learning`] runs algorithms such as PILCO on
+//! the simulated systems of [`env`], trial by trial, with checkpoints.
+//!
 //! ## The PILCO cart-pole step, as a graph
 //!
 //! A step of PILCO's cart-pole: augment the state with the sine and cosine of the

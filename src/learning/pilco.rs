@@ -39,10 +39,25 @@ pub struct PilcoConfig {
 }
 
 impl Default for PilcoConfig {
+    /// The settings that learn the cart-pole swing-up: 20 basis functions (with 10
+    /// the policy search stalled at J ≈ 33 of 40 for nine trials; the parameter
+    /// Jacobian's cost grows with the square of the basis, 50 would cost 1.5 s per
+    /// J(θ) evaluation), L-BFGS for at most 150 iterations per start, stopping when an
+    /// iteration gains less than 1e-4, restarted from the best point after a failed
+    /// line search; one random restart besides the warm start while the task is
+    /// unsolved; the full GP up to 700 transitions (all of a default 15-trial run),
+    /// then FITC with 300 inducing inputs, warm-started from the previous fit.
+    ///
+    /// pilco-matlab switches to FITC at 300 points. Here, at 320 cart-pole transitions,
+    /// FITC predicted the held-out transitions as well as the full GP but took 88 s to
+    /// fit against 15.5 s, and its moment-matched predictive variances along the
+    /// solved policy's trajectory were ~30× larger at step 20 (predicted J 24.6 against
+    /// 7.0; the real cost was 6.7), which turns the policy search against a working
+    /// policy. `sparse_above: 300` restores pilco-matlab's behaviour.
     fn default() -> Self {
         PilcoConfig {
-            basis_functions: 10,
-            sparse_above: 300,
+            basis_functions: 20,
+            sparse_above: 700,
             inducing: 300,
             model_training: TrainingOptions {
                 optimizer: MinimizeOptions {
@@ -53,11 +68,11 @@ impl Default for PilcoConfig {
             },
             policy_optimizer: MinimizeOptions {
                 max_iterations: 150,
-                initial_step: Some(0.5),
+                tolerance_cost: 1e-4,
                 retries: 3,
                 ..MinimizeOptions::default()
             },
-            restarts: 0,
+            restarts: 1,
         }
     }
 }
@@ -99,6 +114,12 @@ pub struct PilcoState {
     pub policy: Vec<f64>,
     /// The last model's log hyper-parameters (warm start of the next fit).
     pub model_log_hyp: Option<DMatrix<f64>>,
+    /// The last sparse model's inducing inputs (warm start of the next sparse fit).
+    #[serde(default)]
+    pub inducing: Option<DMatrix<f64>>,
+    /// Whether the last trial was solved (then no random restarts are tried).
+    #[serde(default)]
+    pub solved: bool,
 }
 
 /// PILCO on a scenario.
@@ -264,7 +285,13 @@ where
         if !self.state.policy.is_empty() {
             starts.push(self.state.policy.clone());
         }
-        while starts.len() < 1 + self.config.restarts {
+        // Random restarts explore other policies while the task is unsolved.
+        let restarts = if self.state.solved {
+            0
+        } else {
+            self.config.restarts
+        };
+        while starts.len() < 1 + restarts {
             starts.push(self.random_policy(rng)?);
         }
         let x0 = self.system().initial().clone();
@@ -298,7 +325,7 @@ where
                     notes.push(format!("start {restart} failed: {e}"));
                     // The previous policy may be unusable under the new model: a
                     // fresh random start takes its place (a few times at most).
-                    if best.is_none() && restart < 3 + self.config.restarts {
+                    if best.is_none() && restart < 3 + restarts {
                         starts.push(self.random_policy(rng)?);
                     }
                 }
@@ -390,9 +417,17 @@ where
             .filter(|h| h.shape() == (inputs.ncols() + 2, targets.ncols()));
         let options = &self.config.model_training;
         let sparse = n > self.config.sparse_above;
+        let inducing = self
+            .state
+            .inducing
+            .clone()
+            .filter(|z| z.shape() == (self.config.inducing, inputs.ncols()));
         let (fit, log_hyp) = if sparse {
-            let (gp, _) =
-                SparseGp::fit(inputs, targets, self.config.inducing, options, rng.random())?;
+            let (gp, _) = match (warm, inducing) {
+                (Some(h), Some(z)) => SparseGp::fit_from(inputs, targets, &h, &z, options)?,
+                _ => SparseGp::fit(inputs, targets, self.config.inducing, options, rng.random())?,
+            };
+            self.state.inducing = gp.data().induce.first().cloned();
             let h = gp.data().gp.log_hyp.clone();
             (Model::Sparse(gp), h)
         } else {
@@ -429,6 +464,7 @@ where
             );
             Ok(policy.evaluate(&x)?.mean.iter().copied().collect())
         })?;
+        self.state.solved = self.solved(&costs);
         Ok(Trial {
             summary: TrialSummary {
                 trial,

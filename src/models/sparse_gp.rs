@@ -259,6 +259,22 @@ impl SparseGp {
         let jitter = gp.jitter();
         Ok((gp, FitReport { outputs, jitter }))
     }
+
+    /// Trains from given log hyper-parameters ((D+2)×E) and shared inducing inputs
+    /// (n_p×D) — the previous fit's, when the data have grown: much cheaper than a
+    /// fresh [`fit`](Self::fit).
+    pub fn fit_from(
+        inputs: DMatrix<f64>,
+        targets: DMatrix<f64>,
+        init_hyp: &DMatrix<f64>,
+        init_induce: &DMatrix<f64>,
+        options: &TrainingOptions,
+    ) -> Result<(SparseGp, FitReport)> {
+        let (log_hyp, z, outputs) = train_fitc(&inputs, &targets, init_hyp, init_induce, options)?;
+        let gp = SparseGp::new(inputs, targets, log_hyp, vec![z])?;
+        let jitter = gp.jitter();
+        Ok((gp, FitReport { outputs, jitter }))
+    }
 }
 
 impl Evaluate for SparseGp {

@@ -22,6 +22,10 @@ pub struct MinimizeOptions {
     pub memory: usize,
     /// Stop when ‖∇f‖ falls below this (default 1e-6).
     pub tolerance_grad: f64,
+    /// Stop when one iteration lowers f by less than this (default 0: only the
+    /// gradient tolerance and the budget stop).
+    #[serde(default)]
+    pub tolerance_cost: f64,
     /// The length of the first step. L-BFGS's first step is −∇f unscaled, which
     /// overshoots wildly when the gradient is large; with `Some(δ)` the problem is
     /// rescaled, x = x₀ + c·y with c² = δ/‖∇f(x₀)‖, so that the first step has length δ
@@ -41,6 +45,7 @@ impl Default for MinimizeOptions {
             max_iterations: 300,
             memory: 10,
             tolerance_grad: 1e-6,
+            tolerance_cost: 0.0,
             initial_step: None,
             retries: 0,
         }
@@ -245,7 +250,8 @@ fn run<O: Objective>(
     })?;
     let solver = LBFGS::new(MoreThuenteLineSearch::new(), options.memory.max(1))
         .with_tolerance_grad(options.tolerance_grad)
-        .map_err(|e| Error::invalid("tolerance_grad", e.to_string()))?;
+        .and_then(|s| s.with_tolerance_cost(options.tolerance_cost.max(f64::EPSILON)))
+        .map_err(|e| Error::invalid("tolerance", e.to_string()))?;
     let outcome = Executor::new(memo, solver)
         .configure(|s| s.param(x0).max_iters(max_iterations))
         .run();
