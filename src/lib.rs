@@ -14,10 +14,10 @@
 //! The numbers are checked against pilco-matlab (the `conformance` test), against
 //! Monte Carlo and against finite differences (the property tests).
 //!
-//! Nodes are composed into a one-step [`graph`] that is compiled to a plan (one
+//! Nodes are composed into a one-step [graph](mod@graph) that is compiled to a plan (one
 //! propagation strategy per node: exact, linearised, unscented or particles) and
 //! rolled over a horizon with gradients; [`learning`] runs algorithms such as PILCO on
-//! the simulated systems of [`env`], trial by trial, with checkpoints.
+//! the simulated systems of [`env`](mod@env), trial by trial, with checkpoints.
 //!
 //! ## The PILCO cart-pole step, as a graph
 //!
