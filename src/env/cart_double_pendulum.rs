@@ -108,23 +108,18 @@ impl CartDoublePendulum {
     /// substeps), x₀ ~ N([0, 0, 0, 0, π, π], 0.1² I) hanging down at rest, measurement
     /// noise 0.01.
     pub fn pilco_system() -> crate::Result<super::OdeSystem<Self>> {
-        let d = 6;
-        super::OdeSystem::new(
+        super::OdeSystem::pilco(
             Self::default(),
             0.05,
             10,
-            crate::belief::Gaussian::new(
-                nalgebra::DVector::from_vec(vec![
-                    0.0,
-                    0.0,
-                    0.0,
-                    0.0,
-                    std::f64::consts::PI,
-                    std::f64::consts::PI,
-                ]),
-                nalgebra::DMatrix::identity(d, d) * 0.01,
-            )?,
-            vec![0.01; d],
+            vec![
+                0.0,
+                0.0,
+                0.0,
+                0.0,
+                std::f64::consts::PI,
+                std::f64::consts::PI,
+            ],
         )
     }
 }
@@ -132,7 +127,6 @@ impl CartDoublePendulum {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::env::rk4_step;
 
     #[test]
     fn energy_is_conserved_without_friction_and_force() {
@@ -140,15 +134,8 @@ mod tests {
             friction: 0.0,
             ..CartDoublePendulum::default()
         };
-        let mut z = vec![0.0, 0.3, 1.0, -2.0, 2.5, 0.5];
-        let e0 = p.energy(&z);
-        for _ in 0..30 {
-            z = rk4_step(&p, &z, &[0.0], 0.05, 200);
-        }
-        assert!(
-            (p.energy(&z) - e0).abs() < 1e-7 * e0.abs().max(1.0),
-            "{} vs {e0}",
-            p.energy(&z)
-        );
+        let z = [0.0, 0.3, 1.0, -2.0, 2.5, 0.5];
+        let drift = crate::env::energy_drift(&p, |z| p.energy(z), &z, 0.05, 30, 200);
+        assert!(drift < 1e-7, "{drift}");
     }
 }

@@ -64,17 +64,7 @@ impl CartPole {
     /// The system of pilco-matlab's scenario: dt 0.1 s (20 RK4 substeps),
     /// x₀ ~ N(0, 0.1² I) hanging down at rest, measurement noise 0.01 per state.
     pub fn pilco_system() -> crate::Result<super::OdeSystem<Self>> {
-        let d = 4;
-        super::OdeSystem::new(
-            Self::default(),
-            0.1,
-            20,
-            crate::belief::Gaussian::new(
-                nalgebra::DVector::from_vec(vec![0.0; 4]),
-                nalgebra::DMatrix::identity(d, d) * 0.01,
-            )?,
-            vec![0.01; d],
-        )
+        super::OdeSystem::pilco(Self::default(), 0.1, 20, vec![0.0; 4])
     }
 }
 
@@ -112,15 +102,7 @@ mod tests {
             0.5 * mc * z[1] * z[1] + 0.5 * m * (vx * vx + vy * vy) + m * l * l * z[2] * z[2] / 24.0
                 - 0.5 * m * g * l * c
         };
-        let mut z = vec![0.0, 0.0, 0.0, 2.0];
-        let e0 = energy(&z);
-        for _ in 0..50 {
-            z = rk4_step(&cp, &z, &[0.0], 0.1, 100);
-        }
-        assert!(
-            (energy(&z) - e0).abs() < 1e-8 * e0.abs().max(1.0),
-            "{} vs {e0}",
-            energy(&z)
-        );
+        let drift = crate::env::energy_drift(&cp, energy, &[0.0, 0.0, 0.0, 2.0], 0.1, 50, 100);
+        assert!(drift < 1e-8, "{drift}");
     }
 }

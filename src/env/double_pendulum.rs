@@ -81,21 +81,11 @@ impl DoublePendulum {
     /// The system of pilco-matlab's scenario: dt 0.1 s (20 RK4 substeps),
     /// x₀ ~ N([0, 0, π, π], 0.1² I) hanging down at rest, measurement noise 0.01.
     pub fn pilco_system() -> crate::Result<super::OdeSystem<Self>> {
-        let d = 4;
-        super::OdeSystem::new(
+        super::OdeSystem::pilco(
             Self::default(),
             0.1,
             20,
-            crate::belief::Gaussian::new(
-                nalgebra::DVector::from_vec(vec![
-                    0.0,
-                    0.0,
-                    std::f64::consts::PI,
-                    std::f64::consts::PI,
-                ]),
-                nalgebra::DMatrix::identity(d, d) * 0.01,
-            )?,
-            vec![0.01; d],
+            vec![0.0, 0.0, std::f64::consts::PI, std::f64::consts::PI],
         )
     }
 }
@@ -103,20 +93,12 @@ impl DoublePendulum {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::env::rk4_step;
 
     #[test]
     fn energy_is_conserved_without_friction_and_torque() {
         let p = DoublePendulum::default();
-        let mut z = vec![1.0, -2.0, 2.5, 0.5];
-        let e0 = p.energy(&z);
-        for _ in 0..30 {
-            z = rk4_step(&p, &z, &[0.0, 0.0], 0.1, 200);
-        }
-        assert!(
-            (p.energy(&z) - e0).abs() < 1e-7 * e0.abs().max(1.0),
-            "{} vs {e0}",
-            p.energy(&z)
-        );
+        let drift =
+            crate::env::energy_drift(&p, |z| p.energy(z), &[1.0, -2.0, 2.5, 0.5], 0.1, 30, 200);
+        assert!(drift < 1e-7, "{drift}");
     }
 }

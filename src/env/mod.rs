@@ -110,3 +110,23 @@ pub fn random_transitions<D: Dynamics + ?Sized, R: Rng + ?Sized>(
     }
     (states, actions, next)
 }
+
+/// |E(x_T) − E(x₀)| / max(|E(x₀)|, 1) after `steps` unforced control steps of `dt` with
+/// `substeps` RK4 substeps each: the energy-conservation check of the systems' tests.
+#[cfg(test)]
+pub(crate) fn energy_drift<D: Dynamics>(
+    sys: &D,
+    energy: impl Fn(&[f64]) -> f64,
+    x0: &[f64],
+    dt: f64,
+    steps: usize,
+    substeps: usize,
+) -> f64 {
+    let u = vec![0.0; sys.action_dim()];
+    let e0 = energy(x0);
+    let mut x = x0.to_vec();
+    for _ in 0..steps {
+        x = rk4_step(sys, &x, &u, dt, substeps);
+    }
+    (energy(&x) - e0).abs() / e0.abs().max(1.0)
+}

@@ -48,24 +48,13 @@ impl Pendulum {
     /// The system of pilco-matlab's scenario: dt 0.1 s (10 RK4 substeps),
     /// x₀ ~ N(0, 0.1² I) hanging down at rest, measurement noise 0.01 per state.
     pub fn pilco_system() -> crate::Result<super::OdeSystem<Self>> {
-        let d = 2;
-        super::OdeSystem::new(
-            Self::default(),
-            0.1,
-            10,
-            crate::belief::Gaussian::new(
-                nalgebra::DVector::from_vec(vec![0.0; 2]),
-                nalgebra::DMatrix::identity(d, d) * 0.01,
-            )?,
-            vec![0.01; d],
-        )
+        super::OdeSystem::pilco(Self::default(), 0.1, 10, vec![0.0; 2])
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::env::rk4_step;
 
     #[test]
     fn energy_is_conserved_without_friction_and_torque() {
@@ -77,11 +66,7 @@ mod tests {
             let (m, l, g) = (p.mass, p.length, p.gravity);
             m * l * l / 6.0 * z[0] * z[0] - m * g * l / 2.0 * z[1].cos()
         };
-        let mut z = vec![0.0, 2.5];
-        let e0 = energy(&z);
-        for _ in 0..50 {
-            z = rk4_step(&p, &z, &[0.0], 0.1, 100);
-        }
-        assert!((energy(&z) - e0).abs() < 1e-8 * e0.abs().max(1.0));
+        let drift = crate::env::energy_drift(&p, energy, &[0.0, 2.5], 0.1, 50, 100);
+        assert!(drift < 1e-8, "{drift}");
     }
 }

@@ -76,6 +76,19 @@ impl<D: Dynamics> OdeSystem<D> {
     }
 }
 
+impl<D: Dynamics> OdeSystem<D> {
+    /// pilco-matlab's scenario settings around `dynamics`: x₀ ~ N(`mean`, 0.1² I) and
+    /// measurement noise of standard deviation 0.01 on every state.
+    pub fn pilco(dynamics: D, dt: f64, substeps: usize, mean: Vec<f64>) -> Result<Self> {
+        let d = mean.len();
+        let initial = Gaussian::new(
+            nalgebra::DVector::from_vec(mean),
+            nalgebra::DMatrix::identity(d, d) * 0.01,
+        )?;
+        Self::new(dynamics, dt, substeps, initial, vec![0.01; d])
+    }
+}
+
 impl<D: Dynamics> System for OdeSystem<D> {
     fn state_dim(&self) -> usize {
         self.dynamics.state_dim()

@@ -171,6 +171,31 @@ macro_rules! shape_methods {
     };
 }
 
+/// Batch evaluation and samplers of nodes with point evaluation.
+macro_rules! point_methods {
+    () => {
+        fn evaluate_batch(&self, params: Option<&[f64]>, xs: &DMatrix<f64>) -> Result<Batch<f64>> {
+            batch(&self.0, params, xs)
+        }
+        fn evaluate_batch_dual(
+            &self,
+            params: Option<&[Chunk]>,
+            xs: &DMatrix<Chunk>,
+        ) -> Result<Batch<Chunk>> {
+            batch(&self.0, params, xs)
+        }
+        fn sampler(&self, particles: usize) -> Option<Result<Box<dyn FunctionSampler<f64>>>> {
+            self.0.function_sampler(particles)
+        }
+        fn sampler_dual(
+            &self,
+            particles: usize,
+        ) -> Option<Result<Box<dyn FunctionSampler<Chunk>>>> {
+            self.0.function_sampler(particles)
+        }
+    };
+}
+
 /// A node with exact moments only. Uses the node's hand-derived input Jacobian where
 /// it has one ([`ExactMoments::input_jacobian`]) and dual numbers otherwise.
 #[derive(Debug, Clone)]
@@ -259,22 +284,7 @@ impl<N: Evaluate + Send + Sync + std::fmt::Debug> StepNode for PointNode<N> {
     ) -> Result<MomentJacobian> {
         point_jacobian(&self.0, strategy, params, input)
     }
-    fn evaluate_batch(&self, params: Option<&[f64]>, xs: &DMatrix<f64>) -> Result<Batch<f64>> {
-        batch(&self.0, params, xs)
-    }
-    fn evaluate_batch_dual(
-        &self,
-        params: Option<&[Chunk]>,
-        xs: &DMatrix<Chunk>,
-    ) -> Result<Batch<Chunk>> {
-        batch(&self.0, params, xs)
-    }
-    fn sampler(&self, particles: usize) -> Option<Result<Box<dyn FunctionSampler<f64>>>> {
-        self.0.function_sampler(particles)
-    }
-    fn sampler_dual(&self, particles: usize) -> Option<Result<Box<dyn FunctionSampler<Chunk>>>> {
-        self.0.function_sampler(particles)
-    }
+    point_methods!();
 }
 
 /// A node with exact moments and point evaluation: every strategy.
@@ -308,20 +318,5 @@ impl<N: ExactMoments + Evaluate + Send + Sync + std::fmt::Debug> StepNode for Fu
             _ => point_jacobian(&self.0, strategy, params, input),
         }
     }
-    fn evaluate_batch(&self, params: Option<&[f64]>, xs: &DMatrix<f64>) -> Result<Batch<f64>> {
-        batch(&self.0, params, xs)
-    }
-    fn evaluate_batch_dual(
-        &self,
-        params: Option<&[Chunk]>,
-        xs: &DMatrix<Chunk>,
-    ) -> Result<Batch<Chunk>> {
-        batch(&self.0, params, xs)
-    }
-    fn sampler(&self, particles: usize) -> Option<Result<Box<dyn FunctionSampler<f64>>>> {
-        self.0.function_sampler(particles)
-    }
-    fn sampler_dual(&self, particles: usize) -> Option<Result<Box<dyn FunctionSampler<Chunk>>>> {
-        self.0.function_sampler(particles)
-    }
+    point_methods!();
 }
