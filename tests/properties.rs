@@ -412,6 +412,28 @@ proptest! {
         check_psd("QuadraticCost", &QuadraticCost::new(z, spd(&mut rng, d, 1.0)).expect("quad").propagate(&g).expect("c").cov)?;
     }
 
+    /// The line search of the policy optimisation visits extreme parameters: log
+    /// length-scales of ±60 (ℓ from e⁻⁶⁰ to e⁶⁰) must still give finite moments and a
+    /// non-negative action variance, not the NaN of ∞·0 (determinants overflowing,
+    /// log Q cancelling to +∞) or the negative variance of βᵀQβ − M² with huge β.
+    #[test]
+    fn policy_moments_stay_finite_at_extreme_length_scales(seed in any::<u64>()) {
+        let mut rng = StdRng::seed_from_u64(seed);
+        let (d, n) = (rng.random_range(1..6), rng.random_range(3..20));
+        let h = DMatrix::from_fn(d + 2, 1, |_, _| uniform(&mut rng, -60.0, 60.0));
+        let x = DMatrix::from_fn(n, d, |_, _| 3.0 * uniform(&mut rng, -1.0, 1.0));
+        let y = DMatrix::from_fn(n, 1, |_, _| 3.0 * uniform(&mut rng, -1.0, 1.0));
+        let scale = uniform(&mut rng, 1e-4, 2.0);
+        let g = gaussian(&mut rng, d, scale);
+        let rbf = RbfPolicy::new(h.clone(), x, y).expect("rbf");
+        let inner = rbf.propagate(&g).expect("rbf moments");
+        prop_assert!(inner.flatten().iter().all(|v| v.is_finite()), "log ℓ {h}: {inner:?}");
+        prop_assert!(inner.cov[(0, 0)] >= 0.0, "log ℓ {h}: variance {}", inner.cov[(0, 0)]);
+        let sq = Squashed::new(rbf, vec![10.0]).expect("squash").propagate(&g).expect("squashed");
+        prop_assert!(sq.flatten().iter().all(|v| v.is_finite()), "log ℓ {h}: {sq:?}");
+        prop_assert!(sq.cov[(0, 0)] >= 0.0, "log ℓ {h}: variance {}", sq.cov[(0, 0)]);
+    }
+
     #[test]
     fn fast_gp_jacobians_match_dual_numbers(seed in any::<u64>()) {
         let mut rng = StdRng::seed_from_u64(seed);

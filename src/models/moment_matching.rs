@@ -13,7 +13,7 @@
 use crate::belief::Moments;
 use crate::error::{Error, Result};
 use crate::scalar::Scalar;
-use nalgebra::{DMatrix, DVector};
+use nalgebra::{DMatrix, DVector, Dyn, LU};
 
 /// The variance contribution of the model.
 #[derive(Debug, Clone)]
@@ -65,11 +65,8 @@ pub fn gp_moments<T: Scalar>(
         let t = lu
             .solve(&inp.transpose())
             .ok_or_else(|| singular("I + ℓ⁻¹ s ℓ⁻¹"))?; // d × n = B⁻¹ inᵀ
-        let det = lu.determinant();
-        if det.re() <= 0.0 {
-            return Err(singular("I + ℓ⁻¹ s ℓ⁻¹"));
-        }
-        let c = sf2 / det.sqrt();
+        let log_det = log_det(&lu).ok_or_else(|| singular("I + ℓ⁻¹ s ℓ⁻¹"))?;
+        let c = (sf2.ln() - log_det * half).exp();
         let mut lb = DVector::zeros(n);
         let mut sum = T::zero();
         for i in 0..n {
@@ -103,10 +100,7 @@ pub fn gp_moments<T: Scalar>(
             });
             let r = s * DMatrix::from_diagonal(&lam) + &eye;
             let lu = r.clone().lu();
-            let det = lu.determinant();
-            if det.re() <= 0.0 {
-                return Err(singular("I + s(Λa⁻¹ + Λb⁻¹)"));
-            }
+            let log_det = log_det(&lu).ok_or_else(|| singular("I + s(Λa⁻¹ + Λb⁻¹)"))?;
             let tm = lu.solve(s).ok_or_else(|| singular("I + s(Λa⁻¹ + Λb⁻¹)"))? * half;
             let za = &scaled[a];
             let zb = &scaled[b];
@@ -115,12 +109,20 @@ pub fn gp_moments<T: Scalar>(
             let qa = DVector::from_fn(za.nrows(), |i, _| logk[a][i] + zat.row(i).dot(&za.row(i)));
             let qb = DVector::from_fn(zb.nrows(), |j, _| logk[b][j] + zbt.row(j).dot(&zb.row(j)));
             let cross = &zat * zb.transpose() * T::cst(2.0);
-            let scale = T::one() / det.sqrt();
+            // Q_ij / (σ_fa² σ_fb²) is the expectation of a product of two kernels, so
+            // log Q_ij ≤ log σ_fa² + log σ_fb². The expansion below cancels large terms
+            // for extreme length-scales; the bound keeps rounding from overflowing exp.
+            let bound = (g.log_hyp[(d, a)] + g.log_hyp[(d, b)]) * T::cst(2.0);
+            let offset = -log_det * half;
             let mut acc = T::zero();
             let mut tr = T::zero();
             for j in 0..zb.nrows() {
                 for i in 0..za.nrows() {
-                    let q = (qa[i] + qb[j] + cross[(i, j)]).exp();
+                    let mut expo = qa[i] + qb[j] + cross[(i, j)];
+                    if expo.re() > bound.re() {
+                        expo = bound;
+                    }
+                    let q = (expo + offset).exp();
                     acc += g.beta[a][i] * q * g.beta[b][j];
                     if a == b
                         && let VarianceTerm::Model(w) = &g.variance
@@ -129,13 +131,18 @@ pub fn gp_moments<T: Scalar>(
                     }
                 }
             }
-            let mut sab = acc * scale - mean[a] * mean[b];
+            let mut sab = acc - mean[a] * mean[b];
             if a == b {
-                match &g.variance {
-                    VarianceTerm::Model(_) => {
-                        sab += (g.log_hyp[(d, a)] * T::cst(2.0)).exp() - tr * scale
-                    }
-                    VarianceTerm::MeanOnly(j) => sab += T::cst(*j),
+                if let VarianceTerm::Model(_) = &g.variance {
+                    sab += (g.log_hyp[(d, a)] * T::cst(2.0)).exp() - tr;
+                }
+                // A variance is never negative; βᵀQβ − M² cancels to a negative
+                // number when huge length-scales make the weights β huge.
+                if sab.re() < 0.0 {
+                    sab = T::zero();
+                }
+                if let VarianceTerm::MeanOnly(j) = &g.variance {
+                    sab += T::cst(*j);
                 }
             }
             cov[(a, b)] = sab;
@@ -143,6 +150,23 @@ pub fn gp_moments<T: Scalar>(
         }
     }
     Ok(Moments { mean, cov, io })
+}
+
+/// log |A| from A's LU factors, or `None` when the determinant is not positive (or
+/// not finite). Summing log |u_ii| never overflows, unlike the determinant itself,
+/// which reaches ∞ for length-scales of e⁻⁹⁰ and turns ∞·0 into NaN.
+fn log_det<T: Scalar>(lu: &LU<T, Dyn, Dyn>) -> Option<T> {
+    let u = lu.u();
+    let mut sign: f64 = lu.p().determinant();
+    let mut acc = T::zero();
+    for i in 0..u.nrows() {
+        let v = u[(i, i)];
+        if v.re() < 0.0 {
+            sign = -sign;
+        }
+        acc += v.abs().ln();
+    }
+    (sign > 0.0 && acc.re().is_finite()).then_some(acc)
 }
 
 fn singular(what: &str) -> Error {

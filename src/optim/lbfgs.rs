@@ -32,9 +32,9 @@ pub struct MinimizeOptions {
     /// (default `None`: unscaled).
     #[serde(default)]
     pub initial_step: Option<f64>,
-    /// When a line search fails (a non-finite value, no descent), start again from
-    /// the best point, rescaled, up to this many times within the iteration budget
-    /// (default 0).
+    /// When a line search fails (no descent within its budget) or argmin stops with
+    /// an error, start again from the best point, rescaled, up to this many times
+    /// within the iteration budget (default 0).
     #[serde(default)]
     pub retries: usize,
 }
@@ -71,12 +71,14 @@ pub struct Minimum {
 /// A parameter vector with its value and gradient.
 type Evaluation = (Vec<f64>, f64, Vec<f64>);
 
-/// What the evaluations have seen: the last point (memo) and the best one.
+/// What the evaluations have seen: the last point (memo), the best one (with its
+/// gradient) and the failed ones.
 #[derive(Default)]
 struct Tracker {
     last: RefCell<Option<Evaluation>>,
-    best: RefCell<Option<(Vec<f64>, f64)>>,
+    best: RefCell<Option<Evaluation>>,
     evaluations: RefCell<usize>,
+    failures: RefCell<Vec<String>>,
 }
 
 struct Memo<'a, O> {
@@ -92,23 +94,34 @@ impl<O: Objective> Memo<'_, O> {
             return Ok((*f, g.clone()));
         }
         *self.seen.evaluations.borrow_mut() += 1;
-        let (f, g) = self
-            .objective
-            .value_and_gradient(x)
-            .map_err(|e| argmin::core::Error::msg(e.to_string()))?;
-        if !f.is_finite() || g.iter().any(|v| !v.is_finite()) {
-            return Err(argmin::core::Error::msg(format!(
-                "non-finite objective {f} or gradient"
-            )));
-        }
+        let outcome = match self.objective.value_and_gradient(x) {
+            Ok((f, g)) if f.is_finite() && g.iter().all(|v| v.is_finite()) => Ok((f, g)),
+            Ok((f, _)) => Err(format!("non-finite objective {f} or gradient")),
+            Err(e) => Err(e.to_string()),
+        };
+        let (f, g) = match outcome {
+            Ok(v) => v,
+            Err(reason) => {
+                // A trial point that cannot be evaluated is reported to the line
+                // search as a point higher than the best by 1 + |f_best|, with the best
+                // point's gradient, so that it backtracks (More–Thuente brackets the
+                // step and interpolates into the valid part); it never becomes the best.
+                self.seen.failures.borrow_mut().push(reason.clone());
+                let best = self.seen.best.borrow();
+                let Some((_, bf, bg)) = best.as_ref() else {
+                    return Err(argmin::core::Error::msg(reason));
+                };
+                return Ok((bf + 1.0 + bf.abs(), bg.clone()));
+            }
+        };
         let better = self
             .seen
             .best
             .borrow()
             .as_ref()
-            .is_none_or(|(_, bf)| f < *bf);
+            .is_none_or(|(_, bf, _)| f < *bf);
         if better {
-            *self.seen.best.borrow_mut() = Some((x.to_vec(), f));
+            *self.seen.best.borrow_mut() = Some((x.to_vec(), f, g.clone()));
         }
         *self.seen.last.borrow_mut() = Some((x.to_vec(), f, g.clone()));
         Ok((f, g))
@@ -158,7 +171,9 @@ pub fn minimize<O: Objective>(
     let mut notes = vec![best.termination.clone()];
     for _ in 0..options.retries {
         let left = options.max_iterations.saturating_sub(iterations);
-        if !best.termination.starts_with("Line search") || left == 0 {
+        let failed = best.termination.starts_with("Line search")
+            || best.termination.starts_with("stopped by error");
+        if !failed || left == 0 {
             break;
         }
         let next = scaled_run(objective, best.x.clone(), options, left)?;
@@ -266,9 +281,17 @@ fn run<O: Objective>(
         Err(e) => (0, format!("stopped by error: {e}")),
     };
     let evaluations = *seen.evaluations.borrow();
+    let failures = seen.failures.borrow();
+    let termination = match failures.last() {
+        Some(last) => format!(
+            "{termination} ({} trial points could not be evaluated, the last: {last})",
+            failures.len()
+        ),
+        None => termination,
+    };
     let best = seen.best.borrow().clone();
     match best {
-        Some((x, value)) => Ok(Minimum {
+        Some((x, value, _)) => Ok(Minimum {
             x,
             value,
             iterations,
@@ -278,5 +301,58 @@ fn run<O: Objective>(
         None => Err(Error::Optimisation {
             reason: termination,
         }),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// 100·‖x − 0.9‖², defined only where every xᵢ < 1: outside it fails with an
+    /// error or, with `nan`, returns NaN. From 0 the first L-BFGS step (−∇f, length
+    /// 180·√D) leaves the domain.
+    struct Walled {
+        nan: bool,
+    }
+
+    impl Objective for Walled {
+        fn value_and_gradient(&self, x: &[f64]) -> Result<(f64, Vec<f64>)> {
+            if x.iter().any(|&v| v >= 1.0) {
+                if self.nan {
+                    return Ok((f64::NAN, vec![f64::NAN; x.len()]));
+                }
+                return Err(Error::Optimisation {
+                    reason: "outside the domain".into(),
+                });
+            }
+            let f = x.iter().map(|v| 100.0 * (v - 0.9).powi(2)).sum();
+            Ok((f, x.iter().map(|v| 200.0 * (v - 0.9)).collect()))
+        }
+    }
+
+    #[test]
+    fn failed_trial_points_make_the_line_search_backtrack() {
+        for nan in [false, true] {
+            let m = minimize(&Walled { nan }, vec![0.0; 3], &MinimizeOptions::default())
+                .expect("the start is valid");
+            for v in &m.x {
+                assert!((v - 0.9).abs() < 1e-6, "nan = {nan}: x = {:?}", m.x);
+            }
+            assert!(
+                m.termination.contains("could not be evaluated"),
+                "{}",
+                m.termination
+            );
+        }
+    }
+
+    #[test]
+    fn a_start_that_cannot_be_evaluated_is_an_error() {
+        let r = minimize(
+            &Walled { nan: false },
+            vec![2.0],
+            &MinimizeOptions::default(),
+        );
+        assert!(matches!(r, Err(Error::Optimisation { .. })), "{r:?}");
     }
 }

@@ -2,8 +2,10 @@
 //! wrapped so that the traps listed in DEPENDENCIES.md cannot bite:
 //!
 //! * cost and gradient are computed together and memoised per parameter vector;
-//! * a failed or non-finite evaluation never reaches argmin as NaN: it becomes an
-//!   error for that trial point, and the best finite point seen is kept;
+//! * a failed or non-finite evaluation never reaches argmin as NaN: the trial point
+//!   is reported as worse than the best point seen, so the line search backtracks
+//!   into the region where the objective is defined (pilco-matlab's line search
+//!   does the same), and it is counted in [`Minimum::termination`];
 //! * a line-search failure (which argmin reports as `Ok` with a `SolverExit`
 //!   termination) is reported in [`Minimum::termination`] with the best point seen.
 
