@@ -104,9 +104,10 @@ impl Dynamics for CartDoublePendulum {
 }
 
 impl CartDoublePendulum {
-    /// The system of pilco-matlab's scenario: dt 0.05 s (10 RK4
-    /// substeps), x₀ ~ N([0, 0, 0, 0, π, π], 0.1² I) hanging down at rest, measurement
-    /// noise 0.01.
+    /// The system of pilco-matlab's scenario (settings_cdp.m): dt 0.05 s (10 RK4
+    /// substeps), x₀ ~ N([0, 0, 0, 0, π, π], diag(0.1², 0.1², 0.1², 0.1², 0.01², 0.01²))
+    /// hanging down at rest (cart and velocities std 0.1, angles std 0.01),
+    /// measurement noise 0.01.
     pub fn pilco_system() -> crate::Result<super::OdeSystem<Self>> {
         super::OdeSystem::pilco(
             Self::default(),
@@ -120,6 +121,8 @@ impl CartDoublePendulum {
                 std::f64::consts::PI,
                 std::f64::consts::PI,
             ],
+            &[0.1, 0.1, 0.1, 0.1, 0.01, 0.01],
+            &[0.01; 6],
         )
     }
 }

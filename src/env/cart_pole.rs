@@ -61,10 +61,18 @@ impl Dynamics for CartPole {
 }
 
 impl CartPole {
-    /// The system of pilco-matlab's scenario: dt 0.1 s (20 RK4 substeps),
-    /// x₀ ~ N(0, 0.1² I) hanging down at rest, measurement noise 0.01 per state.
+    /// The system of pilco-matlab's scenario (settings_cp.m): dt 0.1 s (20 RK4
+    /// substeps), x₀ ~ N(0, 0.1² I) hanging down at rest, measurement noise 0.01 per
+    /// state.
     pub fn pilco_system() -> crate::Result<super::OdeSystem<Self>> {
-        super::OdeSystem::pilco(Self::default(), 0.1, 20, vec![0.0; 4])
+        super::OdeSystem::pilco(
+            Self::default(),
+            0.1,
+            20,
+            vec![0.0; 4],
+            &[0.1; 4],
+            &[0.01; 4],
+        )
     }
 }
 

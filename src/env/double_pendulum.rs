@@ -78,14 +78,17 @@ impl Dynamics for DoublePendulum {
 }
 
 impl DoublePendulum {
-    /// The system of pilco-matlab's scenario: dt 0.1 s (20 RK4 substeps),
-    /// x₀ ~ N([0, 0, π, π], 0.1² I) hanging down at rest, measurement noise 0.01.
+    /// The system of pilco-matlab's scenario (settings_dp.m): dt 0.1 s (20 RK4
+    /// substeps), x₀ ~ N([0, 0, π, π], diag(0.1², 0.1², 0.01², 0.01²)) hanging down at
+    /// rest (angular velocities std 0.1, angles std 0.01), measurement noise 0.01.
     pub fn pilco_system() -> crate::Result<super::OdeSystem<Self>> {
         super::OdeSystem::pilco(
             Self::default(),
             0.1,
             20,
             vec![0.0, 0.0, std::f64::consts::PI, std::f64::consts::PI],
+            &[0.1, 0.1, 0.01, 0.01],
+            &[0.01; 4],
         )
     }
 }

@@ -45,10 +45,18 @@ impl Dynamics for Pendulum {
 }
 
 impl Pendulum {
-    /// The system of pilco-matlab's scenario: dt 0.1 s (10 RK4 substeps),
-    /// x₀ ~ N(0, 0.1² I) hanging down at rest, measurement noise 0.01 per state.
+    /// The system of pilco-matlab's scenario (settings_pendulum.m of the release):
+    /// dt 0.1 s (10 RK4 substeps), x₀ ~ N(0, 0.1² I) hanging down at rest,
+    /// measurement noise of standard deviation 0.1 on θ̇ and 0.01 on θ.
     pub fn pilco_system() -> crate::Result<super::OdeSystem<Self>> {
-        super::OdeSystem::pilco(Self::default(), 0.1, 10, vec![0.0; 2])
+        super::OdeSystem::pilco(
+            Self::default(),
+            0.1,
+            10,
+            vec![0.0; 2],
+            &[0.1; 2],
+            &[0.1, 0.01],
+        )
     }
 }
 

@@ -77,15 +77,30 @@ impl<D: Dynamics> OdeSystem<D> {
 }
 
 impl<D: Dynamics> OdeSystem<D> {
-    /// pilco-matlab's scenario settings around `dynamics`: x₀ ~ N(`mean`, 0.1² I) and
-    /// measurement noise of standard deviation 0.01 on every state.
-    pub fn pilco(dynamics: D, dt: f64, substeps: usize, mean: Vec<f64>) -> Result<Self> {
-        let d = mean.len();
+    /// A system as pilco-matlab's settings files describe it: x₀ ~ N(`mean`,
+    /// diag(`initial_std`²)) and independent measurement noise of standard deviation
+    /// `noise_std` per state.
+    pub fn pilco(
+        dynamics: D,
+        dt: f64,
+        substeps: usize,
+        mean: Vec<f64>,
+        initial_std: &[f64],
+        noise_std: &[f64],
+    ) -> Result<Self> {
+        if initial_std.len() != mean.len() {
+            return Err(Error::dims(
+                "initial state standard deviations",
+                mean.len(),
+                initial_std.len(),
+            ));
+        }
+        let var = nalgebra::DVector::from_iterator(mean.len(), initial_std.iter().map(|s| s * s));
         let initial = Gaussian::new(
             nalgebra::DVector::from_vec(mean),
-            nalgebra::DMatrix::identity(d, d) * 0.01,
+            nalgebra::DMatrix::from_diagonal(&var),
         )?;
-        Self::new(dynamics, dt, substeps, initial, vec![0.01; d])
+        Self::new(dynamics, dt, substeps, initial, noise_std.to_vec())
     }
 }
 
@@ -194,5 +209,38 @@ mod tests {
         ));
         let noisy = sys.observe(&[0.0; 4], &mut rng);
         assert!(noisy.iter().all(|v| v.abs() < 0.1) && noisy.iter().any(|v| *v != 0.0));
+    }
+
+    #[test]
+    fn pilco_settings_give_per_state_standard_deviations() {
+        // settings_dp.m: S0 = diag([0.1 0.1 0.01 0.01].^2).
+        let sys = DoublePendulum::pilco_system().expect("sys");
+        let mut rng = rand::rngs::StdRng::seed_from_u64(4);
+        let n = 20_000;
+        let draws: Vec<Vec<f64>> = (0..n)
+            .map(|_| sys.reset(&mut rng).expect("reset"))
+            .collect();
+        for (k, want) in [0.1, 0.1, 0.01, 0.01].into_iter().enumerate() {
+            let mean = draws.iter().map(|x| x[k]).sum::<f64>() / n as f64;
+            let var = draws.iter().map(|x| (x[k] - mean).powi(2)).sum::<f64>() / n as f64;
+            // The sample standard deviation's relative error is ≈ 1/√(2n) = 0.5 %.
+            assert!(
+                (var.sqrt() / want - 1.0).abs() < 0.03,
+                "state {k}: std {}",
+                var.sqrt()
+            );
+        }
+        let bad = OdeSystem::pilco(
+            CartPole::default(),
+            0.1,
+            20,
+            vec![0.0; 4],
+            &[0.1; 3],
+            &[0.01; 4],
+        );
+        assert!(
+            matches!(bad, Err(Error::DimensionMismatch { .. })),
+            "{bad:?}"
+        );
     }
 }
