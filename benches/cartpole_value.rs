@@ -5,7 +5,9 @@
 //! Ids: `exact_J/<n>` (J alone), `<strategy>_J_grad/<n>` (J and dJ/dθ) for the
 //! exact, linearize, unscented and particles (100 particles on every node)
 //! strategies, and `exact_J_grad_forward/<n>` (the exact gradient by forward
-//! sensitivities instead of reverse chaining), n ∈ {100, 250}.
+//! sensitivities instead of reverse chaining), n ∈ {100, 250}; and
+//! `policy_basis/exact_J_grad/<N>`, the exact gradient at n = 100 with N ∈ {10, 20, 50}
+//! basis functions (the cost of the policy's own parameter Jacobian).
 
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use nalgebra::{DMatrix, DVector};
@@ -23,8 +25,9 @@ use std::hint::black_box;
 
 const H: usize = 40;
 
-/// The trained model, the policy, the cost and x₀ for n training transitions.
-fn setup(n: usize) -> (Gp, Squashed<RbfPolicy>, TrigSaturatingCost, Gaussian) {
+/// The trained model, a policy of `basis` functions, the cost and x₀ for n training
+/// transitions.
+fn setup(n: usize, basis: usize) -> (Gp, Squashed<RbfPolicy>, TrigSaturatingCost, Gaussian) {
     let mut rng = StdRng::seed_from_u64(11);
     let cart_pole = CartPole::default();
     let (states, actions, mut next) =
@@ -42,8 +45,8 @@ fn setup(n: usize) -> (Gp, Squashed<RbfPolicy>, TrigSaturatingCost, Gaussian) {
         ..TrainingOptions::default()
     };
     let (gp, _) = Gp::fit(inputs, targets, &options).expect("GP");
-    let centres = DMatrix::from_fn(10, 5, |_, _| rng.random_range(-1.0..1.0));
-    let actions = DMatrix::from_fn(10, 1, |_, _| rng.random_range(-1.0..1.0));
+    let centres = DMatrix::from_fn(basis, 5, |_, _| rng.random_range(-1.0..1.0));
+    let actions = DMatrix::from_fn(basis, 1, |_, _| rng.random_range(-1.0..1.0));
     let mut hyp = DMatrix::zeros(7, 1);
     for (k, l) in [1.0, 1.0, 1.0, 0.7, 0.7, 1.0, 0.01].iter().enumerate() {
         hyp[(k, 0)] = f64::ln(*l);
@@ -79,7 +82,7 @@ fn bench(c: &mut Criterion) {
     let mut group = c.benchmark_group("cartpole_value");
     group.sample_size(20);
     for n in [100, 250] {
-        let parts = setup(n);
+        let parts = setup(n, 10);
         let x0 = parts.3.clone();
         let plan = compile(&parts, Strategy::Exact);
         group.bench_with_input(BenchmarkId::new("exact_J", n), &n, |b, _| {
@@ -108,6 +111,23 @@ fn bench(c: &mut Criterion) {
             b.iter(|| {
                 black_box(
                     plan.rollout_with_forward_sensitivities(black_box(&x0), H)
+                        .expect("gradient")
+                        .1,
+                )
+            })
+        });
+    }
+    group.finish();
+    let mut group = c.benchmark_group("policy_basis");
+    group.sample_size(10);
+    for basis in [10, 20, 50] {
+        let parts = setup(100, basis);
+        let plan = compile(&parts, Strategy::Exact);
+        let x0 = parts.3;
+        group.bench_with_input(BenchmarkId::new("exact_J_grad", basis), &basis, |b, _| {
+            b.iter(|| {
+                black_box(
+                    plan.rollout_with_gradient(black_box(&x0), H)
                         .expect("gradient")
                         .1,
                 )

@@ -87,7 +87,7 @@ impl DoublePendulum {
             0.1,
             20,
             vec![0.0, 0.0, std::f64::consts::PI, std::f64::consts::PI],
-            &[0.1, 0.1, 0.01, 0.01],
+            &[0.01, 0.01, 1e-4, 1e-4],
             &[0.01; 4],
         )
     }

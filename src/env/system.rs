@@ -78,24 +78,24 @@ impl<D: Dynamics> OdeSystem<D> {
 
 impl<D: Dynamics> OdeSystem<D> {
     /// A system as pilco-matlab's settings files describe it: x₀ ~ N(`mean`,
-    /// diag(`initial_std`²)) and independent measurement noise of standard deviation
-    /// `noise_std` per state.
+    /// diag(`initial_var`)) (their S0) and independent measurement noise of standard
+    /// deviation `noise_std` per state.
     pub fn pilco(
         dynamics: D,
         dt: f64,
         substeps: usize,
         mean: Vec<f64>,
-        initial_std: &[f64],
+        initial_var: &[f64],
         noise_std: &[f64],
     ) -> Result<Self> {
-        if initial_std.len() != mean.len() {
+        if initial_var.len() != mean.len() {
             return Err(Error::dims(
-                "initial state standard deviations",
+                "initial state variances",
                 mean.len(),
-                initial_std.len(),
+                initial_var.len(),
             ));
         }
-        let var = nalgebra::DVector::from_iterator(mean.len(), initial_std.iter().map(|s| s * s));
+        let var = nalgebra::DVector::from_column_slice(initial_var);
         let initial = Gaussian::new(
             nalgebra::DVector::from_vec(mean),
             nalgebra::DMatrix::from_diagonal(&var),
@@ -235,7 +235,7 @@ mod tests {
             0.1,
             20,
             vec![0.0; 4],
-            &[0.1; 3],
+            &[0.01; 3],
             &[0.01; 4],
         );
         assert!(
