@@ -78,6 +78,13 @@ fn compile(
     .expect("plan")
 }
 
+/// J's gradient with respect to the marked (policy) parameters.
+fn j_grad(plan: &Plan, x0: &Gaussian) -> Vec<f64> {
+    plan.rollout_with_gradient(black_box(x0), H)
+        .expect("gradient")
+        .1
+}
+
 fn bench(c: &mut Criterion) {
     let mut group = c.benchmark_group("cartpole_value");
     group.sample_size(20);
@@ -96,13 +103,7 @@ fn bench(c: &mut Criterion) {
         ] {
             let plan = compile(&parts, strategy);
             group.bench_with_input(BenchmarkId::new(format!("{name}_J_grad"), n), &n, |b, _| {
-                b.iter(|| {
-                    black_box(
-                        plan.rollout_with_gradient(black_box(&x0), H)
-                            .expect("gradient")
-                            .1,
-                    )
-                })
+                b.iter(|| black_box(j_grad(&plan, &x0)))
             });
         }
         // The same gradient by forward sensitivities, against the reverse chaining
@@ -125,13 +126,7 @@ fn bench(c: &mut Criterion) {
         let plan = compile(&parts, Strategy::Exact);
         let x0 = parts.3;
         group.bench_with_input(BenchmarkId::new("exact_J_grad", basis), &basis, |b, _| {
-            b.iter(|| {
-                black_box(
-                    plan.rollout_with_gradient(black_box(&x0), H)
-                        .expect("gradient")
-                        .1,
-                )
-            })
+            b.iter(|| black_box(j_grad(&plan, &x0)))
         });
     }
     group.finish();

@@ -72,13 +72,14 @@ pub struct Minimum {
 type Evaluation = (Vec<f64>, f64, Vec<f64>);
 
 /// What the evaluations have seen: the last point (memo), the best one (with its
-/// gradient) and the failed ones.
+/// gradient), and how many trial points failed, with the last reason.
 #[derive(Default)]
 struct Tracker {
     last: RefCell<Option<Evaluation>>,
     best: RefCell<Option<Evaluation>>,
     evaluations: RefCell<usize>,
-    failures: RefCell<Vec<String>>,
+    failures: RefCell<usize>,
+    last_failure: RefCell<Option<String>>,
 }
 
 struct Memo<'a, O> {
@@ -106,11 +107,12 @@ impl<O: Objective> Memo<'_, O> {
                 // search as a point higher than the best by 1 + |f_best|, with the best
                 // point's gradient, so that it backtracks (More–Thuente brackets the
                 // step and interpolates into the valid part); it never becomes the best.
-                self.seen.failures.borrow_mut().push(reason.clone());
                 let best = self.seen.best.borrow();
                 let Some((_, bf, bg)) = best.as_ref() else {
                     return Err(argmin::core::Error::msg(reason));
                 };
+                *self.seen.failures.borrow_mut() += 1;
+                *self.seen.last_failure.borrow_mut() = Some(reason);
                 return Ok((bf + 1.0 + bf.abs(), bg.clone()));
             }
         };
@@ -281,11 +283,10 @@ fn run<O: Objective>(
         Err(e) => (0, format!("stopped by error: {e}")),
     };
     let evaluations = *seen.evaluations.borrow();
-    let failures = seen.failures.borrow();
-    let termination = match failures.last() {
+    let termination = match seen.last_failure.borrow().as_ref() {
         Some(last) => format!(
             "{termination} ({} trial points could not be evaluated, the last: {last})",
-            failures.len()
+            seen.failures.borrow()
         ),
         None => termination,
     };
