@@ -9,7 +9,7 @@
 //! every derivative from dual numbers.
 
 use crate::belief::{Gaussian, Moments};
-use crate::derivatives::MomentJacobian;
+use crate::derivatives::{MomentAdjoint, MomentJacobian};
 use crate::error::{Error, Result};
 use crate::models::fantasy::FunctionSampler;
 use crate::scalar::Scalar;
@@ -56,6 +56,19 @@ pub trait ExactMoments: Node {
     /// have one; `None` means "use dual numbers". A property test checks every such
     /// Jacobian against the dual-number one.
     fn input_jacobian(&self, _input: &Gaussian) -> Option<Result<MomentJacobian>> {
+        None
+    }
+
+    /// Moments and a hand-derived [`MomentAdjoint`] (the vector–Jacobian product with
+    /// respect to the input mean, covariance and — when `params` is given — the
+    /// parameters, evaluated at them), for nodes that have one; `None` means "use the
+    /// dense Jacobian". A property test checks every such adjoint against the
+    /// dual-number Jacobian.
+    fn moments_with_adjoint(
+        &self,
+        _params: Option<&[f64]>,
+        _input: &Gaussian,
+    ) -> Option<Result<Box<dyn MomentAdjoint>>> {
         None
     }
 }

@@ -32,6 +32,11 @@ pub trait Scalar: RealField + Copy + From<f64> {
         Self::from(x)
     }
 
+    /// f(x) for a function f known only in f64 (erf, the normal CDF): `f0`, `f1` and
+    /// `f2` are f(x), f′(x) and f″(x) at the real part x; dual numbers carry the
+    /// derivatives by the chain rule (second order for hyper-duals).
+    fn lift(self, f0: f64, f1: f64, f2: f64) -> Self;
+
     /// Σᵢ aᵢ bᵢ for constants b: the inner loop of kernels that multiply by a fixed
     /// (data) vector. Dual numbers accumulate their derivative vector directly.
     #[inline]
@@ -47,6 +52,11 @@ impl Scalar for f64 {
     fn re(&self) -> f64 {
         *self
     }
+
+    #[inline]
+    fn lift(self, f0: f64, _f1: f64, _f2: f64) -> Self {
+        f0
+    }
 }
 
 impl Scalar for Dual64 {
@@ -54,12 +64,22 @@ impl Scalar for Dual64 {
     fn re(&self) -> f64 {
         self.re
     }
+
+    #[inline]
+    fn lift(self, f0: f64, f1: f64, _f2: f64) -> Self {
+        Dual64::new(f0, self.eps * f1)
+    }
 }
 
 impl<const N: usize> Scalar for DualSVec64<N> {
     #[inline]
     fn re(&self) -> f64 {
         self.re
+    }
+
+    #[inline]
+    fn lift(self, f0: f64, f1: f64, _f2: f64) -> Self {
+        DualSVec64::new(f0, self.eps * f1)
     }
 
     fn dot_real(a: &[Self], b: &[f64]) -> Self {
@@ -82,5 +102,52 @@ impl<const M: usize, const N: usize> Scalar for HyperDualSVec64<M, N> {
     #[inline]
     fn re(&self) -> f64 {
         self.re
+    }
+
+    #[inline]
+    fn lift(self, f0: f64, f1: f64, f2: f64) -> Self {
+        HyperDualSVec64::new(
+            f0,
+            self.eps1 * f1,
+            self.eps2 * f1,
+            self.eps1eps2 * f1 + (&self.eps1 * &self.eps2) * f2,
+        )
+    }
+}
+
+/// Φ(x), the standard normal CDF, over any scalar.
+pub fn normal_cdf<T: Scalar>(x: T) -> T {
+    let v = x.re();
+    let pdf = (-0.5 * v * v).exp() / (2.0 * std::f64::consts::PI).sqrt();
+    x.lift(
+        0.5 * libm::erfc(-v / std::f64::consts::SQRT_2),
+        pdf,
+        -v * pdf,
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use num_dual::HyperDualSVec64;
+
+    #[test]
+    fn normal_cdf_carries_first_and_second_derivatives() {
+        let x: f64 = 0.7;
+        let pdf = (-0.5 * x * x).exp() / (2.0 * std::f64::consts::PI).sqrt();
+        let d = normal_cdf(Dual64::from_re(x).derivative());
+        assert!((d.re - 0.758_036_347_776_926_9).abs() < 1e-12);
+        assert!((d.eps - pdf).abs() < 1e-15);
+        let h = HyperDualSVec64::<1, 1>::new(
+            x,
+            num_dual::Derivative::some(nalgebra::SVector::from([1.0])),
+            num_dual::Derivative::some(nalgebra::SMatrix::from([[1.0]])),
+            num_dual::Derivative::none(),
+        );
+        let y = normal_cdf(h);
+        let second = y
+            .eps1eps2
+            .unwrap_generic(nalgebra::Const::<1>, nalgebra::Const::<1>)[(0, 0)];
+        assert!((second + x * pdf).abs() < 1e-15);
     }
 }

@@ -11,10 +11,10 @@
 use nalgebra::{DMatrix, DVector};
 use propel::Error;
 use propel::belief::Gaussian;
-use propel::costs::{QuadraticCost, TrigSaturatingCost};
-use propel::graph::{GraphBuilder, PilcoLayout, Plan, Strategy, pilco_graph};
+use propel::costs::{ChanceConstraint, QuadraticCost, TrigSaturatingCost};
+use propel::graph::{ExactNode, GraphBuilder, PilcoLayout, Plan, Strategy, pilco_graph};
 use propel::models::Gp;
-use propel::policies::{LinearPolicy, RbfPolicy, Squashed};
+use propel::policies::{LinearPolicy, OpenLoop, RbfPolicy, Squashed};
 use propel::transforms::Affine;
 use proptest::prelude::*;
 use proptest::test_runner::RngSeed;
@@ -157,28 +157,28 @@ fn check_psd(what: &str, c: &DMatrix<f64>) -> Result<(), TestCaseError> {
     Ok(())
 }
 
-/// dJ/dθ by Richardson-extrapolated central differences.
-/// Particle values curve more (each particle's trajectory is a sharp function of θ),
-/// so they get a smaller step.
-fn fd_gradient(plan: &mut Plan, x0: &Gaussian, horizon: usize) -> Vec<f64> {
+/// dJ/dθ by Richardson-extrapolated central differences, θ passed to the plan as an
+/// argument. Particle values curve more (each particle's trajectory is a sharp
+/// function of θ), so they get a smaller step.
+fn fd_gradient(plan: &Plan, x0: &Gaussian, horizon: usize) -> Vec<f64> {
     let h = if plan.has_particles() { 1e-4 } else { 1e-3 };
-    let theta = plan.params().to_vec();
-    let mut j = |p: &[f64]| {
-        plan.set_params(p).expect("params");
-        plan.rollout(x0, horizon).expect("rollout").value
-    };
+    let j = |p: &[f64]| plan.rollout_at(p, x0, horizon).expect("rollout").value;
+    fd(j, plan.params(), h)
+}
+
+/// The gradient of `f` at `theta` by Richardson-extrapolated central differences.
+fn fd(f: impl Fn(&[f64]) -> f64, theta: &[f64], h: f64) -> Vec<f64> {
     let mut grad = Vec::with_capacity(theta.len());
     for k in 0..theta.len() {
-        let mut central = |h: f64| {
-            let (mut a, mut b) = (theta.clone(), theta.clone());
+        let central = |h: f64| {
+            let (mut a, mut b) = (theta.to_vec(), theta.to_vec());
             a[k] += h;
             b[k] -= h;
-            (j(&a) - j(&b)) / (2.0 * h)
+            (f(&a) - f(&b)) / (2.0 * h)
         };
         let (d1, d2) = (central(h), central(h / 2.0));
         grad.push((4.0 * d2 - d1) / 3.0);
     }
-    plan.set_params(&theta).expect("params");
     grad
 }
 
@@ -207,10 +207,10 @@ proptest! {
     fn linear_gradients_match_finite_differences(seed in any::<u64>()) {
         for strategy in [Strategy::Exact, Strategy::Linearize, Strategy::unscented(), Strategy::particles(40, seed)] {
             let mut rng = StdRng::seed_from_u64(seed);
-            let mut lin = linear_graph(&mut rng, strategy);
+            let lin = linear_graph(&mut rng, strategy);
             let x0 = gaussian(&mut rng, lin.a.nrows(), 0.5);
             let (_, grad) = lin.plan.rollout_with_gradient(&x0, 5).expect("gradient");
-            let fd = fd_gradient(&mut lin.plan, &x0, 5);
+            let fd = fd_gradient(&lin.plan, &x0, 5);
             close(&format!("linear dJ/dθ ({strategy})"), &grad, &fd, 1e-6)?;
         }
     }
@@ -270,7 +270,7 @@ proptest! {
 fn pilco_gradient_case(seed: u64, strategy: Strategy) -> Result<(), TestCaseError> {
     {
         let mut rng = StdRng::seed_from_u64(seed);
-        let mut plan = pilco_plan(&mut rng, strategy);
+        let plan = pilco_plan(&mut rng, strategy);
         let x0 = Gaussian::new(
             DVector::from_vec(vec![
                 uniform(&mut rng, -0.5, 0.5),
@@ -283,7 +283,7 @@ fn pilco_gradient_case(seed: u64, strategy: Strategy) -> Result<(), TestCaseErro
         for (t, b) in r.beliefs.iter().enumerate() {
             check_psd(&format!("step {t}"), b.cov())?;
         }
-        let fd = fd_gradient(&mut plan, &x0, 5);
+        let fd = fd_gradient(&plan, &x0, 5);
         close(&format!("PILCO dJ/dθ ({strategy})"), &grad, &fd, 1e-5)?;
         // Forward sensitivities and reverse chaining are the same derivative.
         let (fr, fgrad) = plan
@@ -625,4 +625,219 @@ fn particle_strategy_requirements_are_compile_errors() {
         }
         other => panic!("{other:?}"),
     }
+}
+
+/// x' = A x + B uₜ with an open-loop action sequence uₜ (marked per step, or
+/// scheduled when `marked` is false), quadratic cost, and chance constraints on x₀
+/// (upper) and on x_{D−1} (lower) near the uncontrolled trajectory, so that some are
+/// active.
+struct OpenLoopCase {
+    plan: Plan,
+    a: DMatrix<f64>,
+    b: DMatrix<f64>,
+    actions: Vec<DVector<f64>>,
+    x0: Gaussian,
+    constraints: Vec<ChanceConstraint>,
+}
+
+fn open_loop_case(seed: u64, horizon: usize, marked: bool) -> OpenLoopCase {
+    let mut rng = StdRng::seed_from_u64(seed);
+    let d = rng.random_range(2..5);
+    let u = rng.random_range(1..3);
+    let a = random(&mut rng, d, d, 0.6);
+    let b = random(&mut rng, d, u, 0.5);
+    let actions: Vec<DVector<f64>> = (0..horizon)
+        .map(|_| DVector::from_fn(u, |_, _| uniform(&mut rng, -1.0, 1.0)))
+        .collect();
+    let mut g = GraphBuilder::new(d);
+    let x = g.state();
+    let act = g
+        .node(
+            "actions",
+            OpenLoop::new(d, actions[0].clone()).expect("u"),
+            &x,
+        )
+        .expect("node");
+    let xu = g.concat(&[&x, &act]);
+    let mut ab = DMatrix::zeros(d, d + u);
+    ab.view_mut((0, 0), (d, d)).copy_from(&a);
+    ab.view_mut((0, d), (d, u)).copy_from(&b);
+    let next = g
+        .node(
+            "dynamics",
+            Affine::new(ab, DVector::zeros(d)).expect("A"),
+            &xu,
+        )
+        .expect("node");
+    g.set_next_state(&next).expect("next");
+    let z = DVector::from_fn(d, |_, _| uniform(&mut rng, -1.0, 1.0));
+    g.cost(
+        "cost",
+        QuadraticCost::new(z, spd(&mut rng, d, 1.0)).expect("cost"),
+        &next,
+    )
+    .expect("cost");
+    if marked {
+        g.mark_per_step("actions", horizon).expect("mark");
+    } else {
+        g.schedule(
+            "actions",
+            actions.iter().map(|v| v.as_slice().to_vec()).collect(),
+        )
+        .expect("schedule");
+    }
+    let plan = g.compile(&[Strategy::Exact]).expect("compile");
+    let x0 = gaussian(&mut rng, d, 0.3);
+    let mut plan = plan;
+    if marked {
+        let theta: Vec<f64> = actions.iter().flat_map(|v| v.iter().copied()).collect();
+        plan.set_params(&theta).expect("θ");
+    }
+    let constraints = vec![
+        ChanceConstraint::upper(0, x0.mean()[0] + 0.1, 0.05, 30.0).expect("c"),
+        ChanceConstraint::lower(d - 1, x0.mean()[d - 1] - 0.1, 0.05, 30.0).expect("c"),
+    ];
+    OpenLoopCase {
+        plan,
+        a,
+        b,
+        actions,
+        x0,
+        constraints,
+    }
+}
+
+proptest! {
+    #![proptest_config(config(24))]
+
+    /// Exact on a linear graph with an open-loop action sequence (marked per step or
+    /// scheduled) is the Kalman prediction with those actions.
+    #[test]
+    fn open_loop_actions_give_the_kalman_prediction(seed in any::<u64>(), marked in any::<bool>()) {
+        let h = 6;
+        let c = open_loop_case(seed, h, marked);
+        let r = c.plan.rollout(&c.x0, h).expect("rollout");
+        let (mut m, mut s) = (c.x0.mean().clone(), c.x0.cov().clone());
+        for t in 1..=h {
+            m = &c.a * &m + &c.b * &c.actions[t - 1];
+            s = &c.a * &s * c.a.transpose();
+            let got = &r.beliefs[t];
+            prop_assert!((got.mean() - &m).amax() <= 1e-12 * m.amax().max(1.0), "mean at {t}");
+            prop_assert!((got.cov() - &s).amax() <= 1e-12 * s.amax().max(1.0), "cov at {t}");
+        }
+        // A binding for h steps cannot serve a longer rollout.
+        prop_assert!(c.plan.rollout(&c.x0, h + 1).is_err());
+    }
+
+    /// d(J + chance-constraint penalty)/dθ over all H action blocks, from one reverse
+    /// pass, against finite differences; the penalty terms are the objective's.
+    #[test]
+    fn open_loop_objective_gradient_matches_finite_differences(seed in any::<u64>()) {
+        let h = 6;
+        let c = open_loop_case(seed, h, true);
+        let obj = c.constraints.as_slice();
+        let theta = c.plan.params().to_vec();
+        let out = c.plan.rollout_with_objective_at(&theta, &c.x0, h, obj).expect("objective");
+        prop_assert_eq!(out.gradient.len(), h * c.actions[0].len());
+        let total = |p: &[f64]| {
+            c.plan.rollout_with_objective_at(p, &c.x0, h, obj).expect("objective").value
+        };
+        let fd_grad = fd(total, &theta, 1e-4);
+        close("d(J + penalty)/dθ", &out.gradient, &fd_grad, 1e-6)?;
+        let penalty: f64 = out.terms.iter().sum();
+        prop_assert!((out.value - out.rollout.value - penalty).abs() <= 1e-12 * out.value.abs().max(1.0));
+        for (t, term) in out.terms.iter().enumerate() {
+            let b = &out.rollout.beliefs[t + 1];
+            let want: f64 = c.constraints.iter().map(|k| {
+                let p: f64 = k.violation_probability(b.mean(), b.cov()).expect("p");
+                k.weight * (p - k.delta).max(0.0).powi(2)
+            }).sum();
+            prop_assert!((term - want).abs() <= 1e-12 * want.max(1.0), "term {t}");
+        }
+        // The J part alone is what rollout_with_gradient_at gives.
+        let (_, jg) = c.plan.rollout_with_gradient_at(&theta, &c.x0, h).expect("J");
+        let none: &[ChanceConstraint] = &[];
+        let j_only = c.plan.rollout_with_objective_at(&theta, &c.x0, h, none).expect("J");
+        close("J gradient", &j_only.gradient, &jg, 1e-13)?;
+    }
+}
+
+#[test]
+fn some_chance_constraints_are_active_in_the_cases() {
+    let active = (0..24u64)
+        .filter(|&seed| {
+            let c = open_loop_case(seed, 6, true);
+            let out = c
+                .plan
+                .rollout_with_objective_at(c.plan.params(), &c.x0, 6, c.constraints.as_slice())
+                .expect("objective");
+            out.terms.iter().any(|&t| t > 0.0)
+        })
+        .count();
+    assert!(
+        active >= 12,
+        "only {active} of 24 cases had an active constraint"
+    );
+}
+
+#[test]
+fn candidate_parameters_evaluate_in_parallel_on_one_plan() {
+    use rayon::prelude::*;
+    fn shareable<T: Send + Sync>(_: &T) {}
+    let c = open_loop_case(3, 5, true);
+    shareable(&c.plan);
+    let mut rng = StdRng::seed_from_u64(4);
+    let candidates: Vec<Vec<f64>> = (0..8)
+        .map(|_| {
+            (0..c.plan.params().len())
+                .map(|_| uniform(&mut rng, -1.0, 1.0))
+                .collect()
+        })
+        .collect();
+    let parallel: Vec<f64> = candidates
+        .par_iter()
+        .map(|th| c.plan.rollout_at(th, &c.x0, 5).expect("rollout").value)
+        .collect();
+    let mut plan = c.plan;
+    for (th, v) in candidates.iter().zip(&parallel) {
+        plan.set_params(th).expect("θ");
+        assert_eq!(plan.rollout(&c.x0, 5).expect("rollout").value, *v);
+    }
+    assert!(matches!(
+        plan.rollout_at(&[0.0], &c.x0, 5),
+        Err(Error::DimensionMismatch { .. })
+    ));
+}
+
+#[test]
+fn a_node_is_replaced_without_rebuilding_the_graph() {
+    let c = open_loop_case(5, 4, true);
+    let d = c.a.nrows();
+    let u = c.b.ncols();
+    let mut plan = c.plan;
+    let before = plan.rollout(&c.x0, 4).expect("rollout").value;
+    // Twice the input matrix: a different model of the same shape.
+    let mut ab = DMatrix::zeros(d, d + u);
+    ab.view_mut((0, 0), (d, d)).copy_from(&c.a);
+    ab.view_mut((0, d), (d, u)).copy_from(&(&c.b * 2.0));
+    let node = Box::new(ExactNode(Affine::new(ab, DVector::zeros(d)).expect("A")));
+    plan.replace_node("dynamics", node).expect("replace");
+    let after = plan.rollout(&c.x0, 4).expect("rollout").value;
+    assert!((after - before).abs() > 1e-9);
+    // A wrong shape is refused and the plan keeps its node.
+    let wrong = Box::new(ExactNode(
+        Affine::new(DMatrix::zeros(d, d), DVector::zeros(d)).expect("A"),
+    ));
+    assert!(matches!(
+        plan.replace_node("dynamics", wrong),
+        Err(Error::DimensionMismatch { .. })
+    ));
+    assert!(
+        plan.replace_node(
+            "nobody",
+            Box::new(ExactNode(OpenLoop::new(d, DVector::zeros(u)).expect("u")))
+        )
+        .is_err()
+    );
+    assert_eq!(plan.rollout(&c.x0, 4).expect("rollout").value, after);
 }

@@ -13,8 +13,11 @@
 
 use nalgebra::{DMatrix, DVector};
 use propel::belief::Gaussian;
+use propel::belief::Moments;
 use propel::costs::{QuadraticCost, SaturatingCost, TrigSaturatingCost};
-use propel::derivatives::{MomentJacobian, moment_jacobian};
+use propel::derivatives::{
+    MomentAdjoint, MomentJacobian, adjoint_rel_diff, moment_jacobian, moment_jacobian_at,
+};
 use propel::models::training::neg_log_likelihood_generic;
 use propel::models::{Gp, GpMean, MomentWorkspace, SparseGp};
 use propel::node::ExactMoments;
@@ -219,6 +222,88 @@ fn finite_differences<N: ExactMoments>(
         ds,
         dp,
     }
+}
+
+/// The largest condition number of the mean-only GP's K_a + σ_n²I (σ_n forced when
+/// given, as the RBF policy does).
+fn gram_condition(gp: &GpMean, forced_sn: Option<f64>) -> f64 {
+    let (n, d) = gp.inputs.shape();
+    (0..gp.targets.ncols())
+        .map(|a| {
+            let sf2 = (2.0 * gp.log_hyp[(d, a)]).exp();
+            let sf2 = if forced_sn.is_some() { 1.0 } else { sf2 };
+            let sn2 = forced_sn.unwrap_or((gp.log_hyp[(d + 1, a)]).exp()).powi(2);
+            let k = DMatrix::from_fn(n, n, |i, j| {
+                let r2: f64 = (0..d)
+                    .map(|k| {
+                        ((gp.inputs[(i, k)] - gp.inputs[(j, k)]) / gp.log_hyp[(k, a)].exp()).powi(2)
+                    })
+                    .sum();
+                sf2 * (-0.5 * r2).exp() + if i == j { sn2 } else { 0.0 }
+            });
+            let eig = k.symmetric_eigenvalues();
+            eig.max() / eig.min()
+        })
+        .fold(1.0, f64::max)
+}
+
+/// A node's hand adjoint against the dual-number Jacobian's vector–Jacobian product,
+/// at its own parameters (input adjoint only) and at perturbed parameters (with θ̄).
+///
+/// The two sum in different orders (nalgebra's f64 products against the generic
+/// loops the duals run), and β = (K + σ_n²I)⁻¹y amplifies such rounding by the Gram
+/// matrix's condition number κ (the RBF policy's forced σ_n = 0.01 makes κ reach
+/// 10⁵–10⁶ on random centres): the tolerance is 1e-9, widened by κ/10³ past κ = 10³.
+fn check_adjoint<N: ExactMoments + Sync>(
+    name: &str,
+    node: &N,
+    g: &Gaussian,
+    kappa: f64,
+    rng: &mut StdRng,
+) -> Result<(), TestCaseError> {
+    let tol = 1e-9 * (kappa / 1e3).max(1.0);
+    let e = node.output_dim();
+    let d = node.input_dim();
+    let sym = |rng: &mut StdRng| {
+        let a = DMatrix::from_fn(e, e, |_, _| uniform(rng, -1.0, 1.0));
+        &a + a.transpose()
+    };
+    let bar = Moments {
+        mean: DVector::from_fn(e, |_, _| uniform(rng, -1.0, 1.0)),
+        cov: sym(rng),
+        io: DMatrix::from_fn(d, e, |_, _| uniform(rng, -1.0, 1.0)),
+    };
+    let theta: Vec<f64> = node
+        .params()
+        .iter()
+        .map(|p| p + uniform(rng, -0.1, 0.1))
+        .collect();
+    for params in [None, Some(theta.as_slice())] {
+        let hand = node
+            .moments_with_adjoint(params, g)
+            .expect("has a hand adjoint")
+            .expect("adjoint");
+        let dual = moment_jacobian_at(node, g.mean(), g.cov(), params).expect("dual");
+        rel_close(
+            &format!("{name} moments"),
+            &DMatrix::from_column_slice(
+                1,
+                hand.moments().flatten().len(),
+                &hand.moments().flatten(),
+            ),
+            &DMatrix::from_column_slice(1, dual.moments.flatten().len(), &dual.moments.flatten()),
+            tol,
+        )?;
+        let want = dual.vjp(&bar).expect("dual vjp");
+        let got = hand.vjp(&bar).expect("hand vjp");
+        let err = adjoint_rel_diff(&got, &want);
+        prop_assert!(
+            err <= tol,
+            "{name} adjoint (params {}): relative difference {err:.3e}\nhand {got:?}\ndual {want:?}",
+            params.is_some()
+        );
+    }
+    Ok(())
 }
 
 fn check_fd<N: ExactMoments + Sync>(
@@ -452,6 +537,25 @@ proptest! {
         let dual = moment_jacobian(&sparse, &g, false).expect("dual");
         rel_close("SparseGp dm", &fast.dm, &dual.dm, 1e-9)?;
         rel_close("SparseGp ds", &fast.ds, &dual.ds, 1e-9)?;
+    }
+
+    /// Every hand adjoint equals the dual-number Jacobian's product with a random
+    /// output adjoint, with and without parameters: the mean-only GP, the RBF policy
+    /// (σ_f and σ_n forced) and the squashed RBF policy.
+    #[test]
+    fn hand_adjoints_match_dual_numbers(seed in any::<u64>()) {
+        let mut rng = StdRng::seed_from_u64(seed);
+        let d = rng.random_range(1..6);
+        let e = rng.random_range(1..4);
+        let g = gaussian(&mut rng, d, 0.5);
+        let mean_gp = gp_mean(&mut rng, d, e);
+        let policy = rbf(&mut rng, d, e);
+        let squashed = Squashed::new(rbf(&mut rng, d, e), amplitudes(&mut rng, e)).expect("squash");
+        let k_pol = gram_condition(policy.gp(), Some(0.01));
+        let k_sq = gram_condition(squashed.inner().gp(), Some(0.01));
+        check_adjoint("GpMean", &mean_gp, &g, gram_condition(&mean_gp, None), &mut rng)?;
+        check_adjoint("RbfPolicy", &policy, &g, k_pol, &mut rng)?;
+        check_adjoint("Squashed<RbfPolicy>", &squashed, &g, k_sq, &mut rng)?;
     }
 
     #[test]

@@ -2,6 +2,8 @@
 //! (pilco's lossSat), [`QuadraticCost`] (lossQuad, with pilco's dS derivatives bug
 //! fixed) and [`TrigSaturatingCost`], the scenario costs loss_cp (cart-pole) and
 //! loss_pendulum: a saturating cost on the distance of the pendulum tip to its target.
+//! [`ChanceConstraint`] is a term of a belief objective instead of a node: a penalty
+//! on the probability that a predicted state violates a bound.
 //!
 //! A cost is a node with one output: `mean[0]` = E\[c\], `cov[(0, 0)]` = Var\[c\],
 //! `io` = Σ⁻¹Cov[x, c].
@@ -15,10 +17,12 @@
 //! assert!(m.mean[0].abs() < 1e-15); // at the target with certainty: no cost
 //! ```
 
+mod chance_constraint;
 mod quadratic;
 mod saturating;
 mod trig_saturating;
 
+pub use chance_constraint::{ChanceConstraint, Side};
 pub use quadratic::QuadraticCost;
 pub use saturating::SaturatingCost;
 pub use trig_saturating::TrigSaturatingCost;

@@ -1,5 +1,6 @@
 //! Building a one-step graph.
 
+use super::binding::Binding;
 use super::plan::{Plan, PlanNode};
 use super::step_node::{ExactNode, FullNode, PointNode, StepNode};
 use super::{Port, Strategy};
@@ -35,6 +36,8 @@ pub struct GraphBuilder {
     nodes: Vec<BuiltNode>,
     next_state: Option<Port>,
     marked: Vec<String>,
+    per_step: HashMap<String, usize>,
+    schedules: HashMap<String, Vec<Vec<f64>>>,
     preferences: HashMap<String, Vec<Strategy>>,
     discount: f64,
     dangling: Vec<String>,
@@ -50,6 +53,8 @@ impl GraphBuilder {
             nodes: Vec::new(),
             next_state: None,
             marked: Vec::new(),
+            per_step: HashMap::new(),
+            schedules: HashMap::new(),
             preferences: HashMap::new(),
             discount: 1.0,
             dangling: Vec::new(),
@@ -222,6 +227,66 @@ impl GraphBuilder {
         if !self.marked.iter().any(|m| m == name) {
             self.marked.push(name.to_string());
         }
+        self.schedules.remove(name);
+        Ok(())
+    }
+
+    /// Marks the parameters of node `name` per step: θ holds one block of the node's
+    /// parameters for each of the `steps` steps (all starting at the node's own
+    /// values), step t reads block t − 1, and dJ/dθ has one block per step. An
+    /// open-loop action sequence u₀ … u_{H−1} is an
+    /// [`OpenLoop`](crate::policies::OpenLoop) node marked per step; rollouts may be at
+    /// most `steps` long.
+    pub fn mark_per_step(&mut self, name: &str, steps: usize) -> Result<()> {
+        if steps == 0 {
+            return Err(Error::invalid(
+                "steps",
+                "a per-step marking needs at least one step",
+            ));
+        }
+        self.mark(name)?;
+        self.schedules.remove(name);
+        self.per_step.insert(name.to_string(), steps);
+        Ok(())
+    }
+
+    /// Fixes the parameters of the unmarked node `name` per step: step t (1-based) uses
+    /// `values[t − 1]` (each as long as the node's parameter vector), so that a node —
+    /// a cost with a moving target, a time-varying constraint — changes with the step
+    /// index. Rollouts may be at most `values.len()` steps long.
+    pub fn schedule(&mut self, name: &str, values: Vec<Vec<f64>>) -> Result<()> {
+        let node = self
+            .nodes
+            .iter()
+            .find(|n| n.name == name)
+            .ok_or_else(|| Error::Graph {
+                node: name.to_string(),
+                reason: "no such node to schedule".into(),
+            })?;
+        if self.marked.iter().any(|m| m == name) {
+            return Err(Error::Graph {
+                node: name.to_string(),
+                reason: "a marked node takes its parameters from θ, not from a schedule".into(),
+            });
+        }
+        let want = node.node.params().len();
+        if values.is_empty() {
+            return Err(Error::invalid(
+                "schedule",
+                "needs values for at least one step",
+            ));
+        }
+        for v in &values {
+            if v.len() != want {
+                return Err(Error::dims(
+                    format!("scheduled parameters of {name}"),
+                    want,
+                    v.len(),
+                ));
+            }
+            crate::linalg::check_finite("scheduled parameters", v)?;
+        }
+        self.schedules.insert(name.to_string(), values);
         Ok(())
     }
 
@@ -312,14 +377,29 @@ impl GraphBuilder {
             } else {
                 format!("{strategy}; skipped {}", missing.join("; "))
             };
-            let params = if marked {
+            let binding = if marked {
                 let p = n.node.params();
-                let block = (offset, p.len());
-                offset += p.len();
-                theta.extend(p);
-                Some(block)
+                let len = p.len();
+                match self.per_step.get(&n.name) {
+                    Some(&steps) => {
+                        let b = Binding::PerStep { offset, len, steps };
+                        offset += len * steps;
+                        for _ in 0..steps {
+                            theta.extend_from_slice(&p);
+                        }
+                        b
+                    }
+                    None => {
+                        let b = Binding::Shared { offset, len };
+                        offset += len;
+                        theta.extend(p);
+                        b
+                    }
+                }
+            } else if let Some(values) = self.schedules.get(&n.name) {
+                Binding::Scheduled(values.clone())
             } else {
-                None
+                Binding::Own
             };
             nodes.push(PlanNode {
                 name: n.name,
@@ -329,7 +409,7 @@ impl GraphBuilder {
                 is_cost: n.is_cost,
                 strategy,
                 reason,
-                params,
+                binding,
             });
         }
         Ok(Plan::new(

@@ -44,7 +44,9 @@
 //! assert_eq!(grad.len(), 3); // [b; vec(W)] of the policy
 //! ```
 
+mod binding;
 mod builder;
+mod objective;
 mod particle_node;
 mod particles;
 mod pilco;
@@ -56,10 +58,11 @@ mod step_node;
 mod strategy;
 
 pub use builder::GraphBuilder;
+pub use objective::BeliefObjective;
 pub use particles::ParticleRollout;
 pub use pilco::{PilcoLayout, pilco_graph};
 pub use plan::Plan;
 pub use port::Port;
-pub use rollout::{Rollout, StepJacobian};
+pub use rollout::{ObjectiveRollout, Rollout, StepJacobian};
 pub use step_node::{ExactNode, FullNode, PointNode, StepNode};
 pub use strategy::{ParticleParams, Strategy};

@@ -65,6 +65,7 @@ impl Plan {
         if x0.dim() != d0 {
             return Err(Error::dims("state belief", d0, x0.dim()));
         }
+        self.check_horizon(horizon)?;
         let l0 = JitteredCholesky::factor("initial state covariance", x0.cov())?.factor_l();
         let empty = Sums {
             n: 0.0,
@@ -139,7 +140,7 @@ impl Plan {
             Vec::with_capacity(self.nodes.len());
         for n in &self.nodes {
             let s = match n.node.sampler(b) {
-                Some(Ok(s)) if n.params.is_some() => {
+                Some(Ok(s)) if n.binding.is_marked() => {
                     drop(s);
                     return Err(Error::UnsupportedStrategy {
                         node: n.name.clone(),
@@ -174,8 +175,11 @@ impl Plan {
                 let ys = match sampler {
                     Some(s) => s.draw(&xs, &z).map_err(wrap)?,
                     None => {
-                        let params = n.params.map(|(o, l)| &self.params()[o..o + l]);
-                        let (mean, var) = n.node.evaluate_batch(params, &xs).map_err(wrap)?;
+                        let params = n.binding.values(self.params(), t + 1);
+                        let (mean, var) = n
+                            .node
+                            .evaluate_batch(params.as_deref(), &xs)
+                            .map_err(wrap)?;
                         match var {
                             Some(v) => mean + v.map(|x| x.max(0.0).sqrt()).component_mul(&z),
                             None => mean,

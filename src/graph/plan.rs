@@ -1,10 +1,11 @@
 //! A compiled graph: one strategy per node, ready to roll beliefs forward.
 
 use super::Strategy;
+use super::binding::Binding;
 use super::particle_node::{ParticleNoise, ParticleStates, particle_moments};
 use super::step_node::StepNode;
 use crate::belief::{Gaussian, append_moments};
-use crate::derivatives::MomentJacobian;
+use crate::derivatives::MomentAdjoint;
 use crate::error::{Error, Result};
 use nalgebra::DMatrix;
 use std::fmt::Write;
@@ -20,8 +21,8 @@ pub(crate) struct PlanNode {
     pub is_cost: bool,
     pub strategy: Strategy,
     pub reason: String,
-    /// (offset, length) of its parameters in the plan's θ when marked.
-    pub params: Option<(usize, usize)>,
+    /// Which parameter values it is evaluated at in each step.
+    pub binding: Binding,
 }
 
 /// What the backward pass needs of one node in one step.
@@ -31,8 +32,8 @@ pub(crate) struct NodeRecord {
     pub d_old: usize,
     /// Σ_old[:, input] (d_old × input dim).
     pub cross: DMatrix<f64>,
-    /// Local Jacobian of (M, S, C) with respect to (m_in, s_in, θ_node).
-    pub jac: MomentJacobian,
+    /// The vector–Jacobian product of (M, S, C) with respect to (m_in, s_in, θ_node).
+    pub adjoint: Box<dyn MomentAdjoint>,
 }
 
 /// The outcome of one step.
@@ -93,7 +94,7 @@ impl Plan {
     pub fn explain(&self) -> String {
         let mut out = String::new();
         for n in &self.nodes {
-            let marked = if n.params.is_some() {
+            let marked = if n.binding.is_marked() {
                 ", parameters marked"
             } else {
                 ""
@@ -118,16 +119,17 @@ impl Plan {
         &self.theta
     }
 
-    /// Where each marked node's parameters sit in θ.
+    /// Where each marked node's parameters sit in θ (all steps of a node marked per
+    /// step: step t's block follows step t − 1's).
     pub fn param_blocks(&self) -> Vec<(&str, Range<usize>)> {
         self.nodes
             .iter()
-            .filter_map(|n| n.params.map(|(o, l)| (n.name.as_str(), o..o + l)))
+            .filter_map(|n| n.binding.block().map(|r| (n.name.as_str(), r)))
             .collect()
     }
 
-    /// Replaces θ (same length and layout as [`params`](Self::params)).
-    pub fn set_params(&mut self, theta: &[f64]) -> Result<()> {
+    /// Checks a parameter vector given to an evaluation: θ's length and finiteness.
+    pub(crate) fn check_theta(&self, theta: &[f64]) -> Result<()> {
         if theta.len() != self.theta.len() {
             return Err(Error::dims(
                 "plan parameters",
@@ -135,15 +137,75 @@ impl Plan {
                 theta.len(),
             ));
         }
-        crate::linalg::check_finite("plan parameters", theta)?;
+        crate::linalg::check_finite("plan parameters", theta)
+    }
+
+    /// Checks that every node's binding covers `horizon` steps.
+    pub(crate) fn check_horizon(&self, horizon: usize) -> Result<()> {
+        self.nodes
+            .iter()
+            .try_for_each(|n| n.binding.check_horizon(&n.name, horizon))
+    }
+
+    /// Replaces the node `name` by `node` (a refitted model, say) without rebuilding
+    /// the graph: same input and output dimensions, the same number of parameters when
+    /// the node is marked, and support for the strategy the plan chose for it. On an
+    /// error the plan keeps its node.
+    pub fn replace_node(&mut self, name: &str, node: Box<dyn StepNode>) -> Result<()> {
+        let n = self
+            .nodes
+            .iter_mut()
+            .find(|n| n.name == name)
+            .ok_or_else(|| Error::Graph {
+                node: name.to_string(),
+                reason: "no such node to replace".into(),
+            })?;
+        if node.input_dim() != n.node.input_dim() {
+            return Err(Error::dims(
+                format!("inputs of replacement for {name}"),
+                n.node.input_dim(),
+                node.input_dim(),
+            ));
+        }
+        if node.output_dim() != n.node.output_dim() {
+            return Err(Error::dims(
+                format!("outputs of replacement for {name}"),
+                n.node.output_dim(),
+                node.output_dim(),
+            ));
+        }
+        if n.binding.is_marked() && node.params().len() != n.node.params().len() {
+            return Err(Error::dims(
+                format!("parameters of replacement for {name}"),
+                n.node.params().len(),
+                node.params().len(),
+            ));
+        }
+        node.supports(n.strategy)
+            .map_err(|missing| Error::UnsupportedStrategy {
+                node: name.to_string(),
+                requested: n.strategy.to_string(),
+                missing,
+            })?;
+        n.node = node;
+        Ok(())
+    }
+
+    /// Replaces the plan's default θ (same length and layout as
+    /// [`params`](Self::params)), the one [`rollout`](Self::rollout) and
+    /// [`rollout_with_gradient`](Self::rollout_with_gradient) use. The `_at` methods
+    /// take θ as an argument instead.
+    pub fn set_params(&mut self, theta: &[f64]) -> Result<()> {
+        self.check_theta(theta)?;
         self.theta.copy_from_slice(theta);
         Ok(())
     }
 
-    /// One step from xₜ: the joint is built node by node with the append rule; with
-    /// `record` every node's local Jacobian is kept for the backward pass.
+    /// One step from xₜ at parameters θ: the joint is built node by node with the
+    /// append rule; with `record` every node's adjoint is kept for the backward pass.
     pub(crate) fn step(
         &self,
+        theta: &[f64],
         x: &Gaussian,
         t: usize,
         record: bool,
@@ -163,13 +225,14 @@ impl Plan {
                 nalgebra::DVector::from_fn(idx.len(), |i, _| mean[idx[i]]),
                 DMatrix::from_fn(idx.len(), idx.len(), |i, j| cov[(idx[i], idx[j])]),
             );
-            let params = n.params.map(|(o, l)| &self.theta[o..o + l]);
+            let params = n.binding.values(theta, t);
+            let params = params.as_deref();
             let wrap = |e: Error| Error::Rollout {
                 node: n.name.clone(),
                 step: t,
                 source: Box::new(e),
             };
-            let (moments, jac) = if let Strategy::Particles(p) = n.strategy {
+            let (moments, adjoint) = if let Strategy::Particles(p) = n.strategy {
                 if record {
                     return Err(Error::UnsupportedStrategy {
                         node: n.name.clone(),
@@ -192,8 +255,8 @@ impl Plan {
                 .map_err(wrap)?;
                 (m, None)
             } else if record {
-                let j = n.node.jacobian(n.strategy, params, &input).map_err(wrap)?;
-                (j.moments.clone(), Some(j))
+                let a = n.node.adjoint(n.strategy, params, &input).map_err(wrap)?;
+                (a.moments().clone(), Some(a))
             } else {
                 (
                     n.node.moments(n.strategy, params, &input).map_err(wrap)?,
@@ -207,11 +270,11 @@ impl Plan {
                     value: moments.flatten()[i],
                 }));
             }
-            if let Some(jac) = jac {
+            if let Some(adjoint) = adjoint {
                 records.push(NodeRecord {
                     d_old,
                     cross: DMatrix::from_fn(d_old, idx.len(), |i, k| cov[(i, idx[k])]),
-                    jac,
+                    adjoint,
                 });
             }
             if n.is_cost {

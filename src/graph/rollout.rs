@@ -1,11 +1,12 @@
-//! Rolling a belief over the horizon, and the gradient of J by reverse (adjoint)
-//! chaining of the nodes' local Jacobians.
+//! Rolling a belief over the horizon, and the gradient of J (plus any belief
+//! objective) by reverse (adjoint) chaining of the nodes' vector–Jacobian products.
 
 use super::Plan;
+use super::objective::{BeliefObjective, NoObjective, objective_term};
 use super::particle_node::ParticleStates;
 use super::plan::StepRecord;
-use crate::belief::Gaussian;
-use crate::error::Result;
+use crate::belief::{Gaussian, Moments};
+use crate::error::{Error, Result};
 use crate::linalg::symmetrise;
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
@@ -26,10 +27,13 @@ pub struct Rollout {
 impl Plan {
     fn forward(
         &self,
+        theta: &[f64],
         x0: &Gaussian,
         horizon: usize,
         record: bool,
     ) -> Result<(Rollout, Vec<StepRecord>)> {
+        self.check_theta(theta)?;
+        self.check_horizon(horizon)?;
         let mut beliefs = Vec::with_capacity(horizon + 1);
         beliefs.push(x0.clone());
         let mut records = Vec::with_capacity(horizon);
@@ -38,7 +42,7 @@ impl Plan {
         let mut value = 0.0;
         let mut particles = ParticleStates::new(self)?;
         for t in 1..=horizon {
-            let mut r = self.step(&beliefs[t - 1], t, record, &mut particles)?;
+            let mut r = self.step(theta, &beliefs[t - 1], t, record, &mut particles)?;
             value += self.discount().powi(t as i32) * r.cost_mean;
             cost_mean.push(r.cost_mean);
             cost_var.push(r.cost_var);
@@ -59,39 +63,107 @@ impl Plan {
         ))
     }
 
-    /// Rolls `x0` forward `horizon` steps.
+    /// Rolls `x0` forward `horizon` steps at the plan's own θ ([`params`](Self::params)).
     pub fn rollout(&self, x0: &Gaussian, horizon: usize) -> Result<Rollout> {
-        Ok(self.forward(x0, horizon, false)?.0)
+        self.rollout_at(self.params(), x0, horizon)
     }
 
-    /// Rolls `x0` forward and returns dJ/dθ for the marked parameters
-    /// ([`params`](Self::params) layout), by chaining every node's local Jacobian in
-    /// reverse over the steps and the horizon.
+    /// Rolls `x0` forward `horizon` steps at the marked parameters `theta`
+    /// ([`params`](Self::params) layout). Takes `&self`: candidate parameter vectors
+    /// can be evaluated in parallel on one plan.
+    pub fn rollout_at(&self, theta: &[f64], x0: &Gaussian, horizon: usize) -> Result<Rollout> {
+        Ok(self.forward(theta, x0, horizon, false)?.0)
+    }
+
+    /// [`rollout_with_gradient_at`](Self::rollout_with_gradient_at) at the plan's own θ.
     pub fn rollout_with_gradient(
         &self,
         x0: &Gaussian,
         horizon: usize,
     ) -> Result<(Rollout, Vec<f64>)> {
+        self.rollout_with_gradient_at(self.params(), x0, horizon)
+    }
+
+    /// Rolls `x0` forward at `theta` and returns dJ/dθ ([`params`](Self::params)
+    /// layout), by applying every node's adjoint in reverse over the steps and the
+    /// horizon (forward sensitivities when a node uses particles).
+    pub fn rollout_with_gradient_at(
+        &self,
+        theta: &[f64],
+        x0: &Gaussian,
+        horizon: usize,
+    ) -> Result<(Rollout, Vec<f64>)> {
         if self.has_particles() {
-            return self.rollout_with_forward_sensitivities(x0, horizon);
+            return self.rollout_with_forward_sensitivities_at(theta, x0, horizon);
         }
-        let (rollout, records) = self.forward(x0, horizon, true)?;
-        let mut grad = vec![0.0; self.params().len()];
+        let none: Option<&NoObjective> = None;
+        let (rollout, _, grad) = self.reverse(theta, x0, horizon, none)?;
+        Ok((rollout, grad))
+    }
+
+    /// Rolls `x0` forward at `theta` and returns the objective
+    /// J + Σₜ gₜ(mₜ, Sₜ) (t = 1 … H, `objective` the gₜ) with its gradient with respect
+    /// to θ, from one reverse pass: each gₜ's derivatives with respect to the state
+    /// belief (by dual numbers) seed the adjoint of step t.
+    pub fn rollout_with_objective_at<O: BeliefObjective + ?Sized>(
+        &self,
+        theta: &[f64],
+        x0: &Gaussian,
+        horizon: usize,
+        objective: &O,
+    ) -> Result<ObjectiveRollout> {
+        if self.has_particles() {
+            return Err(Error::UnsupportedStrategy {
+                node: "plan".into(),
+                requested: "particles".into(),
+                missing: "belief objectives need the reverse pass, which particle nodes \
+                          do not have"
+                    .into(),
+            });
+        }
+        let (rollout, terms, gradient) = self.reverse(theta, x0, horizon, Some(objective))?;
+        let value = rollout.value + terms.iter().sum::<f64>();
+        Ok(ObjectiveRollout {
+            rollout,
+            terms,
+            value,
+            gradient,
+        })
+    }
+
+    /// The forward pass with records and the reverse pass over them.
+    fn reverse<O: BeliefObjective + ?Sized>(
+        &self,
+        theta: &[f64],
+        x0: &Gaussian,
+        horizon: usize,
+        objective: Option<&O>,
+    ) -> Result<(Rollout, Vec<f64>, Vec<f64>)> {
+        let (rollout, records) = self.forward(theta, x0, horizon, true)?;
+        let mut grad = vec![0.0; theta.len()];
+        let mut terms = vec![0.0; if objective.is_some() { horizon } else { 0 }];
         let d0 = self.state_dim();
         let mut m_bar = DVector::zeros(d0);
         let mut s_bar = DMatrix::zeros(d0, d0);
         for (k, rec) in records.iter().enumerate().rev() {
-            let weight = self.discount().powi(k as i32 + 1);
-            (m_bar, s_bar) = self.backward_step(rec, &m_bar, &s_bar, weight, &mut grad);
+            let t = k + 1;
+            if let Some(obj) = objective {
+                let (g, gm, gs) = objective_term(obj, t, &rollout.beliefs[t])?;
+                terms[k] = g;
+                m_bar += gm;
+                s_bar += gs;
+            }
+            let weight = self.discount().powi(t as i32);
+            (m_bar, s_bar) = self.backward_step(rec, t, &m_bar, &s_bar, weight, &mut grad)?;
         }
-        Ok((rollout, grad))
+        Ok((rollout, terms, grad))
     }
 
     /// One step and the Jacobian of the next state's mean and covariance with respect
     /// to the state's mean and covariance and to θ (pilco's `propagated` layout:
     /// rows vec(·), covariance columns in the symmetric-split convention).
     pub fn step_jacobian(&self, x: &Gaussian) -> Result<StepJacobian> {
-        let rec = self.step(x, 1, true, &mut ParticleStates::new(self)?)?;
+        let rec = self.step(self.params(), x, 1, true, &mut ParticleStates::new(self)?)?;
         let d = self.state_dim();
         let np = self.params().len();
         let rows = d + d * d;
@@ -109,7 +181,7 @@ impl Plan {
                 s_bar[((r - d) % d, (r - d) / d)] = 1.0;
             }
             let mut g = vec![0.0; np];
-            let (gm, gs) = self.backward_step(&rec, &m_bar, &s_bar, 0.0, &mut g);
+            let (gm, gs) = self.backward_step(&rec, 1, &m_bar, &s_bar, 0.0, &mut g)?;
             dm.row_mut(r).copy_from(&gm.transpose());
             ds.row_mut(r)
                 .copy_from(&DVector::from_column_slice(gs.as_slice()).transpose());
@@ -125,20 +197,21 @@ impl Plan {
 
     /// The adjoint of one step: from the adjoints of the next state's mean and
     /// covariance (and the weight of this step's cost in J) to those of the state
-    /// entering the step, adding dJ/dθ contributions to `grad`.
+    /// entering the step t, adding dJ/dθ contributions to `grad`.
     fn backward_step(
         &self,
         rec: &StepRecord,
+        t: usize,
         m_next: &DVector<f64>,
         s_next: &DMatrix<f64>,
         cost_weight: f64,
         grad: &mut [f64],
-    ) -> (DVector<f64>, DMatrix<f64>) {
+    ) -> Result<(DVector<f64>, DMatrix<f64>)> {
         let d0 = self.state_dim();
         let joint = rec
             .nodes
             .last()
-            .map(|r| r.d_old + r.jac.moments.mean.len())
+            .map(|r| r.d_old + r.adjoint.moments().mean.len())
             .unwrap_or(d0);
         let mut mu = DVector::zeros(joint);
         let mut sig = DMatrix::zeros(joint, joint);
@@ -152,25 +225,30 @@ impl Plan {
             mu[n.output_start] += cost_weight;
         }
         for (n, r) in self.nodes.iter().zip(&rec.nodes).rev() {
-            let (d_old, e) = (r.d_old, r.jac.moments.mean.len());
-            let d_in = n.input.len();
+            let moments = r.adjoint.moments();
+            let (d_old, e) = (r.d_old, moments.mean.len());
             // Adjoints of the node's outputs: M, S and C (through Cov[z, y] = Σ[:, I] C).
             let m_out = mu.rows(d_old, e).into_owned();
             let s_out = sig.view((d_old, d_old), (e, e)).into_owned();
             let x_bar =
                 sig.view((0, d_old), (d_old, e)) + sig.view((d_old, 0), (e, d_old)).transpose();
             let c_bar = r.cross.transpose() * &x_bar;
-            let cross_bar = &x_bar * r.jac.moments.io.transpose(); // d_old × d_in
-            let mut v = Vec::with_capacity(e + e * e + d_in * e);
-            v.extend(m_out.iter());
-            v.extend(s_out.iter());
-            v.extend(c_bar.iter());
-            let v = DVector::from_vec(v);
-            let m_in = r.jac.dm.transpose() * &v;
-            let s_in = r.jac.ds.transpose() * &v;
-            if let Some((o, l)) = n.params {
-                let p = r.jac.dp.transpose() * &v;
-                for (g, pi) in grad[o..o + l].iter_mut().zip(p.iter()) {
+            let cross_bar = &x_bar * moments.io.transpose(); // d_old × d_in
+            let bar = Moments {
+                mean: m_out,
+                cov: s_out,
+                io: c_bar,
+            };
+            let adj = r.adjoint.vjp(&bar).map_err(|e| Error::Rollout {
+                node: n.name.clone(),
+                step: t,
+                source: Box::new(e),
+            })?;
+            let (m_in, s_in) = (&adj.mean, &adj.cov);
+            if let Some(range) = n.binding.range(t)
+                && let Some(g) = grad.get_mut(range)
+            {
+                for (g, pi) in g.iter_mut().zip(adj.params.iter()) {
                     *g += pi;
                 }
             }
@@ -183,15 +261,28 @@ impl Plan {
                     sig_old[(row, i)] += cross_bar[(row, kk)];
                 }
                 for (ll, &j) in n.input.iter().enumerate() {
-                    sig_old[(i, j)] += s_in[kk + d_in * ll];
+                    sig_old[(i, j)] += s_in[(kk, ll)];
                 }
             }
             symmetrise(&mut sig_old);
             mu = mu_old;
             sig = sig_old;
         }
-        (mu, sig)
+        Ok((mu, sig))
     }
+}
+
+/// The outcome of [`Plan::rollout_with_objective_at`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct ObjectiveRollout {
+    /// The rollout (its `value` is J alone).
+    pub rollout: Rollout,
+    /// gₜ(mₜ, Sₜ) for t = 1 … H.
+    pub terms: Vec<f64>,
+    /// J + Σₜ gₜ.
+    pub value: f64,
+    /// d(J + Σₜ gₜ)/dθ.
+    pub gradient: Vec<f64>,
 }
 
 /// One step's next state and its Jacobian ([`Plan::step_jacobian`]). Rows are

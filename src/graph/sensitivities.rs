@@ -34,7 +34,7 @@ fn tangent_moments(
     jac: &MomentJacobian,
     m: &DVector<Chunk>,
     s: &DMatrix<Chunk>,
-    block: Option<(usize, usize)>,
+    block: Option<std::ops::Range<usize>>,
     start: usize,
 ) -> Moments<Chunk> {
     let d = m.len();
@@ -42,11 +42,12 @@ fn tangent_moments(
     let dm = DMatrix::from_fn(d, CHUNK, |i, j| eps(&m[i])[j]);
     let ds = DMatrix::from_fn(d * d, CHUNK, |k, j| eps(&s[k])[j]);
     let mut out = &jac.dm * dm + &jac.ds * ds;
-    if let Some((offset, len)) = block {
+    if let Some(block) = block {
         for j in 0..CHUNK {
             let i = start + j;
-            if i >= offset && i < offset + len && jac.dp.ncols() == len {
-                out.column_mut(j).axpy(1.0, &jac.dp.column(i - offset), 1.0);
+            if block.contains(&i) && jac.dp.ncols() == block.len() {
+                out.column_mut(j)
+                    .axpy(1.0, &jac.dp.column(i - block.start), 1.0);
             }
         }
     }
@@ -88,17 +89,31 @@ impl Plan {
         x0: &Gaussian,
         horizon: usize,
     ) -> Result<(Rollout, Vec<f64>)> {
+        self.rollout_with_forward_sensitivities_at(self.params(), x0, horizon)
+    }
+
+    /// [`rollout_with_forward_sensitivities`](Self::rollout_with_forward_sensitivities)
+    /// at the marked parameters `theta`.
+    pub fn rollout_with_forward_sensitivities_at(
+        &self,
+        theta: &[f64],
+        x0: &Gaussian,
+        horizon: usize,
+    ) -> Result<(Rollout, Vec<f64>)> {
+        self.check_theta(theta)?;
+        self.check_horizon(horizon)?;
         let d0 = self.state_dim();
         if x0.dim() != d0 {
             return Err(Error::dims("state belief", d0, x0.dim()));
         }
-        let np = self.params().len();
+        let np = theta.len();
         let starts: Vec<usize> = (0..np.div_ceil(CHUNK).max(1)).map(|k| k * CHUNK).collect();
         // The first pass computes the Gaussian nodes' Jacobians, the others reuse them
         // (in parallel, each with its own fantasy data).
         let mut cache: JacobianCache = Vec::with_capacity(horizon);
         let mut trace = Trace::default();
         let first = self.pass(
+            theta,
             x0,
             horizon,
             starts[0],
@@ -107,7 +122,7 @@ impl Plan {
         )?;
         let rest = starts[1..]
             .par_iter()
-            .map(|&start| self.pass(x0, horizon, start, Cache::Read(&cache), None))
+            .map(|&start| self.pass(theta, x0, horizon, start, Cache::Read(&cache), None))
             .collect::<Result<Vec<_>>>()?;
         let mut grad = vec![0.0; np];
         for (start, value) in starts.iter().zip(std::iter::once(&first).chain(&rest)) {
@@ -131,14 +146,14 @@ impl Plan {
     /// those derivatives. Records the rollout into `trace` when given.
     fn pass(
         &self,
+        theta_re: &[f64],
         x0: &Gaussian,
         horizon: usize,
         start: usize,
         mut cache: Cache<'_>,
         mut trace: Option<&mut Trace>,
     ) -> Result<Chunk> {
-        let theta: Vec<Chunk> = self
-            .params()
+        let theta: Vec<Chunk> = theta_re
             .iter()
             .enumerate()
             .map(|(i, &v)| {
@@ -182,10 +197,10 @@ impl Plan {
                     }
                     let noise = ParticleNoise::draw(pp, index, t, idx.len(), n.node.output_dim())
                         .map_err(wrap)?;
-                    let params = n.params.map(|(o, l)| &theta[o..o + l]);
+                    let params = n.binding.values(&theta, t);
                     particle_moments(
                         n.node.as_ref(),
-                        params,
+                        params.as_deref(),
                         &m,
                         &s,
                         &noise,
@@ -195,8 +210,11 @@ impl Plan {
                 } else {
                     if let Cache::Fill(c) = &mut cache {
                         let real = Gaussian::new_unchecked(m.map(|x| x.re), s.map(|x| x.re));
-                        let params = n.params.map(|(o, l)| &self.params()[o..o + l]);
-                        let jac = n.node.jacobian(n.strategy, params, &real).map_err(wrap)?;
+                        let params = n.binding.values(theta_re, t);
+                        let jac = n
+                            .node
+                            .jacobian(n.strategy, params.as_deref(), &real)
+                            .map_err(wrap)?;
                         c[t - 1].push(Some(jac));
                     }
                     let recorded = match &cache {
@@ -208,7 +226,7 @@ impl Plan {
                         .and_then(|c| c.get(index))
                         .and_then(Option::as_ref)
                         .ok_or_else(|| wrap(Error::invalid("cache", "no Jacobian recorded")))?;
-                    tangent_moments(jac, &m, &s, n.params, start)
+                    tangent_moments(jac, &m, &s, n.binding.range(t), start)
                 };
                 let flat = y.re().flatten();
                 if let Some(i) = flat.iter().position(|v| !v.is_finite()) {

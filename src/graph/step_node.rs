@@ -3,7 +3,7 @@
 
 use super::Strategy;
 use crate::belief::{Gaussian, Moments};
-use crate::derivatives::{Chunk, MomentJacobian, moment_jacobian_at};
+use crate::derivatives::{Chunk, MomentAdjoint, MomentJacobian, moment_jacobian_at};
 use crate::error::{Error, Result};
 use crate::models::fantasy::FunctionSampler;
 use crate::node::{Evaluate, ExactMoments};
@@ -43,6 +43,18 @@ pub trait StepNode: Send + Sync + std::fmt::Debug {
         params: Option<&[f64]>,
         input: &Gaussian,
     ) -> Result<MomentJacobian>;
+    /// Moments and their [`MomentAdjoint`] (the vector–Jacobian product the reverse
+    /// pass applies) with respect to the input mean and covariance, and to `params`
+    /// when given (then evaluated at them): the node's hand-derived adjoint where it
+    /// has one, the dense dual-number Jacobian otherwise.
+    fn adjoint(
+        &self,
+        strategy: Strategy,
+        params: Option<&[f64]>,
+        input: &Gaussian,
+    ) -> Result<Box<dyn MomentAdjoint>> {
+        Ok(Box::new(self.jacobian(strategy, params, input)?))
+    }
     /// Point predictions for the rows of `xs` (N×D): means (N×E) and, for stochastic
     /// nodes, predictive variances (N×E). Needs point evaluation.
     fn evaluate_batch(&self, params: Option<&[f64]>, xs: &DMatrix<f64>) -> Result<Batch<f64>>;
@@ -124,6 +136,17 @@ fn exact_jacobian<N: ExactMoments + Sync>(
         return j;
     }
     moment_jacobian_at(n, input.mean(), input.cov(), params)
+}
+
+fn exact_adjoint<N: ExactMoments + Sync>(
+    n: &N,
+    params: Option<&[f64]>,
+    input: &Gaussian,
+) -> Result<Box<dyn MomentAdjoint>> {
+    match n.moments_with_adjoint(params, input) {
+        Some(a) => a,
+        None => Ok(Box::new(exact_jacobian(n, params, input)?)),
+    }
 }
 
 fn point_moments<N: Evaluate + Sync>(
@@ -229,6 +252,16 @@ impl<N: ExactMoments + Send + Sync + std::fmt::Debug> StepNode for ExactNode<N> 
             .map_err(|m| unsupported(self.kind(), strategy, &m))?;
         exact_jacobian(&self.0, params, input)
     }
+    fn adjoint(
+        &self,
+        strategy: Strategy,
+        params: Option<&[f64]>,
+        input: &Gaussian,
+    ) -> Result<Box<dyn MomentAdjoint>> {
+        self.supports(strategy)
+            .map_err(|m| unsupported(self.kind(), strategy, &m))?;
+        exact_adjoint(&self.0, params, input)
+    }
     fn evaluate_batch(&self, _params: Option<&[f64]>, _xs: &DMatrix<f64>) -> Result<Batch<f64>> {
         Err(unsupported(
             self.kind(),
@@ -316,6 +349,17 @@ impl<N: ExactMoments + Evaluate + Send + Sync + std::fmt::Debug> StepNode for Fu
         match strategy {
             Strategy::Exact => exact_jacobian(&self.0, params, input),
             _ => point_jacobian(&self.0, strategy, params, input),
+        }
+    }
+    fn adjoint(
+        &self,
+        strategy: Strategy,
+        params: Option<&[f64]>,
+        input: &Gaussian,
+    ) -> Result<Box<dyn MomentAdjoint>> {
+        match strategy {
+            Strategy::Exact => exact_adjoint(&self.0, params, input),
+            _ => Ok(Box::new(point_jacobian(&self.0, strategy, params, input)?)),
         }
     }
     point_methods!();

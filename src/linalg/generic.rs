@@ -6,6 +6,7 @@ use crate::scalar::Scalar;
 use nalgebra::{Cholesky, DMatrix, DVector, Dyn};
 
 /// A Cholesky factor over any [`Scalar`], with the jitter that was needed.
+#[derive(Debug)]
 pub struct GenericCholesky<T: Scalar> {
     /// nalgebra's factorisation of `A + jitter·I`.
     pub factor: Cholesky<T, Dyn>,

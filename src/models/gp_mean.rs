@@ -1,9 +1,11 @@
 //! The posterior mean of a GP as a deterministic function (pilco-matlab's gp2): the
 //! core of the RBF-network policy.
 
+use super::moment_adjoint::MeanGpAdjoint;
 use super::moment_matching::{gp_moments, predict_summary};
 use super::posterior::mean_posterior;
-use crate::belief::Moments;
+use crate::belief::{Gaussian, Moments};
+use crate::derivatives::MomentAdjoint;
 use crate::error::{Error, Result};
 use crate::linalg::check_finite;
 use crate::node::{
@@ -114,6 +116,42 @@ impl ExactMoments for GpMean {
         let (hyp, inputs, targets) = split_params(p, d, n, self.targets.ncols());
         mean_gp_moments(&hyp, &inputs, &targets, m, s)
     }
+
+    fn moments_with_adjoint(
+        &self,
+        params: Option<&[f64]>,
+        input: &Gaussian,
+    ) -> Option<Result<Box<dyn MomentAdjoint>>> {
+        Some(mean_gp_adjoint(self, params, input, |_| {}, Vec::new()))
+    }
+}
+
+/// The hand adjoint of a mean-only GP node at `params` (else its own), with `force`
+/// applied to the split log hyper-parameters and their `fixed_rows` held constant.
+pub(crate) fn mean_gp_adjoint<N: Node>(
+    node: &N,
+    params: Option<&[f64]>,
+    input: &Gaussian,
+    force: impl Fn(&mut DMatrix<f64>),
+    fixed_rows: Vec<usize>,
+) -> Result<Box<dyn MomentAdjoint>> {
+    let own = node.params();
+    let p = params.unwrap_or(&own);
+    check_input(node, Some(p), input.mean(), input.cov())?;
+    let (d, e) = (node.input_dim(), node.output_dim());
+    let n = (p.len() - (d + 2) * e) / (d + e);
+    let (mut hyp, inputs, targets) = split_params(p, d, n, e);
+    force(&mut hyp);
+    Ok(Box::new(MeanGpAdjoint::new(
+        &inputs,
+        &targets,
+        &hyp,
+        MEAN_ONLY_JITTER,
+        input.mean(),
+        input.cov(),
+        fixed_rows,
+        params.is_some(),
+    )?))
 }
 
 impl Evaluate for GpMean {

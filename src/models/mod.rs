@@ -6,6 +6,7 @@ pub mod fantasy;
 pub mod fast_moments;
 pub mod fitc_training;
 pub mod kernel;
+pub mod moment_adjoint;
 pub mod moment_matching;
 pub mod posterior;
 pub mod training;

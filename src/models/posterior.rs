@@ -51,7 +51,7 @@ fn check_shapes<T: Scalar>(
 }
 
 /// Cholesky factor of K_a + σ_n,a² I on the training inputs.
-fn noisy_gram_factor<T: Scalar>(
+pub(crate) fn noisy_gram_factor<T: Scalar>(
     inputs: &DMatrix<T>,
     log_hyp: &DMatrix<T>,
     a: usize,

@@ -1,6 +1,7 @@
 //! Policies with exact moments: [`LinearPolicy`] (pilco's conlin), [`RbfPolicy`]
 //! (congp: a GP posterior mean with σ_f = 1, σ_n = 0.01) and [`Squashed`] (conCat with
-//! gSat: any inner policy squashed smoothly to ±u_max).
+//! gSat: any inner policy squashed smoothly to ±u_max) and [`OpenLoop`] (u = θ: one
+//! step of an open-loop action sequence, marked per step for model-predictive control).
 //!
 //! ```
 //! use nalgebra::{dmatrix, dvector};
@@ -13,9 +14,11 @@
 //! ```
 
 mod linear;
+mod open_loop;
 mod rbf;
 mod squashed;
 
 pub use linear::LinearPolicy;
+pub use open_loop::OpenLoop;
 pub use rbf::RbfPolicy;
 pub use squashed::Squashed;

@@ -1,6 +1,7 @@
 //! The RBF-network policy (pilco's congp): a GP posterior mean with fixed σ_f, σ_n.
 
-use crate::belief::Moments;
+use crate::belief::{Gaussian, Moments};
+use crate::derivatives::MomentAdjoint;
 use crate::error::Result;
 use crate::models::GpMean;
 use crate::node::{
@@ -69,6 +70,27 @@ impl ExactMoments for RbfPolicy {
         check_input(self, Some(p), m, s)?;
         let (hyp, inputs, targets) = self.forced(p);
         crate::models::gp_mean::mean_gp_moments(&hyp, &inputs, &targets, m, s)
+    }
+
+    fn moments_with_adjoint(
+        &self,
+        params: Option<&[f64]>,
+        input: &Gaussian,
+    ) -> Option<Result<Box<dyn MomentAdjoint>>> {
+        let d = self.input_dim();
+        let force = |hyp: &mut DMatrix<f64>| {
+            for a in 0..hyp.ncols() {
+                hyp[(d, a)] = FORCED[0];
+                hyp[(d + 1, a)] = FORCED[1];
+            }
+        };
+        Some(crate::models::gp_mean::mean_gp_adjoint(
+            self,
+            params,
+            input,
+            force,
+            vec![d, d + 1],
+        ))
     }
 }
 

@@ -1,6 +1,10 @@
 //! A policy squashed to its bounds by gSat (pilco's conCat(con, gSat)).
 
-use crate::belief::{Moments, append_moments};
+use crate::belief::{Gaussian, Moments, append_moments};
+use crate::derivatives::{
+    InputAdjoint, MomentAdjoint, VectorFn, check_adjoint_shape, jacobian, moment_jacobian_at,
+    pack_lower, unpack_lower,
+};
 use crate::error::{Error, Result};
 use crate::node::{
     Evaluate, ExactMoments, Node, Prediction, check_input, check_params, check_point,
@@ -61,7 +65,7 @@ impl<P: ExactMoments> Node for Squashed<P> {
     }
 }
 
-impl<P: ExactMoments> ExactMoments for Squashed<P> {
+impl<P: ExactMoments + Sync> ExactMoments for Squashed<P> {
     fn moments_with<T: Scalar>(
         &self,
         p: &[T],
@@ -77,6 +81,110 @@ impl<P: ExactMoments> ExactMoments for Squashed<P> {
         check_input::<_, T>(self, None, m, s)?;
         let v = self.inner.moments(m, s)?;
         squash(&self.max_u, &v, m, s)
+    }
+
+    /// The inner policy's adjoint (hand-derived where it has one, dense otherwise)
+    /// composed with the dual-number Jacobian of the squashing step, whose inputs are
+    /// few: the inner moments and the input belief.
+    fn moments_with_adjoint(
+        &self,
+        params: Option<&[f64]>,
+        input: &Gaussian,
+    ) -> Option<Result<Box<dyn MomentAdjoint>>> {
+        Some(self.squashed_adjoint(params, input))
+    }
+}
+
+impl<P: ExactMoments + Sync> Squashed<P> {
+    fn squashed_adjoint(
+        &self,
+        params: Option<&[f64]>,
+        input: &Gaussian,
+    ) -> Result<Box<dyn MomentAdjoint>> {
+        check_input(self, params, input.mean(), input.cov())?;
+        let inner: Box<dyn MomentAdjoint> = match self.inner.moments_with_adjoint(params, input) {
+            Some(a) => a?,
+            None => Box::new(moment_jacobian_at(
+                &self.inner,
+                input.mean(),
+                input.cov(),
+                params,
+            )?),
+        };
+        let d = input.dim();
+        let mut x = inner.moments().flatten();
+        let nv = x.len();
+        x.extend(input.mean().iter());
+        x.extend(pack_lower(input.cov()));
+        let step = SquashStep {
+            max_u: &self.max_u,
+            d,
+            nv,
+        };
+        let (flat, jac) = jacobian(&step, &x)?;
+        Ok(Box::new(SquashedAdjoint {
+            moments: Moments::unflatten(&flat, d, self.max_u.len()),
+            jac,
+            inner,
+            d,
+        }))
+    }
+}
+
+/// The squashing step as a function of [flatten(inner moments); m; packed s].
+struct SquashStep<'a> {
+    max_u: &'a [f64],
+    d: usize,
+    nv: usize,
+}
+
+impl VectorFn for SquashStep<'_> {
+    fn eval<T: Scalar>(&self, x: &[T]) -> Result<Vec<T>> {
+        let (d, nv) = (self.d, self.nv);
+        let v = Moments::unflatten(&x[..nv], d, self.max_u.len());
+        let m = DVector::from_column_slice(&x[nv..nv + d]);
+        let s = unpack_lower(&x[nv + d..], d);
+        Ok(squash(self.max_u, &v, &m, &s)?.flatten())
+    }
+}
+
+/// The adjoint of [`Squashed`]: the squashing step's Jacobian, then the inner adjoint.
+#[derive(Debug)]
+struct SquashedAdjoint {
+    moments: Moments<f64>,
+    /// ∂ flatten(u moments) / ∂[flatten(v moments); m; packed s].
+    jac: DMatrix<f64>,
+    inner: Box<dyn MomentAdjoint>,
+    d: usize,
+}
+
+impl MomentAdjoint for SquashedAdjoint {
+    fn moments(&self) -> &Moments<f64> {
+        &self.moments
+    }
+
+    fn vjp(&self, bar: &Moments<f64>) -> Result<InputAdjoint> {
+        check_adjoint_shape(&self.moments, bar)?;
+        let d = self.d;
+        let w = self.jac.tr_mul(&DVector::from_vec(bar.flatten()));
+        let inner_moments = self.inner.moments();
+        let nv = inner_moments.flatten().len();
+        let v_bar = Moments::unflatten(&w.as_slice()[..nv], d, inner_moments.mean.len());
+        let mut adj = self.inner.vjp(&v_bar)?;
+        adj.mean += w.rows(nv, d);
+        let mut k = nv + d;
+        for b in 0..d {
+            for a in b..d {
+                if a == b {
+                    adj.cov[(a, a)] += w[k];
+                } else {
+                    adj.cov[(a, b)] += 0.5 * w[k];
+                    adj.cov[(b, a)] += 0.5 * w[k];
+                }
+                k += 1;
+            }
+        }
+        Ok(adj)
     }
 }
 
@@ -102,7 +210,7 @@ fn squash<T: Scalar>(
     })
 }
 
-impl<P: ExactMoments + Evaluate> Evaluate for Squashed<P> {
+impl<P: ExactMoments + Evaluate + Sync> Evaluate for Squashed<P> {
     fn evaluate_with<T: Scalar>(&self, p: &[T], x: &DVector<T>) -> Result<Prediction<T>> {
         check_point(self, x)?;
         check_params(self, p)?;

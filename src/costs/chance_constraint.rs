@@ -1,0 +1,112 @@
+//! State chance constraints P(xᵢ violates a bound) ≤ δ as a differentiable penalty on
+//! the predicted beliefs (GP-MPC's constraints on the state distribution).
+
+use crate::error::{Error, Result};
+use crate::graph::BeliefObjective;
+use crate::scalar::{Scalar, normal_cdf};
+use nalgebra::{DMatrix, DVector};
+use serde::{Deserialize, Serialize};
+
+/// Which side of the bound violates the constraint.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Side {
+    /// xᵢ > bound violates.
+    Upper,
+    /// xᵢ < bound violates.
+    Lower,
+}
+
+/// The chance constraint P(xᵢ violates `bound`) ≤ δ on the state belief of every step,
+/// as the objective term gₜ = w · max(0, pₜ − δ)² with pₜ = Φ((mᵢ − b)/√Sᵢᵢ) for an
+/// upper bound (Φ((b − mᵢ)/√Sᵢᵢ) for a lower one): zero while the constraint holds,
+/// continuously differentiable everywhere, so L-BFGS can follow it.
+///
+/// ```
+/// use nalgebra::{dmatrix, dvector};
+/// use propel::costs::ChanceConstraint;
+/// let c = ChanceConstraint::upper(0, 1.0, 0.05, 100.0).unwrap();
+/// // m = 1 is on the bound: half the mass violates it.
+/// let p: f64 = c.violation_probability(&dvector![1.0, 0.0], &dmatrix![0.1, 0.0; 0.0, 0.1]).unwrap();
+/// assert!((p - 0.5).abs() < 1e-15);
+/// ```
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ChanceConstraint {
+    /// The constrained state entry i.
+    pub index: usize,
+    /// The bound b.
+    pub bound: f64,
+    /// Which side violates.
+    pub side: Side,
+    /// The allowed violation probability δ.
+    pub delta: f64,
+    /// The penalty weight w.
+    pub weight: f64,
+}
+
+impl ChanceConstraint {
+    /// P(xᵢ > `bound`) ≤ `delta`, penalised with `weight`.
+    pub fn upper(index: usize, bound: f64, delta: f64, weight: f64) -> Result<Self> {
+        Self::new(index, bound, Side::Upper, delta, weight)
+    }
+
+    /// P(xᵢ < `bound`) ≤ `delta`, penalised with `weight`.
+    pub fn lower(index: usize, bound: f64, delta: f64, weight: f64) -> Result<Self> {
+        Self::new(index, bound, Side::Lower, delta, weight)
+    }
+
+    fn new(index: usize, bound: f64, side: Side, delta: f64, weight: f64) -> Result<Self> {
+        crate::linalg::check_finite("chance constraint", &[bound, delta, weight])?;
+        if !(0.0..1.0).contains(&delta) {
+            return Err(Error::invalid(
+                "delta",
+                format!("the allowed violation probability must be in [0, 1), got {delta}"),
+            ));
+        }
+        if weight < 0.0 {
+            return Err(Error::invalid(
+                "weight",
+                format!("the penalty weight must not be negative, got {weight}"),
+            ));
+        }
+        Ok(ChanceConstraint {
+            index,
+            bound,
+            side,
+            delta,
+            weight,
+        })
+    }
+
+    /// P(xᵢ violates the bound) for x ~ N(`m`, `s`) (a step function of the mean when
+    /// Sᵢᵢ = 0).
+    pub fn violation_probability<T: Scalar>(&self, m: &DVector<T>, s: &DMatrix<T>) -> Result<T> {
+        let i = self.index;
+        if i >= m.len() || s.nrows() != m.len() || s.ncols() != m.len() {
+            return Err(Error::dims(
+                format!("state belief of the chance constraint on x[{i}] (needs > {i})"),
+                i + 1,
+                m.len(),
+            ));
+        }
+        let margin = match self.side {
+            Side::Upper => m[i] - T::cst(self.bound),
+            Side::Lower => T::cst(self.bound) - m[i],
+        };
+        let var = s[(i, i)];
+        if var.re() <= 0.0 {
+            return Ok(T::cst(if margin.re() > 0.0 { 1.0 } else { 0.0 }));
+        }
+        Ok(normal_cdf(margin / var.sqrt()))
+    }
+}
+
+impl BeliefObjective for ChanceConstraint {
+    fn term<T: Scalar>(&self, _t: usize, m: &DVector<T>, s: &DMatrix<T>) -> Result<T> {
+        let excess = self.violation_probability(m, s)? - T::cst(self.delta);
+        Ok(if excess.re() > 0.0 {
+            excess * excess * T::cst(self.weight)
+        } else {
+            T::zero()
+        })
+    }
+}
