@@ -20,7 +20,7 @@ use propel::derivatives::{
 };
 use propel::models::training::neg_log_likelihood_generic;
 use propel::models::{Gp, GpMean, MomentWorkspace, SparseGp};
-use propel::node::ExactMoments;
+use propel::node::{ExactMoments, Node};
 use propel::policies::{LinearPolicy, RbfPolicy, Squashed};
 use propel::transforms::{Sin, SinSat, Trig};
 use proptest::prelude::*;
@@ -514,9 +514,51 @@ proptest! {
         let inner = rbf.propagate(&g).expect("rbf moments");
         prop_assert!(inner.flatten().iter().all(|v| v.is_finite()), "log ℓ {h}: {inner:?}");
         prop_assert!(inner.cov[(0, 0)] >= 0.0, "log ℓ {h}: variance {}", inner.cov[(0, 0)]);
-        let sq = Squashed::new(rbf, vec![10.0]).expect("squash").propagate(&g).expect("squashed");
+        let squashed = Squashed::new(rbf, vec![10.0]).expect("squash");
+        let sq = squashed.propagate(&g).expect("squashed");
         prop_assert!(sq.flatten().iter().all(|v| v.is_finite()), "log ℓ {h}: {sq:?}");
         prop_assert!(sq.cov[(0, 0)] >= 0.0, "log ℓ {h}: variance {}", sq.cov[(0, 0)]);
+        // The hand adjoint the policy search uses stays finite there too.
+        let theta = squashed.params();
+        let adj = squashed
+            .moments_with_adjoint(Some(&theta), &g)
+            .expect("hand adjoint")
+            .expect("adjoint");
+        let bar = Moments { mean: DVector::from_element(1, 1.0), cov: DMatrix::from_element(1, 1, 1.0), io: DMatrix::from_element(d, 1, 1.0) };
+        let a = adj.vjp(&bar).expect("vjp");
+        prop_assert!(
+            a.mean.iter().chain(a.cov.iter()).chain(a.params.iter()).all(|v| v.is_finite()),
+            "log ℓ {h}: adjoint {a:?}"
+        );
+    }
+
+    /// The fast path (every step's dynamics GP) has the generic path's safeguards:
+    /// log-determinants, the bound on log Q and variances clamped at 0, so that
+    /// extreme hyper-parameters and input variances give finite moments, with
+    /// derivatives, and non-negative variances (or a typed error, never NaN).
+    #[test]
+    fn fast_gp_moments_stay_finite_at_extreme_parameters(seed in any::<u64>()) {
+        let mut rng = StdRng::seed_from_u64(seed);
+        let (d, e, n) = (rng.random_range(1..6), rng.random_range(1..4), rng.random_range(3..20));
+        let x = DMatrix::from_fn(n, d, |_, _| 3.0 * uniform(&mut rng, -1.0, 1.0));
+        let y = DMatrix::from_fn(n, e, |_, _| 3.0 * uniform(&mut rng, -1.0, 1.0));
+        let h = DMatrix::from_fn(d + 2, e, |r, _| {
+            if r <= d { uniform(&mut rng, -30.0, 30.0) } else { uniform(&mut rng, -3.0, 0.0) }
+        });
+        let scale = 10f64.powf(uniform(&mut rng, -4.0, 4.0));
+        let g = gaussian(&mut rng, d, scale);
+        let Ok(model) = Gp::new(x, y, h.clone()) else { return Ok(()) };
+        let mut ws = MomentWorkspace::new();
+        match model.moment_jacobian(&g, &mut ws) {
+            Ok(j) => {
+                let all = j.moments.flatten().into_iter().chain(j.dm.iter().copied()).chain(j.ds.iter().copied());
+                prop_assert!(all.into_iter().all(f64::is_finite), "log hyp {h}: {j:?}");
+                for a in 0..e {
+                    prop_assert!(j.moments.cov[(a, a)] >= 0.0, "log hyp {h}: variance {}", j.moments.cov[(a, a)]);
+                }
+            }
+            Err(err) => prop_assert!(matches!(err, propel::Error::InvalidArgument { .. }), "{err}"),
+        }
     }
 
     #[test]

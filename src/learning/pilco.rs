@@ -136,7 +136,7 @@ type Policy = Squashed<RbfPolicy>;
 
 /// The policy's J(θ) and gradient, with every evaluation reported.
 struct PolicyObjective<'a> {
-    plan: RefCell<Plan>,
+    plan: Plan,
     x0: &'a Gaussian,
     horizon: usize,
     observer: RefCell<&'a mut dyn Observer>,
@@ -145,9 +145,9 @@ struct PolicyObjective<'a> {
 
 impl Objective for PolicyObjective<'_> {
     fn value_and_gradient(&self, theta: &[f64]) -> Result<(f64, Vec<f64>)> {
-        let mut plan = self.plan.borrow_mut();
-        plan.set_params(theta)?;
-        let (rollout, grad) = plan.rollout_with_gradient(self.x0, self.horizon)?;
+        let (rollout, grad) = self
+            .plan
+            .rollout_with_gradient_at(theta, self.x0, self.horizon)?;
         let mut best = self.best.borrow_mut();
         if rollout.value < *best {
             *best = rollout.value;
@@ -304,7 +304,7 @@ where
             let budget = self.config.policy_optimizer.max_iterations as usize;
             observer.optimisation_started(restart, budget);
             let objective = PolicyObjective {
-                plan: RefCell::new(plan),
+                plan,
                 x0: &x0,
                 horizon: self.scenario.horizon,
                 observer: RefCell::new(&mut *observer),

@@ -19,7 +19,7 @@
 //! * all scratch lives in a reusable [`MomentWorkspace`]: no allocation per step once
 //!   it has grown to the model's size.
 
-use super::moment_matching::{GpSummary, VarianceTerm};
+use super::moment_matching::{GpSummary, VarianceTerm, log_det};
 use crate::belief::Moments;
 use crate::derivatives::MomentJacobian;
 use crate::error::{Error, Result};
@@ -479,20 +479,19 @@ impl MomentMatcher {
             (-2.0 * self.log_hyp[(k, a)]).exp() + (-2.0 * self.log_hyp[(k, b)]).exp()
         });
         let r = s * DMatrix::from_diagonal(&lam) + DMatrix::identity(d, d);
-        let lu = r.clone().lu();
-        let det = lu.determinant();
-        if det.is_nan() || det <= 0.0 {
-            return Err(Error::invalid(
+        let singular = || {
+            Error::invalid(
                 "input covariance",
-                "I + s(Λa⁻¹ + Λb⁻¹) is singular",
-            ));
-        }
-        let rinv = lu
-            .try_inverse()
-            .ok_or_else(|| Error::invalid("input covariance", "I + s(Λa⁻¹ + Λb⁻¹) is singular"))?;
+                "I + s(Λa⁻¹ + Λb⁻¹) is singular or has a non-positive determinant",
+            )
+        };
+        // The log-determinant from the LU factors, as the generic path: the
+        // determinant itself overflows for extreme length-scales.
+        let lu = r.lu();
+        let half_log_det = 0.5 * log_det(&lu).ok_or_else(singular)?;
+        let rinv = lu.try_inverse().ok_or_else(singular)?;
         let mut t = &rinv * s;
         crate::linalg::symmetrise(&mut t);
-        let half_log_det = 0.5 * det.ln();
         // y = T ζ for both outputs, α and γ.
         let za = &out.zeta[a];
         let zb = &out.zeta[b];
@@ -536,6 +535,10 @@ impl MomentMatcher {
                 weights,
                 derivs,
                 symmetric: a == b,
+                // log Q ≤ log σ_fa² + log σ_fb² (Q/σ_f⁴ is the expectation of a
+                // product of two kernels), on the exponent before the log-det offset
+                // that α carries, as the generic path bounds it.
+                bound: 2.0 * (self.log_hyp[(d, a)] + self.log_hyp[(d, b)]) - half_log_det,
             },
             PairScratch {
                 rsum: &mut ws.rsum,
@@ -548,14 +551,26 @@ impl MomentMatcher {
         );
         let (ma, mb) = (parts[a].mean, parts[b].mean);
         let mut sab = sums.total - ma * mb;
+        let mut clamped = false;
         if a == b {
-            sab += match self.mean_only_jitter {
-                Some(j) => j,
-                None => (2.0 * self.log_hyp[(d, a)]).exp(),
-            };
+            if self.mean_only_jitter.is_none() {
+                sab += (2.0 * self.log_hyp[(d, a)]).exp();
+            }
+            // A variance is never negative; the sums cancel to a negative number when
+            // huge length-scales make the weights huge (as in the generic path).
+            if sab < 0.0 {
+                sab = 0.0;
+                clamped = true;
+            }
+            if let Some(j) = self.mean_only_jitter {
+                sab += j;
+            }
         }
         if !derivs {
             return Ok((sab, DVector::zeros(0), DMatrix::zeros(0, 0)));
+        }
+        if clamped {
+            return Ok((sab, DVector::zeros(d), DMatrix::zeros(d, d)));
         }
         // zsum = Σ r_i ζa_i + Σ c_j ζb_j and Ξ = Σ ω_ij z_ij z_ijᵀ, from contiguous dots:
         // Ξ_kl = ⟨rζa_k, ζa_l⟩ + ⟨ζa_k, acc_l⟩ + ⟨ζa_l, acc_k⟩ + ⟨cζb_k, ζb_l⟩.
@@ -626,6 +641,11 @@ struct PairArgs<'a> {
     derivs: bool,
     /// a = b: Q and Ω are symmetric, evaluate j ≤ i only.
     symmetric: bool,
+    /// The largest exponent α_i + γ_j + y_i·z_j allowed (rounding at extreme
+    /// length-scales would overflow exp otherwise). Where it binds, the derivatives
+    /// treat the entry as unbounded: only at such absurd parameters do they differ
+    /// from the generic path's.
+    bound: f64,
 }
 
 /// Mutable sums of one pair pass (rows of ws).
@@ -698,7 +718,7 @@ fn chunk<A: Arith>(args: &PairArgs<'_>, i: usize, j0: usize, w: &mut [f64; LANES
         }
     }
     for v in w.iter_mut() {
-        *v = exp_approx::<A>(*v);
+        *v = exp_approx::<A>(v.min(args.bound));
     }
     match args.weights {
         Weights::Outer(_, bb) => {
@@ -724,7 +744,7 @@ fn entry<A: Arith>(args: &PairArgs<'_>, i: usize, j: usize) -> f64 {
     for k in 0..args.d {
         e = A::mul_add(args.ya[k * na + i], args.zb[k * nb + j], e);
     }
-    let q = exp_approx::<A>(e);
+    let q = exp_approx::<A>(e.min(args.bound));
     match args.weights {
         Weights::Outer(_, bb) => q * bb[j],
         Weights::Matrix(o) => q * o[i * nb + j],

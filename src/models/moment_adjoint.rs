@@ -27,7 +27,7 @@
 //! the whole adjoint against the dual-number Jacobian.
 
 use super::kernel::se_ard_cross;
-use super::moment_matching::{GpSummary, VarianceTerm, gp_moments};
+use super::moment_matching::{GpSummary, VarianceTerm, gp_moments, log_det};
 use crate::belief::Moments;
 use crate::derivatives::{InputAdjoint, MomentAdjoint, check_adjoint_shape};
 use crate::error::{Error, Result};
@@ -408,27 +408,17 @@ impl MeanGpAdjoint {
     }
 }
 
-/// A⁻¹ and log|A| (from the LU factors) of a small matrix with positive determinant.
+/// A⁻¹ and log|A| (from the LU factors, as the forward pass) of a small matrix with
+/// positive determinant.
 fn inverse_and_log_det(a: &DMatrix<f64>, what: &str) -> Result<(DMatrix<f64>, f64)> {
-    let lu = a.clone().lu();
-    let u = lu.u();
-    let mut sign = lu.p().determinant::<f64>();
-    let mut log_det = 0.0;
-    for i in 0..u.nrows() {
-        if u[(i, i)] < 0.0 {
-            sign = -sign;
-        }
-        log_det += u[(i, i)].abs().ln();
-    }
     let singular = || {
         Error::invalid(
             "input covariance",
             format!("{what} is singular or has a non-positive determinant"),
         )
     };
-    if sign <= 0.0 || !log_det.is_finite() {
-        return Err(singular());
-    }
+    let lu = a.clone().lu();
+    let log_det = log_det(&lu).ok_or_else(singular)?;
     let inv = lu.try_inverse().ok_or_else(singular)?;
     Ok((inv, log_det))
 }

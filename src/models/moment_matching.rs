@@ -155,7 +155,7 @@ pub fn gp_moments<T: Scalar>(
 /// log |A| from A's LU factors, or `None` when the determinant is not positive (or
 /// not finite). Summing log |u_ii| never overflows, unlike the determinant itself,
 /// which reaches ∞ for length-scales of e⁻⁹⁰ and turns ∞·0 into NaN.
-fn log_det<T: Scalar>(lu: &LU<T, Dyn, Dyn>) -> Option<T> {
+pub(crate) fn log_det<T: Scalar>(lu: &LU<T, Dyn, Dyn>) -> Option<T> {
     let u = lu.u();
     let mut sign: f64 = lu.p().determinant();
     let mut acc = T::zero();
