@@ -19,6 +19,41 @@
 //! Strategies mix in one graph: a Gaussian belief enters a particle node by sampling
 //! and leaves it moment matched, so a GP node may use particles between exact nodes.
 //!
+//! Parameters are an argument of evaluation ([`Plan::rollout_at`],
+//! [`Plan::rollout_with_gradient_at`]: `&self`, so candidates run in parallel on one
+//! plan); a node may own one parameter block per step
+//! ([`GraphBuilder::mark_per_step`]: an open-loop action sequence) or follow a fixed
+//! schedule ([`GraphBuilder::schedule`]); and an objective may add a term per step's
+//! belief ([`BeliefObjective`], e.g. a chance constraint), differentiated by the same
+//! reverse pass. Model-predictive control in a few lines:
+//!
+//! ```
+//! use nalgebra::{dmatrix, dvector, DMatrix, DVector};
+//! use propel::belief::Gaussian;
+//! use propel::costs::{ChanceConstraint, QuadraticCost};
+//! use propel::graph::{GraphBuilder, Strategy};
+//! use propel::policies::OpenLoop;
+//! use propel::transforms::Affine;
+//!
+//! // x' = A x + B uₜ with u₀ … u₉ to optimise, cost xᵀx, and P(x₀ > 0.8) ≤ 5 %.
+//! let mut g = GraphBuilder::new(2);
+//! let x = g.state();
+//! let u = g.node("u", OpenLoop::new(2, dvector![0.0]).unwrap(), &x).unwrap();
+//! let xu = g.concat(&[&x, &u]);
+//! let ab = dmatrix![1.0, 0.1, 0.0; 0.0, 1.0, 0.1];
+//! let next = g.node("dynamics", Affine::new(ab, DVector::zeros(2)).unwrap(), &xu).unwrap();
+//! g.set_next_state(&next).unwrap();
+//! g.cost("cost", QuadraticCost::new(DVector::zeros(2), DMatrix::identity(2, 2)).unwrap(), &next).unwrap();
+//! g.mark_per_step("u", 10).unwrap();
+//! let plan = g.compile(&[Strategy::Exact]).unwrap();
+//! let x0 = Gaussian::new(dvector![1.0, 0.0], dmatrix![0.01, 0.0; 0.0, 0.01]).unwrap();
+//! let keep_left = ChanceConstraint::upper(0, 0.8, 0.05, 100.0).unwrap();
+//! let theta = vec![-0.5; 10]; // one action per step
+//! let out = plan.rollout_with_objective_at(&theta, &x0, 10, &keep_left).unwrap();
+//! assert_eq!(out.gradient.len(), 10); // d(J + penalty)/duₜ for every step
+//! assert!(out.value >= out.rollout.value);
+//! ```
+//!
 //! ```
 //! use nalgebra::{dmatrix, dvector, DMatrix, DVector};
 //! use propel::belief::Gaussian;
