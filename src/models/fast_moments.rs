@@ -718,7 +718,8 @@ fn chunk<A: Arith>(args: &PairArgs<'_>, i: usize, j0: usize, w: &mut [f64; LANES
         }
     }
     for v in w.iter_mut() {
-        *v = exp_approx::<A>(v.min(args.bound));
+        let x = if *v > args.bound { args.bound } else { *v };
+        *v = exp_approx::<A>(x);
     }
     match args.weights {
         Weights::Outer(_, bb) => {
@@ -744,7 +745,7 @@ fn entry<A: Arith>(args: &PairArgs<'_>, i: usize, j: usize) -> f64 {
     for k in 0..args.d {
         e = A::mul_add(args.ya[k * na + i], args.zb[k * nb + j], e);
     }
-    let q = exp_approx::<A>(e.min(args.bound));
+    let q = exp_approx::<A>(if e > args.bound { args.bound } else { e });
     match args.weights {
         Weights::Outer(_, bb) => q * bb[j],
         Weights::Matrix(o) => q * o[i * nb + j],
