@@ -7,7 +7,7 @@
 //! strategies, and `exact_J_grad_forward/<n>` (the exact gradient by forward
 //! sensitivities instead of reverse chaining), n ∈ {100, 250}; and
 //! `policy_basis/exact_J_grad/<N>`, the exact gradient at n = 100 with N ∈ {10, 20, 50}
-//! basis functions (the cost of the policy's own parameter Jacobian).
+//! basis functions (the cost of the policy's parameter adjoint).
 
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use nalgebra::{DMatrix, DVector};
