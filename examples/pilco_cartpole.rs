@@ -17,11 +17,6 @@ use propel::learning::{Pilco, Scenario};
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args = common::Args::parse();
     let mut pilco = Pilco::new(Scenario::cart_pole()?, common::config(&args));
-    let labels = vec![
-        "cart position x (m)",
-        "cart velocity (m/s)",
-        "angular velocity (rad/s)",
-        "angle θ (rad)",
-    ];
+    let labels = common::state_labels("cart-pole");
     common::run(&args, "cart-pole", &mut pilco, labels)
 }

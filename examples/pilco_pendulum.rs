@@ -17,6 +17,6 @@ use propel::learning::{Pilco, Scenario};
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args = common::Args::parse();
     let mut pilco = Pilco::new(Scenario::pendulum()?, common::config(&args));
-    let labels = vec!["angular velocity (rad/s)", "angle θ (rad)"];
+    let labels = common::state_labels("pendulum");
     common::run(&args, "pendulum", &mut pilco, labels)
 }

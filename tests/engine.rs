@@ -73,18 +73,7 @@ fn linear_graph(rng: &mut StdRng, strategy: Strategy) -> Linear {
             &x,
         )
         .expect("node");
-    let xu = g.concat(&[&x, &act]);
-    let mut ab = DMatrix::zeros(d, d + u);
-    ab.view_mut((0, 0), (d, d)).copy_from(&a);
-    ab.view_mut((0, d), (d, u)).copy_from(&b);
-    let next = g
-        .node(
-            "dynamics",
-            Affine::new(ab, DVector::zeros(d)).expect("affine"),
-            &xu,
-        )
-        .expect("node");
-    g.set_next_state(&next).expect("next");
+    let next = linear_step(&mut g, &x, &act, &a, &b);
     g.cost(
         "cost",
         QuadraticCost::new(z.clone(), w.clone()).expect("cost"),
@@ -103,6 +92,30 @@ fn linear_graph(rng: &mut StdRng, strategy: Strategy) -> Linear {
         w,
         z,
     }
+}
+
+/// [A, B] for x' = A x + B u.
+fn stacked(a: &DMatrix<f64>, b: &DMatrix<f64>) -> DMatrix<f64> {
+    let (d, u) = (a.nrows(), b.ncols());
+    let mut ab = DMatrix::zeros(d, d + u);
+    ab.view_mut((0, 0), (d, d)).copy_from(a);
+    ab.view_mut((0, d), (d, u)).copy_from(b);
+    ab
+}
+
+/// x' = A x + B u as the graph's dynamics and next state.
+fn linear_step(
+    g: &mut GraphBuilder,
+    x: &propel::graph::Port,
+    u: &propel::graph::Port,
+    a: &DMatrix<f64>,
+    b: &DMatrix<f64>,
+) -> propel::graph::Port {
+    let xu = g.concat(&[x, u]);
+    let dynamics = Affine::new(stacked(a, b), DVector::zeros(a.nrows())).expect("A");
+    let next = g.node("dynamics", dynamics, &xu).expect("node");
+    g.set_next_state(&next).expect("next");
+    next
 }
 
 fn gaussian(rng: &mut StdRng, d: usize, scale: f64) -> Gaussian {
@@ -658,18 +671,7 @@ fn open_loop_case(seed: u64, horizon: usize, marked: bool) -> OpenLoopCase {
             &x,
         )
         .expect("node");
-    let xu = g.concat(&[&x, &act]);
-    let mut ab = DMatrix::zeros(d, d + u);
-    ab.view_mut((0, 0), (d, d)).copy_from(&a);
-    ab.view_mut((0, d), (d, u)).copy_from(&b);
-    let next = g
-        .node(
-            "dynamics",
-            Affine::new(ab, DVector::zeros(d)).expect("A"),
-            &xu,
-        )
-        .expect("node");
-    g.set_next_state(&next).expect("next");
+    let next = linear_step(&mut g, &x, &act, &a, &b);
     let z = DVector::from_fn(d, |_, _| uniform(&mut rng, -1.0, 1.0));
     g.cost(
         "cost",
@@ -817,10 +819,9 @@ fn a_node_is_replaced_without_rebuilding_the_graph() {
     let mut plan = c.plan;
     let before = plan.rollout(&c.x0, 4).expect("rollout").value;
     // Twice the input matrix: a different model of the same shape.
-    let mut ab = DMatrix::zeros(d, d + u);
-    ab.view_mut((0, 0), (d, d)).copy_from(&c.a);
-    ab.view_mut((0, d), (d, u)).copy_from(&(&c.b * 2.0));
-    let node = Box::new(ExactNode(Affine::new(ab, DVector::zeros(d)).expect("A")));
+    let node = Box::new(ExactNode(
+        Affine::new(stacked(&c.a, &(&c.b * 2.0)), DVector::zeros(d)).expect("A"),
+    ));
     plan.replace_node("dynamics", node).expect("replace");
     let after = plan.rollout(&c.x0, 4).expect("rollout").value;
     assert!((after - before).abs() > 1e-9);

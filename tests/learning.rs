@@ -151,3 +151,41 @@ fn a_failing_trial_keeps_every_finished_one_in_the_checkpoint() {
     ));
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[allow(dead_code)]
+#[path = "../examples/pilco_from_parts/user_pilco.rs"]
+mod user_pilco;
+
+/// The user's PILCO of `examples/pilco_from_parts` (graph!, model fitting, the
+/// optimiser and the runner) gives the same trials as `learning::Pilco`.
+#[test]
+fn pilco_from_parts_gives_the_same_trials_as_learning_pilco() {
+    use propel::learning::{PilcoState, RbfPolicySpace};
+    let config = tiny();
+    let scenario = Scenario::cart_pole().expect("scenario");
+    let mut user = user_pilco::UserPilco {
+        space: RbfPolicySpace::new(&scenario, config.basis_functions),
+        scenario,
+        config: config.clone(),
+        state: PilcoState::default(),
+    };
+    let mine = Runner::new(7, 2)
+        .run(&mut user, &mut Silent)
+        .expect("user run");
+    let mut pilco = Pilco::new(Scenario::cart_pole().expect("scenario"), config);
+    let theirs = Runner::new(7, 2)
+        .run(&mut pilco, &mut Silent)
+        .expect("pilco run");
+    assert_eq!(mine.trials.len(), 3);
+    for (a, b) in mine.trials.iter().zip(&theirs.trials) {
+        assert_eq!(trajectory(a), trajectory(b));
+        assert_eq!(a.predicted, b.predicted);
+        assert_eq!(a.summary.policy_iterations, b.summary.policy_iterations);
+    }
+    assert!(
+        mine.trials[2]
+            .summary
+            .predicted_cost
+            .is_some_and(f64::is_finite)
+    );
+}

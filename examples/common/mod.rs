@@ -68,6 +68,20 @@ pub fn run<A: Algorithm>(
     Ok(())
 }
 
+/// The state variables of the scenario `name` (`"cart-pole"` or `"pendulum"`), for
+/// the plots.
+pub fn state_labels(name: &str) -> Vec<&'static str> {
+    match name {
+        "pendulum" => vec!["angular velocity (rad/s)", "angle θ (rad)"],
+        _ => vec![
+            "cart position x (m)",
+            "cart velocity (m/s)",
+            "angular velocity (rad/s)",
+            "angle θ (rad)",
+        ],
+    }
+}
+
 /// PILCO's settings: the defaults (10 RBF basis functions — the policy gradient's
 /// cost grows with the square of the basis: pilco's 50 take 1.5 s per J(θ)
 /// evaluation, 10 take 40 ms), or the smoke budget under `--smoke`.

@@ -2,7 +2,11 @@
 //! owns the loop (seed, number of trials, time limit), tells [`Observer`]s what
 //! happens and writes a checkpoint after every trial, from which a run continues
 //! exactly. [`Pilco`] is PILCO over the engine; [`Scenario`] holds pilco-matlab's
-//! tasks.
+//! tasks. The parts PILCO is written from serve other algorithms too: the data store
+//! ([`Transitions`]), the dynamics model with its full/sparse switch and warm start
+//! ([`DynamicsModel`]), the policy's parameter space ([`RbfPolicySpace`]), multi-start
+//! L-BFGS on a plan's J(θ) ([`PolicySearch`]) and a trial on the system
+//! ([`Scenario::run_episode`], [`Episode`]).
 //!
 //! ```no_run
 //! use propel::learning::{Pilco, PilcoConfig, Runner, Scenario, Silent};
@@ -13,15 +17,25 @@
 //! ```
 
 mod algorithm;
+mod dynamics_model;
+mod episode;
 mod observer;
 mod pilco;
+mod policy_search;
+mod rbf_policy_space;
 mod report;
 mod runner;
 mod scenario;
+mod transitions;
 
 pub use algorithm::Algorithm;
+pub use dynamics_model::{DynamicsModel, ModelChoice};
+pub use episode::Episode;
 pub use observer::{Observer, Silent};
-pub use pilco::{Pilco, PilcoConfig, PilcoState, Transitions};
+pub use pilco::{Pilco, PilcoConfig, PilcoState};
+pub use policy_search::{PolicySearch, SearchOutcome};
+pub use rbf_policy_space::RbfPolicySpace;
 pub use report::{RunReport, Trial, TrialSummary};
 pub use runner::{CHECKPOINT, Checkpoint, Runner};
 pub use scenario::Scenario;
+pub use transitions::Transitions;

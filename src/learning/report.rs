@@ -1,5 +1,6 @@
 //! What a trial and a run report.
 
+use super::{Episode, SearchOutcome};
 use crate::belief::Gaussian;
 use serde::{Deserialize, Serialize};
 
@@ -43,6 +44,62 @@ pub struct Trial {
     pub costs: Vec<f64>,
     /// Notes on what went wrong and how it was handled (restarts, line searches).
     pub notes: Vec<String>,
+}
+
+impl Trial {
+    /// The exploration trial: an episode without a model or a prediction.
+    pub fn exploration(trial: usize, episode: Episode, solved: bool) -> Self {
+        Trial {
+            summary: TrialSummary {
+                trial,
+                data_points: 0,
+                gp_seconds: 0.0,
+                policy_seconds: 0.0,
+                policy_iterations: 0,
+                predicted_cost: None,
+                predicted_cost_std: None,
+                real_cost: episode.real_cost(),
+                solved,
+            },
+            predicted: Vec::new(),
+            states: episode.states,
+            actions: episode.actions,
+            costs: episode.costs,
+            notes: Vec::new(),
+        }
+    }
+
+    /// A learning trial: a model fitted on `data_points` transitions in
+    /// `seconds.0`, a policy search's `outcome` in `seconds.1`, and the episode of
+    /// the policy it found.
+    pub fn learnt(
+        trial: usize,
+        data_points: usize,
+        seconds: (f64, f64),
+        outcome: SearchOutcome,
+        episode: Episode,
+        solved: bool,
+    ) -> Self {
+        let prediction = outcome.prediction;
+        Trial {
+            summary: TrialSummary {
+                trial,
+                data_points,
+                gp_seconds: seconds.0,
+                policy_seconds: seconds.1,
+                policy_iterations: outcome.iterations,
+                predicted_cost: Some(prediction.value),
+                predicted_cost_std: Some(prediction.cost_var.iter().sum::<f64>().max(0.0).sqrt()),
+                real_cost: episode.real_cost(),
+                solved,
+            },
+            predicted: prediction.beliefs,
+            states: episode.states,
+            actions: episode.actions,
+            costs: episode.costs,
+            notes: outcome.notes,
+        }
+    }
 }
 
 /// A whole run.

@@ -1,0 +1,27 @@
+//! PILCO written by a user from propel's parts (`user_pilco.rs`, ≈ 60 lines): the
+//! same trials as `learning::Pilco` for the same seed, with the same table, progress
+//! bar, plots and checkpoints as the `pilco_cartpole` example.
+//!
+//! Run: `cargo run --release --example pilco_from_parts [-- --seed 2 --smoke]`.
+
+#[path = "../common/mod.rs"]
+mod common;
+mod user_pilco;
+
+use clap::Parser;
+use propel::learning::{PilcoState, RbfPolicySpace, Scenario};
+use user_pilco::UserPilco;
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let args = common::Args::parse();
+    let scenario = Scenario::cart_pole()?;
+    let config = common::config(&args);
+    let mut pilco = UserPilco {
+        space: RbfPolicySpace::new(&scenario, config.basis_functions),
+        scenario,
+        config,
+        state: PilcoState::default(),
+    };
+    let labels = common::state_labels("cart-pole");
+    common::run(&args, "cart-pole-from-parts", &mut pilco, labels)
+}

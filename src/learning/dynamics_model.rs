@@ -1,0 +1,140 @@
+//! The learned dynamics model of a trial: a full GP on small data sets, FITC past a
+//! size, warm-started from the previous trial's fit; usable as a node of any graph.
+
+use crate::belief::{Gaussian, Moments};
+use crate::derivatives::MomentJacobian;
+use crate::error::Result;
+use crate::models::fantasy::FunctionSampler;
+use crate::models::{Gp, SparseGp, TrainingOptions};
+use crate::node::{Evaluate, ExactMoments, Node, Prediction};
+use crate::scalar::Scalar;
+use nalgebra::{DMatrix, DVector};
+use rand::{Rng, RngExt};
+
+/// A full GP or a sparse one (FITC), with the node capabilities of both.
+#[derive(Debug, Clone)]
+pub enum DynamicsModel {
+    /// The full GP.
+    Full(Gp),
+    /// FITC.
+    Sparse(SparseGp),
+}
+
+/// Which model to fit and how.
+#[derive(Debug, Clone, Copy)]
+pub struct ModelChoice<'a> {
+    /// Past this many transitions the model is FITC …
+    pub sparse_above: usize,
+    /// … with this many inducing inputs.
+    pub inducing: usize,
+    /// Hyper-parameter training.
+    pub training: &'a TrainingOptions,
+}
+
+impl DynamicsModel {
+    /// Fits the model to (`inputs`, `targets`): the full GP up to
+    /// `choice.sparse_above` points, FITC beyond. `warm_log_hyp` and
+    /// `warm_inducing` (the previous fit's) are the starting point when their shapes
+    /// fit; otherwise pilco-matlab's initialisation (FITC: inducing inputs drawn from
+    /// the data with a seed from `rng`).
+    pub fn fit<R: Rng + ?Sized>(
+        inputs: DMatrix<f64>,
+        targets: DMatrix<f64>,
+        choice: ModelChoice<'_>,
+        warm_log_hyp: Option<&DMatrix<f64>>,
+        warm_inducing: Option<&DMatrix<f64>>,
+        rng: &mut R,
+    ) -> Result<Self> {
+        let warm = warm_log_hyp.filter(|h| h.shape() == (inputs.ncols() + 2, targets.ncols()));
+        let options = choice.training;
+        if inputs.nrows() > choice.sparse_above {
+            let inducing = warm_inducing.filter(|z| z.shape() == (choice.inducing, inputs.ncols()));
+            let (gp, _) = match (warm, inducing) {
+                (Some(h), Some(z)) => SparseGp::fit_from(inputs, targets, h, z, options)?,
+                _ => SparseGp::fit(inputs, targets, choice.inducing, options, rng.random())?,
+            };
+            Ok(DynamicsModel::Sparse(gp))
+        } else {
+            let (gp, _) = match warm {
+                Some(h) => Gp::fit_from(inputs, targets, h, options)?,
+                None => Gp::fit(inputs, targets, options)?,
+            };
+            Ok(DynamicsModel::Full(gp))
+        }
+    }
+
+    /// The fitted log hyper-parameters ((D+2)×E).
+    pub fn log_hyp(&self) -> &DMatrix<f64> {
+        match self {
+            DynamicsModel::Full(gp) => &gp.data().log_hyp,
+            DynamicsModel::Sparse(gp) => &gp.data().gp.log_hyp,
+        }
+    }
+
+    /// FITC's inducing inputs (of the first output), `None` for the full GP.
+    pub fn inducing(&self) -> Option<&DMatrix<f64>> {
+        match self {
+            DynamicsModel::Full(_) => None,
+            DynamicsModel::Sparse(gp) => gp.data().induce.first(),
+        }
+    }
+}
+
+macro_rules! delegate {
+    ($self:ident, $gp:ident => $e:expr) => {
+        match $self {
+            DynamicsModel::Full($gp) => $e,
+            DynamicsModel::Sparse($gp) => $e,
+        }
+    };
+}
+
+impl Node for DynamicsModel {
+    fn name(&self) -> &'static str {
+        delegate!(self, gp => gp.name())
+    }
+    fn input_dim(&self) -> usize {
+        delegate!(self, gp => gp.input_dim())
+    }
+    fn output_dim(&self) -> usize {
+        delegate!(self, gp => gp.output_dim())
+    }
+    fn params(&self) -> Vec<f64> {
+        delegate!(self, gp => gp.params())
+    }
+}
+
+impl ExactMoments for DynamicsModel {
+    fn moments_with<T: Scalar>(
+        &self,
+        params: &[T],
+        m: &DVector<T>,
+        s: &DMatrix<T>,
+    ) -> Result<Moments<T>> {
+        delegate!(self, gp => gp.moments_with(params, m, s))
+    }
+    fn moments<T: Scalar>(&self, m: &DVector<T>, s: &DMatrix<T>) -> Result<Moments<T>> {
+        delegate!(self, gp => gp.moments(m, s))
+    }
+    fn propagate(&self, input: &Gaussian) -> Result<Moments<f64>> {
+        delegate!(self, gp => gp.propagate(input))
+    }
+    fn input_jacobian(&self, input: &Gaussian) -> Option<Result<MomentJacobian>> {
+        delegate!(self, gp => gp.input_jacobian(input))
+    }
+}
+
+impl Evaluate for DynamicsModel {
+    fn evaluate_with<T: Scalar>(&self, params: &[T], x: &DVector<T>) -> Result<Prediction<T>> {
+        delegate!(self, gp => gp.evaluate_with(params, x))
+    }
+    fn evaluate<T: Scalar>(&self, x: &DVector<T>) -> Result<Prediction<T>> {
+        delegate!(self, gp => gp.evaluate(x))
+    }
+    fn function_sampler<T: Scalar>(
+        &self,
+        particles: usize,
+    ) -> Option<Result<Box<dyn FunctionSampler<T>>>> {
+        delegate!(self, gp => gp.function_sampler(particles))
+    }
+}

@@ -1,0 +1,126 @@
+//! Policy search: L-BFGS on J(θ) of a compiled plan from several starts, the best J
+//! winning, with the engine's gradient. One plan serves every start (θ is an argument
+//! of its evaluation).
+
+use super::Observer;
+use crate::belief::Gaussian;
+use crate::error::{Error, Result};
+use crate::graph::{Plan, Rollout};
+use crate::optim::{MinimizeOptions, Minimum, Objective, minimize};
+use std::cell::RefCell;
+
+/// What a policy search found.
+#[derive(Debug, Clone)]
+pub struct SearchOutcome {
+    /// The best minimum over the starts.
+    pub best: Minimum,
+    /// L-BFGS iterations over all starts.
+    pub iterations: u64,
+    /// What went wrong or stopped early, one line per start.
+    pub notes: Vec<String>,
+    /// The rollout at the best θ.
+    pub prediction: Rollout,
+}
+
+/// L-BFGS on J(θ) = `plan.rollout_at(θ, x0, horizon).value`, `options` per start.
+#[derive(Debug, Clone, Copy)]
+pub struct PolicySearch<'a> {
+    /// The compiled plan whose marked parameters are θ.
+    pub plan: &'a Plan,
+    /// The initial state belief.
+    pub x0: &'a Gaussian,
+    /// The horizon H.
+    pub horizon: usize,
+    /// L-BFGS settings for every start.
+    pub options: &'a MinimizeOptions,
+}
+
+impl PolicySearch<'_> {
+    /// Minimises J from each of `starts`, reporting every evaluation to `observer`;
+    /// the best J wins. A start that cannot be evaluated at all is replaced by one
+    /// from `fresh` while no start has succeeded, until `max_starts` were tried.
+    pub fn run(
+        &self,
+        starts: Vec<Vec<f64>>,
+        max_starts: usize,
+        observer: &mut dyn Observer,
+        fresh: impl FnMut() -> Result<Vec<f64>>,
+    ) -> Result<SearchOutcome> {
+        search(self, starts, max_starts, observer, fresh)
+    }
+}
+
+fn search(
+    s: &PolicySearch<'_>,
+    mut starts: Vec<Vec<f64>>,
+    max_starts: usize,
+    observer: &mut dyn Observer,
+    mut fresh: impl FnMut() -> Result<Vec<f64>>,
+) -> Result<SearchOutcome> {
+    let (plan, x0, horizon, options) = (s.plan, s.x0, s.horizon, s.options);
+    let mut best: Option<Minimum> = None;
+    let (mut iterations, mut notes) = (0, Vec::new());
+    let mut k = 0;
+    while k < starts.len() {
+        let theta0 = starts[k].clone();
+        observer.optimisation_started(k, options.max_iterations as usize);
+        let objective = JObjective {
+            plan,
+            x0,
+            horizon,
+            observer: RefCell::new(&mut *observer),
+            best: RefCell::new(f64::INFINITY),
+        };
+        match minimize(&objective, theta0, options) {
+            Ok(m) => {
+                iterations += m.iterations;
+                if !m.termination.contains("iterations") && !m.termination.contains("gradient") {
+                    notes.push(format!("start {k}: {}", m.termination));
+                }
+                if best.as_ref().is_none_or(|b| m.value < b.value) {
+                    best = Some(m);
+                }
+            }
+            Err(e) => {
+                notes.push(format!("start {k} failed: {e}"));
+                if best.is_none() && starts.len() < max_starts {
+                    starts.push(fresh()?);
+                }
+            }
+        }
+        k += 1;
+    }
+    let best = best.ok_or_else(|| Error::Optimisation {
+        reason: format!("no policy start could be evaluated: {}", notes.join("; ")),
+    })?;
+    let prediction = plan.rollout_at(&best.x, x0, horizon)?;
+    Ok(SearchOutcome {
+        best,
+        iterations,
+        notes,
+        prediction,
+    })
+}
+
+/// J(θ) and its gradient, with every evaluation reported.
+struct JObjective<'a> {
+    plan: &'a Plan,
+    x0: &'a Gaussian,
+    horizon: usize,
+    observer: RefCell<&'a mut dyn Observer>,
+    best: RefCell<f64>,
+}
+
+impl Objective for JObjective<'_> {
+    fn value_and_gradient(&self, theta: &[f64]) -> Result<(f64, Vec<f64>)> {
+        let (rollout, grad) = self
+            .plan
+            .rollout_with_gradient_at(theta, self.x0, self.horizon)?;
+        let mut best = self.best.borrow_mut();
+        if rollout.value < *best {
+            *best = rollout.value;
+        }
+        self.observer.borrow_mut().evaluation(rollout.value, *best);
+        Ok((rollout.value, grad))
+    }
+}
