@@ -12,7 +12,7 @@
 //! S_ab = Σᵢⱼ β_aᵢ Q_ij β_bⱼ − M_aM_b with
 //! log Q_ij = log k_a(xᵢ, m) + log k_b(xⱼ, m) + ½ zᵢⱼᵀTzᵢⱼ − ½ log|R_ab|, zᵢⱼ = Λ_a⁻¹νᵢ + Λ_b⁻¹νⱼ, R_ab = s(Λ_a⁻¹ + Λ_b⁻¹) + I,
 //! T = R_ab⁻¹s. Their adjoints, given S̄, M̄, C̄ (G_ij = S̄_ab β_aᵢ Q_ij β_bⱼ, r and c
-//! its row and column sums, Z_a = [ζ_aᵢ] the rows Λ_a⁻¹νᵢ):
+//! its row and column sums, Z_a = \[ζ_aᵢ\] the rows Λ_a⁻¹νᵢ):
 //!
 //! * Ȳ_a = (diag(r) Z_a + G Z_b) T gives ν̄_aᵢ += (Ȳ_aᵢ − rᵢ νᵢ) ∘ ℓ_a⁻²;
 //! * T̄ = ½ (Z_aᵀdiag(r)Z_a + Z_bᵀdiag(c)Z_b + Z_aᵀGZ_b + Z_bᵀGᵀZ_a), then
