@@ -61,12 +61,10 @@ impl Default for PilcoConfig {
             basis_functions: 20,
             sparse_above: 700,
             inducing: 300,
-            model_training: TrainingOptions {
-                optimizer: MinimizeOptions {
-                    max_iterations: 150,
-                    ..MinimizeOptions::default()
-                },
-                ..TrainingOptions::default()
+            model_training: {
+                let mut t = TrainingOptions::default();
+                t.optimizer.max_iterations = 150;
+                t
             },
             policy_optimizer: MinimizeOptions {
                 max_iterations: 150,

@@ -41,12 +41,31 @@ impl Default for Curb {
 }
 
 /// Settings for GP training.
-#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TrainingOptions {
-    /// The L-BFGS settings (default 300 iterations).
+    /// The L-BFGS settings (default 300 iterations, stopping when an iteration lowers
+    /// the negative log marginal likelihood by less than 1e-6).
     pub optimizer: MinimizeOptions,
     /// The hyper-parameter safeguards.
     pub curb: Curb,
+}
+
+impl Default for TrainingOptions {
+    /// Without a cost tolerance L-BFGS only stops on ‖∇f‖ < 1e-6, which the NLML of a
+    /// few hundred points (|f| ≈ 10³–10⁴) does not reach before rounding dominates:
+    /// the line searches then fail one after another at 8–14 evaluations per
+    /// iteration. Measured on 300 and 600 cart-pole transitions: 7.4 s → 0.9 s and
+    /// 87 s → 4.2 s per fit, 213–1936 → 24–37 evaluations per output, with the same
+    /// NLML (−2881.9874 without the tolerance, −2881.9878 with it, at 300 points).
+    fn default() -> Self {
+        TrainingOptions {
+            optimizer: MinimizeOptions {
+                tolerance_cost: 1e-6,
+                ..MinimizeOptions::default()
+            },
+            curb: Curb::default(),
+        }
+    }
 }
 
 /// How the training of one output went.
