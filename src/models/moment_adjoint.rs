@@ -242,8 +242,13 @@ impl MeanGpAdjoint {
             })
         };
         let (ka, kb) = (logk(oa, a), logk(ob, b));
+        // log Q_ij before the log-det offset = α_i + γ_j + (ζ_aᵢᵀTζ_bⱼ), as the forward
+        // pass: the per-row and per-column parts once, the cross term as one product.
         let zat = &za * &t;
         let zbt = &zb * &t;
+        let alpha = DVector::from_fn(n, |i, _| ka[i] + 0.5 * zat.row(i).dot(&za.row(i)));
+        let gamma = DVector::from_fn(n, |j, _| kb[j] + 0.5 * zbt.row(j).dot(&zb.row(j)));
+        let cross = &zat * zb.transpose();
         let bound = 2.0 * (self.log_hyp[(d, a)] + self.log_hyp[(d, b)]);
         let (ba, bb) = (&self.beta[a], &self.beta[b]);
         // G (unclamped entries) and the clamped weight.
@@ -254,10 +259,7 @@ impl MeanGpAdjoint {
         let mut qa_beta = DVector::zeros(n); // Σ_i β_ai Q_ij
         for j in 0..n {
             for i in 0..n {
-                let expo = ka[i]
-                    + kb[j]
-                    + 0.5 * (zat.row(i).dot(&za.row(i)) + zbt.row(j).dot(&zb.row(j)))
-                    + zat.row(i).dot(&zb.row(j));
+                let expo = alpha[i] + gamma[j] + cross[(i, j)];
                 let (expo, is_clamped) = if expo > bound {
                     (bound, true)
                 } else {
