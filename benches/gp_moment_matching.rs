@@ -3,12 +3,17 @@
 //!
 //! * `forward/<n>`: mean, covariance and input-output covariance;
 //! * `forward_with_derivatives/<n>`: the same plus their derivatives with respect to
-//!   the input mean and covariance (hand-derived path).
+//!   the input mean and covariance (hand-derived path);
+//! * `forward_with_adjoint/<n>`: the moments and one vector–Jacobian product with an
+//!   output adjoint, as a plan's reverse pass uses them (the model's own adjoint,
+//!   [`ExactMoments::moments_with_adjoint`], with its scratch kept between calls).
 
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use nalgebra::{DMatrix, DVector};
 use propel::belief::Gaussian;
+use propel::belief::Moments;
 use propel::models::{Gp, MomentWorkspace};
+use propel::node::ExactMoments;
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 use std::hint::black_box;
@@ -62,6 +67,20 @@ fn bench(c: &mut Criterion) {
                 })
             },
         );
+        let bar = Moments {
+            mean: DVector::from_element(E, 1.0),
+            cov: DMatrix::from_fn(E, E, |a, b| 1.0 / (1 + a + b) as f64),
+            io: DMatrix::from_element(D, E, 0.5),
+        };
+        group.bench_with_input(BenchmarkId::new("forward_with_adjoint", n), &n, |b, _| {
+            b.iter(|| {
+                let adjoint = gp
+                    .moments_with_adjoint(None, black_box(&input))
+                    .expect("has an adjoint")
+                    .expect("adjoint");
+                black_box(adjoint.vjp(black_box(&bar)).expect("vjp"))
+            })
+        });
     }
     group.finish();
 }

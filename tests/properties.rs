@@ -18,6 +18,7 @@ use propel::costs::{QuadraticCost, SaturatingCost, TrigSaturatingCost};
 use propel::derivatives::{
     MomentAdjoint, MomentJacobian, adjoint_rel_diff, moment_jacobian, moment_jacobian_at,
 };
+use propel::linalg::SimdLevel;
 use propel::models::training::neg_log_likelihood_generic;
 use propel::models::{Gp, GpMean, MomentWorkspace, SparseGp};
 use propel::node::{ExactMoments, Node};
@@ -261,6 +262,19 @@ fn check_adjoint<N: ExactMoments + Sync>(
     kappa: f64,
     rng: &mut StdRng,
 ) -> Result<(), TestCaseError> {
+    check_adjoint_cases(name, node, g, kappa, rng, true)
+}
+
+/// [`check_adjoint`], optionally without the case with parameters (for nodes whose
+/// hand adjoint covers the input only and says so by returning `None` there).
+fn check_adjoint_cases<N: ExactMoments + Sync>(
+    name: &str,
+    node: &N,
+    g: &Gaussian,
+    kappa: f64,
+    rng: &mut StdRng,
+    params_too: bool,
+) -> Result<(), TestCaseError> {
     let tol = 1e-9 * (kappa / 1e3).max(1.0);
     let e = node.output_dim();
     let d = node.input_dim();
@@ -278,7 +292,12 @@ fn check_adjoint<N: ExactMoments + Sync>(
         .iter()
         .map(|p| p + uniform(rng, -0.1, 0.1))
         .collect();
-    for params in [None, Some(theta.as_slice())] {
+    let cases = if params_too {
+        vec![None, Some(theta.as_slice())]
+    } else {
+        vec![None]
+    };
+    for params in cases {
         let hand = node
             .moments_with_adjoint(params, g)
             .expect("has a hand adjoint")
@@ -548,16 +567,18 @@ proptest! {
         let scale = 10f64.powf(uniform(&mut rng, -4.0, 4.0));
         let g = gaussian(&mut rng, d, scale);
         let Ok(model) = Gp::new(x, y, h.clone()) else { return Ok(()) };
-        let mut ws = MomentWorkspace::new();
-        match model.moment_jacobian(&g, &mut ws) {
-            Ok(j) => {
-                let all = j.moments.flatten().into_iter().chain(j.dm.iter().copied()).chain(j.ds.iter().copied());
-                prop_assert!(all.into_iter().all(f64::is_finite), "log hyp {h}: {j:?}");
-                for a in 0..e {
-                    prop_assert!(j.moments.cov[(a, a)] >= 0.0, "log hyp {h}: variance {}", j.moments.cov[(a, a)]);
+        for level in SimdLevel::supported() {
+            let mut ws = MomentWorkspace::with_simd(level).expect("supported level");
+            match model.moment_jacobian(&g, &mut ws) {
+                Ok(j) => {
+                    let all = j.moments.flatten().into_iter().chain(j.dm.iter().copied()).chain(j.ds.iter().copied());
+                    prop_assert!(all.into_iter().all(f64::is_finite), "{level:?}, log hyp {h}: {j:?}");
+                    for a in 0..e {
+                        prop_assert!(j.moments.cov[(a, a)] >= 0.0, "{level:?}, log hyp {h}: variance {}", j.moments.cov[(a, a)]);
+                    }
                 }
+                Err(err) => prop_assert!(matches!(err, propel::Error::InvalidArgument { .. }), "{level:?}: {err}"),
             }
-            Err(err) => prop_assert!(matches!(err, propel::Error::InvalidArgument { .. }), "{err}"),
         }
     }
 
@@ -567,18 +588,29 @@ proptest! {
         let d = rng.random_range(1..7);
         let e = rng.random_range(1..5);
         let g = gaussian(&mut rng, d, 0.5);
-        let mut ws = MomentWorkspace::new();
         let full = gp(&mut rng, d, e);
-        let fast = full.moment_jacobian(&g, &mut ws).expect("fast");
-        let dual = moment_jacobian(&full, &g, false).expect("dual");
-        rel_close("Gp dm", &fast.dm, &dual.dm, 1e-9)?;
-        rel_close("Gp ds", &fast.ds, &dual.ds, 1e-9)?;
-        rel_close("Gp cov", &fast.moments.cov, &dual.moments.cov, 1e-10)?;
         let sparse = sparse_gp(&mut rng, d, e);
-        let fast = sparse.moment_jacobian(&g, &mut ws).expect("fast");
-        let dual = moment_jacobian(&sparse, &g, false).expect("dual");
-        rel_close("SparseGp dm", &fast.dm, &dual.dm, 1e-9)?;
-        rel_close("SparseGp ds", &fast.ds, &dual.ds, 1e-9)?;
+        let dual_full = moment_jacobian(&full, &g, false).expect("dual");
+        let dual_sparse = moment_jacobian(&sparse, &g, false).expect("dual");
+        // Every instruction set this processor has runs the same kernel.
+        for level in SimdLevel::supported() {
+            let mut ws = MomentWorkspace::with_simd(level).expect("supported level");
+            let fast = full.moment_jacobian(&g, &mut ws).expect("fast");
+            rel_close(&format!("Gp dm ({level:?})"), &fast.dm, &dual_full.dm, 1e-9)?;
+            rel_close(&format!("Gp ds ({level:?})"), &fast.ds, &dual_full.ds, 1e-9)?;
+            rel_close(&format!("Gp cov ({level:?})"), &fast.moments.cov, &dual_full.moments.cov, 1e-10)?;
+            let forward = full.moments_fast(&g, &mut ws).expect("forward");
+            rel_close(&format!("Gp forward cov ({level:?})"), &forward.cov, &dual_full.moments.cov, 1e-10)?;
+            let fast = sparse.moment_jacobian(&g, &mut ws).expect("fast");
+            rel_close(&format!("SparseGp dm ({level:?})"), &fast.dm, &dual_sparse.dm, 1e-9)?;
+            rel_close(&format!("SparseGp ds ({level:?})"), &fast.ds, &dual_sparse.ds, 1e-9)?;
+        }
+        // The adjoint the plan uses: input derivatives by the fast pass; with
+        // parameters the plan falls back to dual numbers. (SparseGp's adjoint is the
+        // same fast Jacobian, checked above row by row.)
+        check_adjoint_cases("Gp", &full, &g, 1.0, &mut rng, false)?;
+        let theta = full.params();
+        prop_assert!(full.moments_with_adjoint(Some(&theta), &g).is_none());
     }
 
     /// Every hand adjoint equals the dual-number Jacobian's product with a random

@@ -7,15 +7,19 @@
 //!   ([`cholesky_generic`]) serves the dual-number paths (derivatives with respect to
 //!   hyper-parameters and training data).
 //! * Small D×D belief blocks use nalgebra directly; [`check_psd`] and friends validate covariances.
+//! * The n×n exponentials of moment matching run in hand-vectorised kernels
+//!   ([`vexp`]) at the widest instruction set the processor has ([`SimdLevel`]).
 
 mod checks;
 mod cholesky;
 mod generic;
+mod simd;
 pub mod vexp;
 
 pub use checks::{check_finite, check_psd, check_symmetric, symmetrise};
 pub use cholesky::JitteredCholesky;
 pub use generic::{GenericCholesky, cholesky_generic};
+pub use simd::SimdLevel;
 
 /// The jitter schedule shared by the f64 and generic factorisations: relative to the
 /// mean diagonal, tried in order after a plain attempt fails.

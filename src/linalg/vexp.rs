@@ -115,13 +115,28 @@ pub fn sum(xs: &[f64]) -> f64 {
     s
 }
 
-/// Σ xs·ys over the common length, eight accumulators.
+/// Σ xs·ys over the common length: 32 independent accumulators (four vectors of
+/// eight, so that the fused multiply-adds of one dot overlap instead of waiting on
+/// each other's latency), then eight, then the rest.
 #[inline(always)]
 pub fn dot<A: Arith>(xs: &[f64], ys: &[f64]) -> f64 {
     let n = xs.len().min(ys.len());
     let (xs, ys) = (&xs[..n], &ys[..n]);
+    let mut wide = [0.0; 32];
+    let (xc, yc) = (xs.chunks_exact(32), ys.chunks_exact(32));
+    let (xr, yr) = (xc.remainder(), yc.remainder());
+    for (a, b) in xc.zip(yc) {
+        for k in 0..32 {
+            wide[k] = A::mul_add(a[k], b[k], wide[k]);
+        }
+    }
     let mut acc = [0.0; 8];
-    let (xc, yc) = (xs.chunks_exact(8), ys.chunks_exact(8));
+    for q in wide.chunks_exact(8) {
+        for k in 0..8 {
+            acc[k] += q[k];
+        }
+    }
+    let (xc, yc) = (xr.chunks_exact(8), yr.chunks_exact(8));
     let (xr, yr) = (xc.remainder(), yc.remainder());
     for (a, b) in xc.zip(yc) {
         for k in 0..8 {
@@ -133,6 +148,47 @@ pub fn dot<A: Arith>(xs: &[f64], ys: &[f64]) -> f64 {
         s += a * b;
     }
     s
+}
+
+/// The K dots Σ_j x_j·ys\[k\]_j in one pass over `x` (each x_j loaded once for K
+/// fused multiply-adds; 2K independent accumulator vectors of eight). Every slice in
+/// `ys` must be at least as long as `x`; longer ones are read up to `x.len()`.
+#[inline(always)]
+pub fn dots<A: Arith, const K: usize>(x: &[f64], ys: [&[f64]; K]) -> [f64; K] {
+    let n = ys.iter().fold(x.len(), |n, y| n.min(y.len()));
+    let x = &x[..n];
+    let ys = ys.map(|y| &y[..n]);
+    let mut acc = [[0.0; 16]; K];
+    let full = n / 16 * 16;
+    for j0 in (0..full).step_by(16) {
+        let xc = &x[j0..j0 + 16];
+        for k in 0..K {
+            let yc = &ys[k][j0..j0 + 16];
+            for l in 0..16 {
+                acc[k][l] = A::mul_add(xc[l], yc[l], acc[k][l]);
+            }
+        }
+    }
+    let mut out = [0.0; K];
+    for k in 0..K {
+        let mut s = [0.0; 8];
+        for l in 0..8 {
+            s[l] = acc[k][l] + acc[k][l + 8];
+        }
+        out[k] = s.iter().sum::<f64>();
+        for j in full..n {
+            out[k] = A::mul_add(x[j], ys[k][j], out[k]);
+        }
+    }
+    out
+}
+
+/// ys += a·xs over the common length.
+#[inline(always)]
+pub fn axpy<A: Arith>(a: f64, xs: &[f64], ys: &mut [f64]) {
+    for (y, x) in ys.iter_mut().zip(xs) {
+        *y = A::mul_add(a, *x, *y);
+    }
 }
 
 #[cfg(test)]
@@ -157,9 +213,18 @@ mod tests {
     fn reductions() {
         let x: Vec<f64> = (0..29).map(|i| i as f64).collect();
         assert_eq!(sum(&x), 406.0);
-        assert_eq!(
-            dot::<Unfused>(&x, &x),
-            (0..29).map(|i| (i * i) as f64).sum::<f64>()
-        );
+        let z: Vec<f64> = x.iter().map(|v| 2.0 - v).collect();
+        let d = dots::<Unfused, 2>(&x, [&x, &z]);
+        assert_eq!(d, [dot::<Unfused>(&x, &x), dot::<Unfused>(&x, &z)]);
+        let mut y = vec![1.0; 29];
+        axpy::<Unfused>(2.0, &x, &mut y);
+        assert_eq!(y[28], 57.0);
+        for n in [0, 7, 29, 32, 75] {
+            let y: Vec<f64> = (0..n).map(|i| i as f64).collect();
+            assert_eq!(
+                dot::<Unfused>(&y, &y),
+                (0..n).map(|i| (i * i) as f64).sum::<f64>()
+            );
+        }
     }
 }

@@ -14,7 +14,8 @@
 //!   diagonal pairs), accumulated in the same pass:
 //!   ∂E_ab/∂m = (I − Λ_ab T)(Σ r_i ζ_a,i + Σ c_j ζ_b,j),
 //!   ∂E_ab/∂s = −½ E_ab R⁻ᵀΛ_ab + ½ R⁻ᵀ Ξ R⁻¹ with Ξ = Σ ω_ij z_ij z_ijᵀ;
-//! * the row loop is compiled twice, plainly and for AVX2, and chosen at run time;
+//! * the row loop is compiled three times, plainly, for AVX2 and for AVX-512, and
+//!   chosen at run time ([`SimdLevel`], held by the workspace);
 //! * the pairs are independent and run in parallel (rayon), each on its own scratch;
 //! * all scratch lives in a reusable [`MomentWorkspace`]: no allocation per step once
 //!   it has grown to the model's size.
@@ -23,6 +24,7 @@ use super::moment_matching::{GpSummary, VarianceTerm, log_det};
 use crate::belief::Moments;
 use crate::derivatives::MomentJacobian;
 use crate::error::{Error, Result};
+use crate::linalg::SimdLevel;
 use crate::linalg::vexp::{Arith, Fused, Unfused, dot, exp_approx, sum};
 use nalgebra::{DMatrix, DVector};
 use rayon::prelude::*;
@@ -45,11 +47,14 @@ pub struct MomentMatcher {
 /// Reusable scratch memory for [`MomentMatcher`]; grows to the model's size once.
 ///
 /// One set of per-output buffers and one set of buffers per output pair, so that the
-/// E(E+1)/2 pairs run in parallel (rayon) without sharing mutable state.
+/// E(E+1)/2 pairs run in parallel (rayon) without sharing mutable state. It also holds
+/// the instruction set the pair kernel runs with (the widest the processor has unless
+/// [`with_simd`](Self::with_simd) says otherwise).
 #[derive(Debug, Clone, Default)]
 pub struct MomentWorkspace {
     out: OutputBuffers,
     pairs: Vec<PairBuffers>,
+    simd: SimdLevel,
 }
 
 /// Per-output scratch: ν, ζ = Λ⁻¹ν and log k per output; w = Pν, β∘q and a temporary.
@@ -73,14 +78,15 @@ struct PairBuffers {
     rsum: Vec<f64>,
     csum: Vec<f64>,
     acc: Vec<f64>,
-    colacc: Vec<f64>,
-    kacc: Vec<[f64; LANES]>,
-    ksum: Vec<f64>,
+    /// A block of [`BLOCK_ROWS`] rows of ΩQ (derivative pass), row-major.
+    wblock: Vec<f64>,
+    /// The diagonal of ΩQ (diagonal pairs, derivative pass).
+    diag: Vec<f64>,
 }
 
 impl PairBuffers {
     fn fit(&mut self, d: usize, nmax: usize) {
-        for v in [&mut self.ya, &mut self.yb, &mut self.acc, &mut self.colacc] {
+        for v in [&mut self.ya, &mut self.yb, &mut self.acc] {
             v.resize(d * nmax, 0.0);
         }
         for v in [
@@ -88,18 +94,32 @@ impl PairBuffers {
             &mut self.gamma,
             &mut self.rsum,
             &mut self.csum,
+            &mut self.diag,
         ] {
             v.resize(nmax, 0.0);
         }
-        self.kacc.resize(d, [0.0; LANES]);
-        self.ksum.resize(d, 0.0);
+        self.wblock.resize(BLOCK_ROWS * nmax, 0.0);
     }
 }
 
 impl MomentWorkspace {
-    /// An empty workspace.
+    /// An empty workspace running the widest instruction set the processor has.
     pub fn new() -> Self {
         Self::default()
+    }
+
+    /// An empty workspace whose kernels run with `simd`; an error if the processor
+    /// lacks it.
+    pub fn with_simd(simd: SimdLevel) -> Result<Self> {
+        Ok(MomentWorkspace {
+            simd: simd.check()?,
+            ..Self::default()
+        })
+    }
+
+    /// The instruction set the kernels run with.
+    pub fn simd(&self) -> SimdLevel {
+        self.simd
     }
 
     fn fit(&mut self, e: usize, d: usize, n: &[usize]) {
@@ -138,6 +158,7 @@ struct OutputPart {
 /// What every pair reads: the input covariance, the per-output buffers and results.
 #[derive(Clone, Copy)]
 struct PairJob<'a> {
+    simd: SimdLevel,
     s: &'a DMatrix<f64>,
     out: &'a OutputBuffers,
     parts: &'a [OutputPart],
@@ -148,11 +169,16 @@ struct PairJob<'a> {
 type PairResult = (f64, DVector<f64>, DMatrix<f64>);
 
 /// Sums over one pair's weighted n_a×n_b matrix ΩQ.
+///
+/// Off-diagonal pairs: `rsum`, `csum` are the row and column sums and
+/// acc_i = Σ_j ω_ij ζ_b,j. Diagonal pairs (only j < i evaluated): `rsum` = `csum` are
+/// the full row sums, acc_i = Σ_{j<i} ω_ij ζ_j and `diag` holds ω_ii.
 struct PairSums<'a> {
     total: f64,
     rsum: &'a [f64],
     csum: &'a [f64],
     acc: &'a [f64],
+    diag: &'a [f64],
 }
 
 impl MomentMatcher {
@@ -285,6 +311,7 @@ impl MomentMatcher {
         let pairs: Vec<(usize, usize)> =
             (0..e).flat_map(|a| (0..=a).map(move |b| (a, b))).collect();
         let job = PairJob {
+            simd: ws.simd,
             s,
             out: &ws.out,
             parts: &parts,
@@ -468,6 +495,7 @@ impl MomentMatcher {
         ws: &mut PairBuffers,
     ) -> Result<PairResult> {
         let PairJob {
+            simd,
             s,
             out,
             parts,
@@ -524,6 +552,7 @@ impl MomentMatcher {
             _ => Weights::Outer(&self.beta[a], &self.beta[b]),
         };
         let sums = pair_rows(
+            simd,
             PairArgs {
                 d,
                 na,
@@ -544,9 +573,8 @@ impl MomentMatcher {
                 rsum: &mut ws.rsum,
                 csum: &mut ws.csum,
                 acc: &mut ws.acc,
-                colacc: &mut ws.colacc,
-                kacc: &mut ws.kacc,
-                ksum: &mut ws.ksum,
+                wblock: &mut ws.wblock,
+                diag: &mut ws.diag,
             },
         );
         let (ma, mb) = (parts[a].mean, parts[b].mean);
@@ -573,7 +601,10 @@ impl MomentMatcher {
             return Ok((sab, DVector::zeros(d), DMatrix::zeros(d, d)));
         }
         // zsum = Σ r_i ζa_i + Σ c_j ζb_j and Ξ = Σ ω_ij z_ij z_ijᵀ, from contiguous dots:
-        // Ξ_kl = ⟨rζa_k, ζa_l⟩ + ⟨ζa_k, acc_l⟩ + ⟨ζa_l, acc_k⟩ + ⟨cζb_k, ζb_l⟩.
+        // Ξ_kl = ⟨rζa_k, ζa_l⟩ + ⟨ζa_k, acc_l⟩ + ⟨ζa_l, acc_k⟩ + ⟨cζb_k, ζb_l⟩. On a
+        // diagonal pair acc sums j < i only: with C = Σ_ij ω_ij ζ_i ζ_jᵀ = L + Lᵀ + Dg
+        // (L from that acc, Dg = Σ_i ω_ii ζ_i ζ_iᵀ), the cross terms C_kl + C_lk are
+        // 2(⟨ζ_k, acc_l⟩ + ⟨ζ_l, acc_k⟩ + Dg_kl).
         let (rz, cz) = (&mut ws.ya[..d * na], &mut ws.yb[..d * nb]);
         for k in 0..d {
             for (o, (r, z)) in rz[k * na..(k + 1) * na]
@@ -599,9 +630,19 @@ impl MomentMatcher {
         );
         for k in 0..d {
             for l in 0..=k {
+                let mut cross =
+                    dot::<Unfused>(za_k(k), acc_k(l)) + dot::<Unfused>(za_k(l), acc_k(k));
+                if a == b {
+                    let dg: f64 = za_k(k)
+                        .iter()
+                        .zip(za_k(l))
+                        .zip(&sums.diag[..na])
+                        .map(|((x, y), w)| x * y * w)
+                        .sum();
+                    cross = 2.0 * (cross + dg);
+                }
                 let x = dot::<Unfused>(&rz[k * na..(k + 1) * na], za_k(l))
-                    + dot::<Unfused>(za_k(k), acc_k(l))
-                    + dot::<Unfused>(za_k(l), acc_k(k))
+                    + cross
                     + dot::<Unfused>(&cz[k * nb..(k + 1) * nb], &zb[l * nb..(l + 1) * nb]);
                 xi[(k, l)] = x;
                 xi[(l, k)] = x;
@@ -653,40 +694,52 @@ struct PairScratch<'w> {
     rsum: &'w mut [f64],
     csum: &'w mut [f64],
     acc: &'w mut [f64],
-    colacc: &'w mut [f64],
-    kacc: &'w mut [[f64; LANES]],
-    ksum: &'w mut [f64],
+    wblock: &'w mut [f64],
+    diag: &'w mut [f64],
 }
 
 /// Width of the explicitly unrolled chunks the compiler turns into SIMD.
 const LANES: usize = 8;
 
-/// The n_a × n_b pass, AVX2 + FMA where the processor has them.
-fn pair_rows<'w>(args: PairArgs<'_>, mut sc: PairScratch<'w>) -> PairSums<'w> {
-    let total = dispatch(args, &mut sc);
+/// The n_a × n_b pass with the instruction set `simd`.
+fn pair_rows<'w>(simd: SimdLevel, args: PairArgs<'_>, mut sc: PairScratch<'w>) -> PairSums<'w> {
+    let total = dispatch(simd, args, &mut sc);
     PairSums {
         total,
         rsum: sc.rsum,
         csum: sc.csum,
         acc: sc.acc,
+        diag: sc.diag,
     }
 }
 
-fn dispatch(args: PairArgs<'_>, sc: &mut PairScratch<'_>) -> f64 {
+/// Runs the kernel compiled for `simd` (which the workspace checked the processor
+/// supports; an unsupported level falls back to the portable kernel).
+fn dispatch(simd: SimdLevel, args: PairArgs<'_>, sc: &mut PairScratch<'_>) -> f64 {
     #[cfg(target_arch = "x86_64")]
     {
-        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
-        {
-            // SAFETY: the processor supports AVX2 and FMA, checked just above.
+        if simd == SimdLevel::Avx512 && simd.is_supported() {
+            // SAFETY: the processor supports AVX-512 F/DQ/VL, AVX2 and FMA.
+            return unsafe { pair_rows_avx512(args, sc) };
+        }
+        if simd >= SimdLevel::Avx2 && SimdLevel::Avx2.is_supported() {
+            // SAFETY: the processor supports AVX2 and FMA.
             return unsafe { pair_rows_avx2(args, sc) };
         }
     }
+    let _ = simd;
     pair_rows_body::<Unfused>(args, sc)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 fn pair_rows_avx2(args: PairArgs<'_>, sc: &mut PairScratch<'_>) -> f64 {
+    pair_rows_body::<Fused>(args, sc)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512dq,avx512vl,avx2,fma")]
+fn pair_rows_avx512(args: PairArgs<'_>, sc: &mut PairScratch<'_>) -> f64 {
     pair_rows_body::<Fused>(args, sc)
 }
 
@@ -752,109 +805,115 @@ fn entry<A: Arith>(args: &PairArgs<'_>, i: usize, j: usize) -> f64 {
     }
 }
 
-/// Sums Σ ω, row sums, column sums and (ΩQ)ζ_b over the pair. On diagonal pairs
-/// (`args.symmetric`) only j ≤ i is evaluated and the rest follows by symmetry.
+/// Σ_j ω_ij / row_scale(i) over j < `len`, fused (the pass without derivatives).
+#[inline(always)]
+fn row_total<A: Arith>(args: &PairArgs<'_>, i: usize, len: usize) -> f64 {
+    let full = len / LANES * LANES;
+    let mut w = [0.0; LANES];
+    let mut rs = [0.0; LANES];
+    for j0 in (0..full).step_by(LANES) {
+        chunk::<A>(args, i, j0, &mut w);
+        for l in 0..LANES {
+            rs[l] += w[l];
+        }
+    }
+    let mut total: f64 = rs.iter().sum();
+    for j in full..len {
+        total += entry::<A>(args, i, j);
+    }
+    total
+}
+
+/// ω_ij = `scale`·(ω_ij / row_scale(i)) for j < `out.len()` into `out`.
+#[inline(always)]
+fn fill_row<A: Arith>(args: &PairArgs<'_>, i: usize, scale: f64, out: &mut [f64]) {
+    let len = out.len();
+    let full = len / LANES * LANES;
+    let mut w = [0.0; LANES];
+    for j0 in (0..full).step_by(LANES) {
+        chunk::<A>(args, i, j0, &mut w);
+        for (o, v) in out[j0..j0 + LANES].iter_mut().zip(&w) {
+            *o = scale * v;
+        }
+    }
+    for (j, o) in out.iter_mut().enumerate().skip(full) {
+        *o = scale * entry::<A>(args, i, j);
+    }
+}
+
+/// Rows of ΩQ the derivative pass holds at once: acc = (ΩQ)ζ_bᵀ is one matrix product
+/// per block (faer), which reuses every loaded entry for all D columns.
+const BLOCK_ROWS: usize = 32;
+
+/// Sums Σ ω, row sums, column sums and (ΩQ)ζ_b over the pair (see [`PairSums`]). On
+/// diagonal pairs (`args.symmetric`) only j < i (and the diagonal) is evaluated and the
+/// rest follows by symmetry. With derivatives, blocks of [`BLOCK_ROWS`] rows of ΩQ
+/// are written out, summed by rows and columns, and multiplied by ζ_bᵀ.
 #[inline(always)]
 fn pair_rows_body<A: Arith>(args: PairArgs<'_>, sc: &mut PairScratch<'_>) -> f64 {
     let (d, na, nb, derivs, sym) = (args.d, args.na, args.nb, args.derivs, args.symmetric);
-    if derivs {
-        sc.csum[..nb].fill(0.0);
-        if sym {
-            sc.colacc[..d * na].fill(0.0);
-        }
-    }
+    let len_of = |i: usize| if sym { i } else { nb };
     let mut total = 0.0;
-    let mut w = [0.0; LANES];
-    for i in 0..na {
-        let len = if sym { i } else { nb };
-        let bi = row_scale(&args, i);
-        let mut rs = [0.0; LANES];
-        if derivs {
-            for ka in sc.kacc[..d].iter_mut() {
-                *ka = [0.0; LANES];
-            }
-        }
-        let full = len / LANES * LANES;
-        let mut j0 = 0;
-        while j0 < full {
-            chunk::<A>(&args, i, j0, &mut w);
-            for l in 0..LANES {
-                rs[l] += w[l];
-            }
-            if derivs {
-                let cs = &mut sc.csum[j0..j0 + LANES];
-                for l in 0..LANES {
-                    cs[l] = A::mul_add(bi, w[l], cs[l]);
-                }
-                for k in 0..d {
-                    let z = &args.zb[k * nb + j0..k * nb + j0 + LANES];
-                    let ka = &mut sc.kacc[k];
-                    for l in 0..LANES {
-                        ka[l] = A::mul_add(w[l], z[l], ka[l]);
-                    }
-                    if sym {
-                        let zi = bi * args.zb[k * nb + i];
-                        let ca = &mut sc.colacc[k * na + j0..k * na + j0 + LANES];
-                        for l in 0..LANES {
-                            ca[l] = A::mul_add(w[l], zi, ca[l]);
-                        }
-                    }
-                }
-            }
-            j0 += LANES;
-        }
-        let mut row_sum: f64 = rs.iter().sum();
-        if derivs {
-            for k in 0..d {
-                sc.ksum[k] = sc.kacc[k].iter().sum();
-            }
-        }
-        for j in full..len {
-            let v = entry::<A>(&args, i, j);
-            row_sum += v;
-            if derivs {
-                sc.csum[j] += bi * v;
-                for k in 0..d {
-                    sc.ksum[k] += v * args.zb[k * nb + j];
-                    if sym {
-                        sc.colacc[k * na + j] += bi * v * args.zb[k * nb + i];
-                    }
-                }
-            }
-        }
-        row_sum *= bi;
-        if derivs {
-            for k in 0..d {
-                sc.ksum[k] *= bi;
-            }
-        }
+    let diagonal = |i: usize, row_sum: f64, sc: &mut PairScratch<'_>| {
         if sym {
-            total += 2.0 * row_sum;
-            let v = bi * entry::<A>(&args, i, i);
-            total += v;
-            row_sum += v;
+            let v = row_scale(&args, i) * entry::<A>(&args, i, i);
             if derivs {
-                for k in 0..d {
-                    sc.ksum[k] += v * args.zb[k * nb + i];
-                }
+                sc.rsum[i] = row_sum + v;
+                sc.diag[i] = v;
             }
+            2.0 * row_sum + v
         } else {
-            total += row_sum;
-        }
-        if derivs {
-            sc.rsum[i] = row_sum;
-            for k in 0..d {
-                sc.acc[k * na + i] = sc.ksum[k];
+            if derivs {
+                sc.rsum[i] = row_sum;
             }
+            row_sum
         }
-    }
-    if derivs && sym {
+    };
+    if !derivs {
         for i in 0..na {
-            sc.rsum[i] += sc.csum[i];
-            sc.csum[i] = sc.rsum[i];
+            let row_sum = row_scale(&args, i) * row_total::<A>(&args, i, len_of(i));
+            total += diagonal(i, row_sum, sc);
         }
-        for k in 0..d * na {
-            sc.acc[k] += sc.colacc[k];
+        return total;
+    }
+    sc.csum[..nb].fill(0.0);
+    for i0 in (0..na).step_by(BLOCK_ROWS) {
+        let i1 = (i0 + BLOCK_ROWS).min(na);
+        let width = len_of(i1 - 1);
+        for i in i0..i1 {
+            let len = len_of(i);
+            let row = &mut sc.wblock[(i - i0) * width..(i - i0 + 1) * width];
+            fill_row::<A>(&args, i, row_scale(&args, i), &mut row[..len]);
+            row[len..].fill(0.0);
+            for (c, w) in sc.csum[..len].iter_mut().zip(&row[..len]) {
+                *c += w;
+            }
+            let row_sum = sum(&row[..len]);
+            total += diagonal(i, row_sum, sc);
+        }
+        let rows = i1 - i0;
+        let block = faer::MatRef::from_row_major_slice(&sc.wblock[..rows * width], rows, width);
+        let zeta = faer::MatRef::from_row_major_slice_with_stride(args.zb, d, width, nb);
+        let acc = faer::MatMut::from_column_major_slice_with_stride_mut(
+            &mut sc.acc[i0..(d - 1) * na + i1],
+            rows,
+            d,
+            na,
+        );
+        faer::linalg::matmul::matmul(
+            acc,
+            faer::Accum::Replace,
+            block,
+            zeta.transpose(),
+            1.0,
+            faer::Par::Seq,
+        );
+    }
+    if sym {
+        // Full row sums: the lower row, the diagonal and the lower column.
+        for (r, c) in sc.rsum[..na].iter_mut().zip(sc.csum[..na].iter_mut()) {
+            *r += *c;
+            *c = *r;
         }
     }
     total

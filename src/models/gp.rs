@@ -4,8 +4,9 @@ use super::fast_moments::{MomentMatcher, MomentWorkspace};
 use super::moment_matching::{GpSummary, gp_moments, predict_summary};
 use super::posterior::full_posterior;
 use super::training::{FitReport, TrainingOptions};
+use super::workspace_pool::WorkspacePool;
 use crate::belief::{Gaussian, Moments};
-use crate::derivatives::MomentJacobian;
+use crate::derivatives::{MomentAdjoint, MomentJacobian};
 use crate::error::{Error, Result};
 use crate::linalg::check_finite;
 use crate::node::{
@@ -85,6 +86,8 @@ pub struct Gp {
     data: GpData,
     summary: GpSummary<f64>,
     matcher: MomentMatcher,
+    /// Scratch for the fast path, reused across calls through `&self`.
+    pool: WorkspacePool,
     jitter: f64,
 }
 
@@ -96,6 +99,7 @@ impl TryFrom<GpData> for Gp {
         Ok(Gp {
             data,
             matcher: MomentMatcher::new(&post.summary),
+            pool: WorkspacePool::default(),
             summary: post.summary,
             jitter: post.jitter,
         })
@@ -221,11 +225,30 @@ impl ExactMoments for Gp {
     }
 
     fn propagate(&self, input: &Gaussian) -> Result<Moments<f64>> {
-        self.moments_fast(input, &mut MomentWorkspace::new())
+        self.pool.with(|ws| self.moments_fast(input, ws))
     }
 
     fn input_jacobian(&self, input: &Gaussian) -> Option<Result<MomentJacobian>> {
-        Some(self.moment_jacobian(input, &mut MomentWorkspace::new()))
+        Some(self.pool.with(|ws| self.moment_jacobian(input, ws)))
+    }
+
+    /// Without parameter derivatives: the hand-derived pass's Jacobian with respect
+    /// to the input mean and covariance (one pass over the n×n exponentials, about
+    /// 1.5× the moments alone), whose transpose products are the adjoint. With
+    /// parameters: none (the plan falls back to dual numbers).
+    fn moments_with_adjoint(
+        &self,
+        params: Option<&[f64]>,
+        input: &Gaussian,
+    ) -> Option<Result<Box<dyn MomentAdjoint>>> {
+        if params.is_some() {
+            return None;
+        }
+        Some(
+            self.pool
+                .with(|ws| self.moment_jacobian(input, ws))
+                .map(|j| Box::new(j) as Box<dyn MomentAdjoint>),
+        )
     }
 }
 

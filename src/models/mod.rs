@@ -14,6 +14,7 @@ pub mod training;
 mod gp;
 pub(crate) mod gp_mean;
 mod sparse_gp;
+mod workspace_pool;
 
 pub use fast_moments::{MomentMatcher, MomentWorkspace};
 pub use gp::{Gp, GpData};

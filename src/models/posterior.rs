@@ -93,14 +93,31 @@ pub fn full_posterior<T: Scalar>(
     })
 }
 
-/// FITC with inducing inputs `induce[a]` (n_p×D) for output a:
-/// K_mm = k(Z, Z) + 1e-6 I, Γ = diag(σ_f² − diag(K_nm K_mm⁻¹ K_mn)) + σ_n² I,
-/// B = K_mm + K_mn Γ⁻¹ K_nm, β_a = B⁻¹ K_mn Γ⁻¹ y_a and W_a = K_mm⁻¹ − B⁻¹.
+/// FITC with inducing inputs `induce[a]` (n_p×D) for output a and pilco-matlab's
+/// ridge on K_mm ([`FITC_RIDGE`]); see [`fitc_posterior_with_ridge`].
 pub fn fitc_posterior<T: Scalar>(
     inputs: &DMatrix<T>,
     targets: &DMatrix<T>,
     log_hyp: &DMatrix<T>,
     induce: &[DMatrix<T>],
+) -> Result<Posterior<T>> {
+    fitc_posterior_with_ridge(inputs, targets, log_hyp, induce, FITC_RIDGE)
+}
+
+/// FITC with inducing inputs `induce[a]` (n_p×D) for output a:
+/// K_mm = k(Z, Z) + ridge·I, Γ = diag(σ_f² − diag(K_nm K_mm⁻¹ K_mn)) + σ_n² I,
+/// B = K_mm + K_mn Γ⁻¹ K_nm, β_a = B⁻¹ K_mn Γ⁻¹ y_a and W_a = K_mm⁻¹ − B⁻¹.
+///
+/// B is never formed (that squares the conditioning of K_mm). As pilco-matlab's
+/// `gp1d`, everything goes through L = chol(K_mm): V = L⁻¹K_mn, g_j = (Γ_j/σ_n²)^½,
+/// Ṽ = V diag(g)⁻¹ and A = chol(σ_n² I + ṼṼᵀ), so that σ_n² B = (LA)(LA)ᵀ:
+/// β = L⁻ᵀ (AAᵀ)⁻¹ Ṽ (y ⊘ g) and B⁻¹ = σ_n² (LA)⁻ᵀ(LA)⁻¹.
+pub fn fitc_posterior_with_ridge<T: Scalar>(
+    inputs: &DMatrix<T>,
+    targets: &DMatrix<T>,
+    log_hyp: &DMatrix<T>,
+    induce: &[DMatrix<T>],
+    ridge: f64,
 ) -> Result<Posterior<T>> {
     check_shapes(inputs, targets, log_hyp)?;
     let (n, d) = inputs.shape();
@@ -110,6 +127,12 @@ pub fn fitc_posterior<T: Scalar>(
             "FITC inducing sets (one per output)",
             e,
             induce.len(),
+        ));
+    }
+    if !(ridge >= 0.0 && ridge.is_finite()) {
+        return Err(Error::invalid(
+            "FITC ridge",
+            format!("must be finite and non-negative, got {ridge}"),
         ));
     }
     let mut beta = Vec::with_capacity(e);
@@ -127,25 +150,60 @@ pub fn fitc_posterior<T: Scalar>(
         let np = z.nrows();
         let mut kmm = se_ard_cross(z, z, log_hyp.column(a));
         for i in 0..np {
-            kmm[(i, i)] += T::cst(FITC_RIDGE);
+            kmm[(i, i)] += T::cst(ridge);
         }
         let kmn = se_ard_cross(z, inputs, log_hyp.column(a));
         let sf2 = (log_hyp[(d, a)] * T::cst(2.0)).exp();
         let sn2 = (log_hyp[(d + 1, a)] * T::cst(2.0)).exp();
-        let cmm = cholesky_generic(&format!("FITC K_mm of output {a}"), kmm.clone())?;
+        let cmm = cholesky_generic(&format!("FITC K_mm of output {a}"), kmm)?;
         jitter = jitter.max(cmm.jitter);
-        let kinv_kmn = cmm.solve(&kmn);
-        let gamma = DVector::from_fn(n, |j, _| {
-            let q = kmn.column(j).dot(&kinv_kmn.column(j));
-            sf2 - q + sn2
-        });
-        let kmn_g = DMatrix::from_fn(np, n, |i, j| kmn[(i, j)] / gamma[j]);
-        let b = &kmm + &kmn_g * kmn.transpose();
-        let cb = cholesky_generic(&format!("FITC B of output {a}"), b)?;
-        jitter = jitter.max(cb.jitter);
-        let rhs = &kmn_g * targets.column(a);
-        beta.push(cb.solve_vec(&rhs));
-        w.push(cmm.inverse() - cb.inverse());
+        let l = cmm.factor.l();
+        let singular = |what: &str| {
+            Error::invalid(
+                format!("FITC factor of output {a}"),
+                format!("{what} has a zero on its diagonal"),
+            )
+        };
+        let v = l
+            .solve_lower_triangular(&kmn)
+            .ok_or_else(|| singular("chol(K_mm)"))?;
+        // g_j² = Γ_j / σ_n² = 1 + (σ_f² − ‖v_j‖²)/σ_n², positive in exact arithmetic
+        // (the Nyström diagonal never exceeds σ_f²).
+        let mut g = DVector::zeros(n);
+        for j in 0..n {
+            let g2 = T::one() + (sf2 - v.column(j).norm_squared()) / sn2;
+            if g2.re().is_nan() || g2.re() <= 0.0 {
+                return Err(Error::invalid(
+                    format!("FITC noise of output {a}"),
+                    format!(
+                        "Γ_{j}/σ_n² = {} is not positive (the inducing inputs reproduce \
+                         training point {j} better than its own prior variance)",
+                        g2.re()
+                    ),
+                ));
+            }
+            g[j] = g2.sqrt();
+        }
+        let vt = DMatrix::from_fn(np, n, |i, j| v[(i, j)] / g[j]);
+        let mut am = &vt * vt.transpose();
+        for i in 0..np {
+            am[(i, i)] += sn2;
+        }
+        let ca = cholesky_generic(&format!("FITC σ_n²I + ṼṼᵀ of output {a}"), am)?;
+        jitter = jitter.max(ca.jitter);
+        let yg = DVector::from_fn(n, |j, _| targets[(j, a)] / g[j]);
+        let r = ca.solve_vec(&(&vt * yg));
+        beta.push(
+            l.transpose()
+                .solve_upper_triangular(&r)
+                .ok_or_else(|| singular("chol(K_mm)"))?,
+        );
+        let at = &l * ca.factor.l();
+        let iat = at
+            .solve_lower_triangular(&DMatrix::identity(np, np))
+            .ok_or_else(|| singular("chol(K_mm)·chol(σ_n²I + ṼṼᵀ)"))?;
+        let ib = iat.transpose() * &iat * sn2;
+        w.push(cmm.inverse() - ib);
     }
     Ok(Posterior {
         summary: GpSummary {
@@ -191,6 +249,69 @@ impl GpSummary<f64> {
                 VarianceTerm::Model(w) => VarianceTerm::Model(w.iter().map(c).collect()),
                 VarianceTerm::MeanOnly(j) => VarianceTerm::MeanOnly(*j),
             },
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::rngs::StdRng;
+    use rand::{RngExt, SeedableRng};
+
+    fn rel(a: &DMatrix<f64>, b: &DMatrix<f64>) -> f64 {
+        (a - b).amax() / b.amax().max(f64::MIN_POSITIVE)
+    }
+
+    /// With the inducing inputs at the training inputs and no ridge, the Nyström
+    /// approximation is exact (Γ = σ_n²I) and FITC is the full GP:
+    /// β = (K + σ_n²I)⁻¹y and W = K⁻¹ − (K + KK/σ_n²)⁻¹ = (K + σ_n²I)⁻¹.
+    #[test]
+    fn fitc_at_the_training_inputs_without_ridge_is_the_full_gp() {
+        let mut worst = 0.0f64;
+        for seed in 0..40 {
+            let mut rng = StdRng::seed_from_u64(seed);
+            let (d, e, n) = (
+                rng.random_range(2..6),
+                rng.random_range(1..4),
+                rng.random_range(3..20),
+            );
+            let x = DMatrix::from_fn(n, d, |_, _| rng.random_range(-3.0..3.0));
+            let y = DMatrix::from_fn(n, e, |_, _| rng.random_range(-1.0..1.0));
+            let hyp = DMatrix::from_fn(d + 2, e, |r, _| {
+                if r < d {
+                    rng.random_range(-0.7..0.0)
+                } else if r == d {
+                    rng.random_range(-0.5..0.5)
+                } else {
+                    rng.random_range(-3.0..-1.5)
+                }
+            });
+            let full = full_posterior(&x, &y, &hyp).unwrap().summary;
+            let fitc = fitc_posterior_with_ridge(&x, &y, &hyp, &vec![x.clone(); e], 0.0)
+                .unwrap()
+                .summary;
+            let (VarianceTerm::Model(wf), VarianceTerm::Model(ws)) =
+                (&full.variance, &fitc.variance)
+            else {
+                panic!("both carry a variance term");
+            };
+            for a in 0..e {
+                let b = DMatrix::from_column_slice(n, 1, fitc.beta[a].as_slice());
+                let bf = DMatrix::from_column_slice(n, 1, full.beta[a].as_slice());
+                worst = worst.max(rel(&b, &bf)).max(rel(&ws[a], &wf[a]));
+            }
+        }
+        assert!(worst < 1e-9, "worst relative difference {worst:.3e}");
+    }
+
+    #[test]
+    fn a_bad_ridge_is_a_typed_error() {
+        let x = DMatrix::from_fn(4, 1, |i, _| i as f64);
+        let hyp = DMatrix::from_element(3, 1, 0.0);
+        for ridge in [-1.0, f64::NAN, f64::INFINITY] {
+            let r = fitc_posterior_with_ridge(&x, &x, &hyp, std::slice::from_ref(&x), ridge);
+            assert!(matches!(r, Err(Error::InvalidArgument { .. })));
         }
     }
 }
