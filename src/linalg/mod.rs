@@ -19,7 +19,7 @@ pub mod vexp;
 pub use checks::{check_finite, check_psd, check_symmetric, symmetrise};
 pub use cholesky::JitteredCholesky;
 pub use generic::{GenericCholesky, cholesky_generic};
-pub use simd::SimdLevel;
+pub use simd::{SimdLevel, SimdTask, run_at};
 
 /// The jitter schedule shared by the f64 and generic factorisations: relative to the
 /// mean diagonal, tried in order after a plain attempt fails.

@@ -97,11 +97,25 @@ pub fn exp_slice<A: Arith>(xs: &mut [f64]) {
     }
 }
 
-/// Σ xs, with eight independent accumulators so that the loop vectorises.
+/// Σ xs: 32 independent accumulators (four vectors of eight, so that the additions
+/// overlap instead of waiting on each other's latency), then eight, then the rest.
 #[inline(always)]
 pub fn sum(xs: &[f64]) -> f64 {
+    let mut wide = [0.0; 32];
+    let chunks = xs.chunks_exact(32);
+    let rest = chunks.remainder();
+    for c in chunks {
+        for k in 0..32 {
+            wide[k] += c[k];
+        }
+    }
     let mut acc = [0.0; 8];
-    let chunks = xs.chunks_exact(8);
+    for q in wide.chunks_exact(8) {
+        for k in 0..8 {
+            acc[k] += q[k];
+        }
+    }
+    let chunks = rest.chunks_exact(8);
     let rest = chunks.remainder();
     for c in chunks {
         for k in 0..8 {
@@ -213,6 +227,8 @@ mod tests {
     fn reductions() {
         let x: Vec<f64> = (0..29).map(|i| i as f64).collect();
         assert_eq!(sum(&x), 406.0);
+        let long: Vec<f64> = (0..75).map(|i| i as f64).collect();
+        assert_eq!(sum(&long), 2775.0);
         let z: Vec<f64> = x.iter().map(|v| 2.0 - v).collect();
         let d = dots::<Unfused, 2>(&x, [&x, &z]);
         assert_eq!(d, [dot::<Unfused>(&x, &x), dot::<Unfused>(&x, &z)]);

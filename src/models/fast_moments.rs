@@ -24,8 +24,8 @@ use super::moment_matching::{GpSummary, VarianceTerm, log_det};
 use crate::belief::Moments;
 use crate::derivatives::MomentJacobian;
 use crate::error::{Error, Result};
-use crate::linalg::SimdLevel;
-use crate::linalg::vexp::{Arith, Fused, Unfused, dot, exp_approx, sum};
+use crate::linalg::vexp::{Arith, dot, exp_approx, sum};
+use crate::linalg::{SimdLevel, SimdTask, run_at};
 use nalgebra::{DMatrix, DVector};
 use rayon::prelude::*;
 
@@ -78,7 +78,7 @@ struct PairBuffers {
     rsum: Vec<f64>,
     csum: Vec<f64>,
     acc: Vec<f64>,
-    /// A block of [`BLOCK_ROWS`] rows of ΩQ (derivative pass), row-major.
+    /// A block of [`BLOCK_ROWS`] rows of ΩQ, row-major (the forward pass uses one row).
     wblock: Vec<f64>,
     /// The diagonal of ΩQ (diagonal pairs, derivative pass).
     diag: Vec<f64>,
@@ -284,7 +284,7 @@ impl MomentMatcher {
         ws.fit(e, d, &self.n);
         let mut parts = Vec::with_capacity(e);
         for a in 0..e {
-            parts.push(self.output_part(a, m, s, &mut ws.out, derivs)?);
+            parts.push(self.output_part(a, m, s, &mut ws.out, derivs, ws.simd)?);
         }
         let rows = e + e * e + d * e;
         let (mut dm, mut ds) = if derivs {
@@ -342,8 +342,33 @@ impl MomentMatcher {
         })
     }
 
-    /// M_a, V_a and their derivatives; fills ν, ζ and log k for output a.
+    /// M_a, V_a and their derivatives; fills ν, ζ and log k for output a (at the
+    /// instruction set `simd`).
     fn output_part(
+        &self,
+        a: usize,
+        m: &DVector<f64>,
+        s: &DMatrix<f64>,
+        ws: &mut OutputBuffers,
+        derivs: bool,
+        simd: SimdLevel,
+    ) -> Result<OutputPart> {
+        run_at(
+            simd,
+            OutputTask {
+                matcher: self,
+                a,
+                m,
+                s,
+                ws,
+                derivs,
+            },
+        )
+    }
+
+    /// [`output_part`](Self::output_part) with arithmetic `A`.
+    #[inline(always)]
+    fn output_part_body<A: Arith>(
         &self,
         a: usize,
         m: &DVector<f64>,
@@ -400,18 +425,18 @@ impl MomentMatcher {
                     .iter_mut()
                     .zip(&nu[l * n..(l + 1) * n])
                 {
-                    *w += pkl * x;
+                    *w = A::mul_add(pkl, *x, *w);
                 }
             }
             for (q, (x, w)) in tmp.iter_mut().zip(nk.iter().zip(&wv[k * n..(k + 1) * n])) {
-                *q += x * w;
+                *q = A::mul_add(*x, *w, *q);
             }
         }
         for ((b, q), beta) in bq.iter_mut().zip(tmp.iter()).zip(&self.beta[a]) {
-            *b = beta * (log_c - 0.5 * q).exp();
+            *b = beta * exp_approx::<A>(log_c - 0.5 * q);
         }
         let mean = sum(bq);
-        let u = DVector::from_fn(d, |k, _| dot::<Unfused>(bq, &nu[k * n..(k + 1) * n]));
+        let u = DVector::from_fn(d, |k, _| dot::<A>(bq, &nu[k * n..(k + 1) * n]));
         let mut g = DMatrix::zeros(d, d);
         let mut h = if derivs {
             vec![0.0; d * d * d]
@@ -424,7 +449,7 @@ impl MomentMatcher {
                     *t = b * x;
                 }
                 for l in 0..=k {
-                    let v = dot::<Unfused>(tmp, &nu[l * n..(l + 1) * n]);
+                    let v = dot::<A>(tmp, &nu[l * n..(l + 1) * n]);
                     g[(k, l)] = v;
                     g[(l, k)] = v;
                 }
@@ -437,7 +462,7 @@ impl MomentMatcher {
                         *t = b * x * y;
                     }
                     for l in k..d {
-                        let v = dot::<Unfused>(tmp, &wv[l * n..(l + 1) * n]);
+                        let v = dot::<A>(tmp, &wv[l * n..(l + 1) * n]);
                         for (x, y, z) in [
                             (c, k, l),
                             (c, l, k),
@@ -486,7 +511,8 @@ impl MomentMatcher {
         })
     }
 
-    /// S_ab and (optionally) its derivatives with respect to m and s.
+    /// S_ab and (optionally) its derivatives with respect to m and s, at the
+    /// workspace's instruction set.
     fn pair(
         &self,
         a: usize,
@@ -494,8 +520,29 @@ impl MomentMatcher {
         job: &PairJob<'_>,
         ws: &mut PairBuffers,
     ) -> Result<PairResult> {
+        run_at(
+            job.simd,
+            PairTask {
+                matcher: self,
+                a,
+                b,
+                job,
+                ws,
+            },
+        )
+    }
+
+    /// [`pair`](Self::pair) with arithmetic `A`.
+    #[inline(always)]
+    fn pair_body<A: Arith>(
+        &self,
+        a: usize,
+        b: usize,
+        job: &PairJob<'_>,
+        ws: &mut PairBuffers,
+    ) -> Result<PairResult> {
         let PairJob {
-            simd,
+            simd: _,
             s,
             out,
             parts,
@@ -536,7 +583,7 @@ impl MomentMatcher {
                 for l in 0..d {
                     let tkl = t[(k, l)];
                     for (yy, zz) in yk.iter_mut().zip(&z[l * nn..(l + 1) * nn]) {
-                        *yy += tkl * zz;
+                        *yy = A::mul_add(tkl, *zz, *yy);
                     }
                 }
                 for ((o, yy), zz) in out.iter_mut().zip(yk.iter()).zip(&z[k * nn..(k + 1) * nn]) {
@@ -551,32 +598,37 @@ impl MomentMatcher {
             (true, Some(o)) => Weights::Matrix(o),
             _ => Weights::Outer(&self.beta[a], &self.beta[b]),
         };
-        let sums = pair_rows(
-            simd,
-            PairArgs {
-                d,
-                na,
-                nb,
-                ya: &ws.ya,
-                zb,
-                alpha: &ws.alpha,
-                gamma: &ws.gamma,
-                weights,
-                derivs,
-                symmetric: a == b,
-                // log Q ≤ log σ_fa² + log σ_fb² (Q/σ_f⁴ is the expectation of a
-                // product of two kernels), on the exponent before the log-det offset
-                // that α carries, as the generic path bounds it.
-                bound: 2.0 * (self.log_hyp[(d, a)] + self.log_hyp[(d, b)]) - half_log_det,
-            },
-            PairScratch {
-                rsum: &mut ws.rsum,
-                csum: &mut ws.csum,
-                acc: &mut ws.acc,
-                wblock: &mut ws.wblock,
-                diag: &mut ws.diag,
-            },
-        );
+        let args = PairArgs {
+            d,
+            na,
+            nb,
+            ya: &ws.ya,
+            zb,
+            alpha: &ws.alpha,
+            gamma: &ws.gamma,
+            weights,
+            derivs,
+            symmetric: a == b,
+            // log Q ≤ log σ_fa² + log σ_fb² (Q/σ_f⁴ is the expectation of a
+            // product of two kernels), on the exponent before the log-det offset
+            // that α carries, as the generic path bounds it.
+            bound: 2.0 * (self.log_hyp[(d, a)] + self.log_hyp[(d, b)]) - half_log_det,
+        };
+        let mut scratch = PairScratch {
+            rsum: &mut ws.rsum,
+            csum: &mut ws.csum,
+            acc: &mut ws.acc,
+            wblock: &mut ws.wblock,
+            diag: &mut ws.diag,
+        };
+        let total = pair_rows_body::<A>(args, &mut scratch);
+        let sums = PairSums {
+            total,
+            rsum: scratch.rsum,
+            csum: scratch.csum,
+            acc: scratch.acc,
+            diag: scratch.diag,
+        };
         let (ma, mb) = (parts[a].mean, parts[b].mean);
         let mut sab = sums.total - ma * mb;
         let mut clamped = false;
@@ -630,8 +682,7 @@ impl MomentMatcher {
         );
         for k in 0..d {
             for l in 0..=k {
-                let mut cross =
-                    dot::<Unfused>(za_k(k), acc_k(l)) + dot::<Unfused>(za_k(l), acc_k(k));
+                let mut cross = dot::<A>(za_k(k), acc_k(l)) + dot::<A>(za_k(l), acc_k(k));
                 if a == b {
                     let dg: f64 = za_k(k)
                         .iter()
@@ -641,9 +692,9 @@ impl MomentMatcher {
                         .sum();
                     cross = 2.0 * (cross + dg);
                 }
-                let x = dot::<Unfused>(&rz[k * na..(k + 1) * na], za_k(l))
+                let x = dot::<A>(&rz[k * na..(k + 1) * na], za_k(l))
                     + cross
-                    + dot::<Unfused>(&cz[k * nb..(k + 1) * nb], &zb[l * nb..(l + 1) * nb]);
+                    + dot::<A>(&cz[k * nb..(k + 1) * nb], &zb[l * nb..(l + 1) * nb]);
                 xi[(k, l)] = x;
                 xi[(l, k)] = x;
             }
@@ -657,6 +708,43 @@ impl MomentMatcher {
         let dsdm = de_dm - &parts[b].dm_dm * ma - &parts[a].dm_dm * mb;
         let dsds = de_ds - &parts[b].dm_ds * ma - &parts[a].dm_ds * mb;
         Ok((sab, dsdm, dsds))
+    }
+}
+
+/// One output's part as a [`SimdTask`].
+struct OutputTask<'a> {
+    matcher: &'a MomentMatcher,
+    a: usize,
+    m: &'a DVector<f64>,
+    s: &'a DMatrix<f64>,
+    ws: &'a mut OutputBuffers,
+    derivs: bool,
+}
+
+impl SimdTask for OutputTask<'_> {
+    type Output = Result<OutputPart>;
+    #[inline(always)]
+    fn run<A: Arith>(self) -> Self::Output {
+        self.matcher
+            .output_part_body::<A>(self.a, self.m, self.s, self.ws, self.derivs)
+    }
+}
+
+/// One pair's pass as a [`SimdTask`].
+struct PairTask<'a, 'j> {
+    matcher: &'a MomentMatcher,
+    a: usize,
+    b: usize,
+    job: &'a PairJob<'j>,
+    ws: &'a mut PairBuffers,
+}
+
+impl SimdTask for PairTask<'_, '_> {
+    type Output = Result<PairResult>;
+    #[inline(always)]
+    fn run<A: Arith>(self) -> Self::Output {
+        self.matcher
+            .pair_body::<A>(self.a, self.b, self.job, self.ws)
     }
 }
 
@@ -698,51 +786,6 @@ struct PairScratch<'w> {
     diag: &'w mut [f64],
 }
 
-/// Width of the explicitly unrolled chunks the compiler turns into SIMD.
-const LANES: usize = 8;
-
-/// The n_a × n_b pass with the instruction set `simd`.
-fn pair_rows<'w>(simd: SimdLevel, args: PairArgs<'_>, mut sc: PairScratch<'w>) -> PairSums<'w> {
-    let total = dispatch(simd, args, &mut sc);
-    PairSums {
-        total,
-        rsum: sc.rsum,
-        csum: sc.csum,
-        acc: sc.acc,
-        diag: sc.diag,
-    }
-}
-
-/// Runs the kernel compiled for `simd` (which the workspace checked the processor
-/// supports; an unsupported level falls back to the portable kernel).
-fn dispatch(simd: SimdLevel, args: PairArgs<'_>, sc: &mut PairScratch<'_>) -> f64 {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if simd == SimdLevel::Avx512 && simd.is_supported() {
-            // SAFETY: the processor supports AVX-512 F/DQ/VL, AVX2 and FMA.
-            return unsafe { pair_rows_avx512(args, sc) };
-        }
-        if simd >= SimdLevel::Avx2 && SimdLevel::Avx2.is_supported() {
-            // SAFETY: the processor supports AVX2 and FMA.
-            return unsafe { pair_rows_avx2(args, sc) };
-        }
-    }
-    let _ = simd;
-    pair_rows_body::<Unfused>(args, sc)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-fn pair_rows_avx2(args: PairArgs<'_>, sc: &mut PairScratch<'_>) -> f64 {
-    pair_rows_body::<Fused>(args, sc)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f,avx512dq,avx512vl,avx2,fma")]
-fn pair_rows_avx512(args: PairArgs<'_>, sc: &mut PairScratch<'_>) -> f64 {
-    pair_rows_body::<Fused>(args, sc)
-}
-
 /// The factor of row i in ω_ij: β_a,i for outer-product weights (applied once per row),
 /// 1 for a weight matrix.
 #[inline(always)]
@@ -750,43 +793,6 @@ fn row_scale(args: &PairArgs<'_>, i: usize) -> f64 {
     match args.weights {
         Weights::Outer(ba, _) => ba[i],
         Weights::Matrix(_) => 1.0,
-    }
-}
-
-/// ω_ij / row_scale(i) = Ω_ij exp(α_i + γ_j + y_i·z_j) / row_scale(i) for j in
-/// [j0, j0 + LANES).
-#[inline(always)]
-fn chunk<A: Arith>(args: &PairArgs<'_>, i: usize, j0: usize, w: &mut [f64; LANES]) {
-    let (na, nb) = (args.na, args.nb);
-    let ai = args.alpha[i];
-    let g = &args.gamma[j0..j0 + LANES];
-    for l in 0..LANES {
-        w[l] = ai + g[l];
-    }
-    for k in 0..args.d {
-        let y = args.ya[k * na + i];
-        let z = &args.zb[k * nb + j0..k * nb + j0 + LANES];
-        for l in 0..LANES {
-            w[l] = A::mul_add(y, z[l], w[l]);
-        }
-    }
-    for v in w.iter_mut() {
-        let x = if *v > args.bound { args.bound } else { *v };
-        *v = exp_approx::<A>(x);
-    }
-    match args.weights {
-        Weights::Outer(_, bb) => {
-            let b = &bb[j0..j0 + LANES];
-            for l in 0..LANES {
-                w[l] *= b[l];
-            }
-        }
-        Weights::Matrix(o) => {
-            let o = &o[i * nb + j0..i * nb + j0 + LANES];
-            for l in 0..LANES {
-                w[l] *= o[l];
-            }
-        }
     }
 }
 
@@ -805,39 +811,58 @@ fn entry<A: Arith>(args: &PairArgs<'_>, i: usize, j: usize) -> f64 {
     }
 }
 
-/// Σ_j ω_ij / row_scale(i) over j < `len`, fused (the pass without derivatives).
-#[inline(always)]
-fn row_total<A: Arith>(args: &PairArgs<'_>, i: usize, len: usize) -> f64 {
-    let full = len / LANES * LANES;
-    let mut w = [0.0; LANES];
-    let mut rs = [0.0; LANES];
-    for j0 in (0..full).step_by(LANES) {
-        chunk::<A>(args, i, j0, &mut w);
-        for l in 0..LANES {
-            rs[l] += w[l];
-        }
-    }
-    let mut total: f64 = rs.iter().sum();
-    for j in full..len {
-        total += entry::<A>(args, i, j);
-    }
-    total
-}
-
-/// ω_ij = `scale`·(ω_ij / row_scale(i)) for j < `out.len()` into `out`.
+/// `scale`·ω_ij / row_scale(i) = `scale`·Ω_ij exp(α_i + γ_j + y_i·z_j) / row_scale(i)
+/// for j < `out.len()`, into `out`: the exponents by D contiguous multiply-adds over the
+/// row, then one pass of exponentials and weights. Every loop is a plain slice loop, so
+/// it vectorises at the caller's instruction set whatever D is.
 #[inline(always)]
 fn fill_row<A: Arith>(args: &PairArgs<'_>, i: usize, scale: f64, out: &mut [f64]) {
+    let (na, nb) = (args.na, args.nb);
     let len = out.len();
-    let full = len / LANES * LANES;
-    let mut w = [0.0; LANES];
-    for j0 in (0..full).step_by(LANES) {
-        chunk::<A>(args, i, j0, &mut w);
-        for (o, v) in out[j0..j0 + LANES].iter_mut().zip(&w) {
-            *o = scale * v;
+    let ai = args.alpha[i];
+    for (o, g) in out.iter_mut().zip(&args.gamma[..len]) {
+        *o = ai + g;
+    }
+    for k in 0..args.d {
+        let y = args.ya[k * na + i];
+        for (o, z) in out.iter_mut().zip(&args.zb[k * nb..k * nb + len]) {
+            *o = A::mul_add(y, *z, *o);
         }
     }
-    for (j, o) in out.iter_mut().enumerate().skip(full) {
-        *o = scale * entry::<A>(args, i, j);
+    let bound = args.bound;
+    let weights = match args.weights {
+        Weights::Outer(_, bb) => &bb[..len],
+        Weights::Matrix(o) => &o[i * nb..i * nb + len],
+    };
+    for (o, w) in out.iter_mut().zip(weights) {
+        let x = if *o > bound { bound } else { *o };
+        *o = scale * w * exp_approx::<A>(x);
+    }
+}
+
+/// Row i's contribution to Σ ω given the sum of its evaluated entries: on diagonal
+/// pairs twice the lower row plus the diagonal entry (kept in `sc.diag`); records the
+/// row sum for the derivatives. A function, not a closure, so that it is compiled with
+/// the caller's instruction set (a closure's `mul_add` became a library call).
+#[inline(always)]
+fn finish_row<A: Arith>(
+    args: &PairArgs<'_>,
+    i: usize,
+    row_sum: f64,
+    sc: &mut PairScratch<'_>,
+) -> f64 {
+    if args.symmetric {
+        let v = row_scale(args, i) * entry::<A>(args, i, i);
+        if args.derivs {
+            sc.rsum[i] = row_sum + v;
+            sc.diag[i] = v;
+        }
+        2.0 * row_sum + v
+    } else {
+        if args.derivs {
+            sc.rsum[i] = row_sum;
+        }
+        row_sum
     }
 }
 
@@ -854,25 +879,12 @@ fn pair_rows_body<A: Arith>(args: PairArgs<'_>, sc: &mut PairScratch<'_>) -> f64
     let (d, na, nb, derivs, sym) = (args.d, args.na, args.nb, args.derivs, args.symmetric);
     let len_of = |i: usize| if sym { i } else { nb };
     let mut total = 0.0;
-    let diagonal = |i: usize, row_sum: f64, sc: &mut PairScratch<'_>| {
-        if sym {
-            let v = row_scale(&args, i) * entry::<A>(&args, i, i);
-            if derivs {
-                sc.rsum[i] = row_sum + v;
-                sc.diag[i] = v;
-            }
-            2.0 * row_sum + v
-        } else {
-            if derivs {
-                sc.rsum[i] = row_sum;
-            }
-            row_sum
-        }
-    };
     if !derivs {
         for i in 0..na {
-            let row_sum = row_scale(&args, i) * row_total::<A>(&args, i, len_of(i));
-            total += diagonal(i, row_sum, sc);
+            let row = &mut sc.wblock[..len_of(i)];
+            fill_row::<A>(&args, i, 1.0, row);
+            let row_sum = row_scale(&args, i) * sum(row);
+            total += finish_row::<A>(&args, i, row_sum, sc);
         }
         return total;
     }
@@ -889,7 +901,7 @@ fn pair_rows_body<A: Arith>(args: PairArgs<'_>, sc: &mut PairScratch<'_>) -> f64
                 *c += w;
             }
             let row_sum = sum(&row[..len]);
-            total += diagonal(i, row_sum, sc);
+            total += finish_row::<A>(&args, i, row_sum, sc);
         }
         let rows = i1 - i0;
         let block = faer::MatRef::from_row_major_slice(&sc.wblock[..rows * width], rows, width);
