@@ -11,11 +11,13 @@
 //!   ([`exp_approx`]) and folded at once into the sums the moments and derivatives need;
 //! * for the derivatives, each pair needs only the row sums r, column sums c and the
 //!   n×D product (ΩQ)ζ_b of the weighted matrix ΩQ (Ω = β_aβ_bᵀ, minus W on the
-//!   diagonal pairs), accumulated in the same pass:
+//!   diagonal pairs), from the same exponentials:
 //!   ∂E_ab/∂m = (I − Λ_ab T)(Σ r_i ζ_a,i + Σ c_j ζ_b,j),
-//!   ∂E_ab/∂s = −½ E_ab R⁻ᵀΛ_ab + ½ R⁻ᵀ Ξ R⁻¹ with Ξ = Σ ω_ij z_ij z_ijᵀ;
-//! * the row loop is compiled three times, plainly, for AVX2 and for AVX-512, and
-//!   chosen at run time ([`SimdLevel`], held by the workspace);
+//!   ∂E_ab/∂s = −½ E_ab R⁻ᵀΛ_ab + ½ R⁻ᵀ Ξ R⁻¹ with Ξ = Σ ω_ij z_ij z_ijᵀ; blocks of
+//!   rows of ΩQ are written out once and (ΩQ)ζ_bᵀ is one matrix product per block;
+//! * every pair and every output's part is compiled three times, plainly, for AVX2
+//!   and for AVX-512 ([`SimdTask`]), and runs at the workspace's [`SimdLevel`] (the
+//!   widest the processor has unless asked otherwise);
 //! * the pairs are independent and run in parallel (rayon), each on its own scratch;
 //! * all scratch lives in a reusable [`MomentWorkspace`]: no allocation per step once
 //!   it has grown to the model's size.
