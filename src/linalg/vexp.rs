@@ -7,9 +7,9 @@
 //! 4e-18 relative; short dependency chains) and assembles 2^r from the bits, so that loops over it compile to
 //! SIMD. Results agree with `f64::exp` to a few ulp on [−708, 709]; below −708 they
 //! are 0. Every kernel is `#[inline(always)]` and generic over [`Arith`], so it takes the
-//! instruction set of its caller: callers compile their loops once plainly
-//! ([`Unfused`]) and once under `#[target_feature(enable = "avx2,fma")]` ([`Fused`]),
-//! chosen at run time.
+//! instruction set of its caller: a [`SimdTask`](super::SimdTask) built from them runs
+//! plainly ([`Unfused`]) or compiled for AVX2 or AVX-512 ([`Fused`]), chosen at run
+//! time by [`run_at`](super::run_at).
 
 const LOG2_E: f64 = std::f64::consts::LOG2_E;
 const LN2_HI: f64 = 0.693_145_751_953_125;
@@ -164,47 +164,6 @@ pub fn dot<A: Arith>(xs: &[f64], ys: &[f64]) -> f64 {
     s
 }
 
-/// The K dots Σ_j x_j·ys\[k\]_j in one pass over `x` (each x_j loaded once for K
-/// fused multiply-adds; 2K independent accumulator vectors of eight). Every slice in
-/// `ys` must be at least as long as `x`; longer ones are read up to `x.len()`.
-#[inline(always)]
-pub fn dots<A: Arith, const K: usize>(x: &[f64], ys: [&[f64]; K]) -> [f64; K] {
-    let n = ys.iter().fold(x.len(), |n, y| n.min(y.len()));
-    let x = &x[..n];
-    let ys = ys.map(|y| &y[..n]);
-    let mut acc = [[0.0; 16]; K];
-    let full = n / 16 * 16;
-    for j0 in (0..full).step_by(16) {
-        let xc = &x[j0..j0 + 16];
-        for k in 0..K {
-            let yc = &ys[k][j0..j0 + 16];
-            for l in 0..16 {
-                acc[k][l] = A::mul_add(xc[l], yc[l], acc[k][l]);
-            }
-        }
-    }
-    let mut out = [0.0; K];
-    for k in 0..K {
-        let mut s = [0.0; 8];
-        for l in 0..8 {
-            s[l] = acc[k][l] + acc[k][l + 8];
-        }
-        out[k] = s.iter().sum::<f64>();
-        for j in full..n {
-            out[k] = A::mul_add(x[j], ys[k][j], out[k]);
-        }
-    }
-    out
-}
-
-/// ys += a·xs over the common length.
-#[inline(always)]
-pub fn axpy<A: Arith>(a: f64, xs: &[f64], ys: &mut [f64]) {
-    for (y, x) in ys.iter_mut().zip(xs) {
-        *y = A::mul_add(a, *x, *y);
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -229,12 +188,6 @@ mod tests {
         assert_eq!(sum(&x), 406.0);
         let long: Vec<f64> = (0..75).map(|i| i as f64).collect();
         assert_eq!(sum(&long), 2775.0);
-        let z: Vec<f64> = x.iter().map(|v| 2.0 - v).collect();
-        let d = dots::<Unfused, 2>(&x, [&x, &z]);
-        assert_eq!(d, [dot::<Unfused>(&x, &x), dot::<Unfused>(&x, &z)]);
-        let mut y = vec![1.0; 29];
-        axpy::<Unfused>(2.0, &x, &mut y);
-        assert_eq!(y[28], 57.0);
         for n in [0, 7, 29, 32, 75] {
             let y: Vec<f64> = (0..n).map(|i| i as f64).collect();
             assert_eq!(
