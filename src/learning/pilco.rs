@@ -42,9 +42,9 @@ pub struct PilcoConfig {
 
 impl Default for PilcoConfig {
     /// The settings that learn the cart-pole swing-up: 20 basis functions (with 10
-    /// the policy search stalled at J ≈ 33 of 40 for nine trials; the parameter
-    /// Jacobian's cost grows with the square of the basis, 50 would cost 1.5 s per
-    /// J(θ) evaluation), L-BFGS for at most 150 iterations per start, stopping when an
+    /// the policy search stalled at J ≈ 33 of 40 for nine trials; pilco-matlab's 50
+    /// now cost only 1.7× as much per gradient as 10, with the policy's hand adjoint,
+    /// but have not been compared on learning yet), L-BFGS for at most 150 iterations per start, stopping when an
     /// iteration gains less than 1e-4, restarted from the best point after a failed
     /// line search; one random restart besides the warm start while the task is
     /// unsolved; the full GP up to 700 transitions (all of a default 15-trial run),
