@@ -232,23 +232,15 @@ impl ExactMoments for Gp {
         Some(self.pool.with(|ws| self.moment_jacobian(input, ws)))
     }
 
-    /// Without parameter derivatives: the hand-derived pass's Jacobian with respect
-    /// to the input mean and covariance (one pass over the n×n exponentials, about
-    /// 1.5× the moments alone), whose transpose products are the adjoint. With
-    /// parameters: none (the plan falls back to dual numbers).
+    /// The fast Jacobian without parameters, none with them
+    /// (the pool's `input_adjoint`).
     fn moments_with_adjoint(
         &self,
         params: Option<&[f64]>,
         input: &Gaussian,
     ) -> Option<Result<Box<dyn MomentAdjoint>>> {
-        if params.is_some() {
-            return None;
-        }
-        Some(
-            self.pool
-                .with(|ws| self.moment_jacobian(input, ws))
-                .map(|j| Box::new(j) as Box<dyn MomentAdjoint>),
-        )
+        self.pool
+            .input_adjoint(params, |ws| self.moment_jacobian(input, ws))
     }
 }
 

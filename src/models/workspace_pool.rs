@@ -8,6 +8,8 @@
 //! one.
 
 use super::fast_moments::MomentWorkspace;
+use crate::derivatives::{MomentAdjoint, MomentJacobian};
+use crate::error::Result;
 use std::sync::Mutex;
 
 /// A pool of [`MomentWorkspace`]s owned by one model. Cloning a model gives the
@@ -37,6 +39,26 @@ impl WorkspacePool {
             pool.push(ws);
         }
         out
+    }
+
+    /// The adjoint of a model with a fast path
+    /// ([`ExactMoments::moments_with_adjoint`](crate::node::ExactMoments::moments_with_adjoint)):
+    /// without parameter derivatives, its hand-derived Jacobian with respect to the
+    /// input mean and covariance (one pass over the n×n exponentials, about 1.5× the
+    /// moments alone), whose transpose products are the adjoint; with parameters,
+    /// none (the plan falls back to dual numbers).
+    pub(crate) fn input_adjoint(
+        &self,
+        params: Option<&[f64]>,
+        jacobian: impl FnOnce(&mut MomentWorkspace) -> Result<MomentJacobian>,
+    ) -> Option<Result<Box<dyn MomentAdjoint>>> {
+        if params.is_some() {
+            return None;
+        }
+        Some(
+            self.with(jacobian)
+                .map(|j| Box::new(j) as Box<dyn MomentAdjoint>),
+        )
     }
 }
 
