@@ -25,6 +25,10 @@ pub struct Fixture {
     pub function: String,
     /// The `cases` list.
     pub cases: Vec<Value>,
+    /// The optional `tolerance` field: the largest relative error the file allows
+    /// for every output (an oracle more exact than double precision sets it; the
+    /// comparison's per-function tolerances apply otherwise).
+    pub tolerance: Option<f64>,
 }
 
 fn load_error(path: &str, reason: impl Into<String>) -> Error {
@@ -53,7 +57,19 @@ impl Fixture {
             .filter(|c| !c.is_empty())
             .ok_or_else(|| load_error(&name, "no cases"))?
             .clone();
-        Ok(Fixture { function, cases })
+        let tolerance = match value.get("tolerance") {
+            None => None,
+            Some(t) => Some(
+                t.as_f64()
+                    .filter(|t| t.is_finite() && *t > 0.0)
+                    .ok_or_else(|| load_error(&name, format!("bad tolerance {t}")))?,
+            ),
+        };
+        Ok(Fixture {
+            function,
+            cases,
+            tolerance,
+        })
     }
 }
 

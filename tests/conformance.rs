@@ -610,6 +610,8 @@ fn check_file(path: &Path) -> Summary {
     };
     s.function = file.function.clone();
     let cases = file.cases;
+    let (function, own) = (file.function.clone(), file.tolerance);
+    let tolerance_of = |key: &str| own.unwrap_or_else(|| tolerance(&function, key));
     let mut out_cases = Vec::new();
     for case in &cases {
         s.cases += 1;
@@ -636,7 +638,7 @@ fn check_file(path: &Path) -> Summary {
                     .get(key)
                     .ok_or(format!("output {key} is not computed"))?;
                 let want = matrix(reference(case, key).ok_or("missing reference")?)?;
-                let (e, limit) = compare(key, computed, &want, d, tolerance(&s.function, key))?;
+                let (e, limit) = compare(key, computed, &want, d, tolerance_of(key))?;
                 worst = worst.max(e);
                 if e.is_nan() || e > limit {
                     bad.push(format!("{key} err {e:.3e}"));
@@ -694,8 +696,13 @@ fn main() {
     let (mut passed, mut failed) = (0, 0);
     for path in &files {
         let s = check_file(path);
+        let stem = path.file_stem().map(|f| f.to_string_lossy().into_owned());
+        let file = stem
+            .filter(|f| *f != s.function)
+            .map(|f| format!(" ({f}.json)"))
+            .unwrap_or_default();
         println!(
-            "conformance {}: {} cases, {} passed, {} failed, max rel err {:.3e}",
+            "conformance {}{file}: {} cases, {} passed, {} failed, max rel err {:.3e}",
             s.function,
             s.cases,
             s.passed,

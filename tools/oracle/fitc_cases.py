@@ -3,6 +3,7 @@
 inputs, D = 6, E = 4) for pilco-matlab's gp1d; gp1d_driver.m adds its outputs.
 
   python3 tools/oracle/fitc_cases.py > /tmp/fitc_inputs.json
+  (python3 tools/oracle/fitc_cases.py SEED PREFIX: other cases of the same kind)
   cd tools/oracle && octave-cli --eval "gp1d_driver('/tmp/fitc_inputs.json', '/tmp/raw.json')"
   python3 tools/oracle/assemble_fixture.py /tmp/fitc_inputs.json /tmp/raw.json \
       tests/fixtures/conformance/gp1d_large.json
@@ -13,6 +14,8 @@ subset of the training inputs (as SparseGp::fit starts), small noise (σ_n ≈ 0
 one length-scale per output long (an input the output barely depends on).
 """
 import json
+import sys
+
 import numpy as np
 
 
@@ -48,12 +51,15 @@ def case(rng, ident, n, np_, pe, noise=(0.005, 0.05)):
     }
 
 
-rng = np.random.default_rng(20261215)
+# fitc_cases.py [SEED PREFIX]: the default makes gp1d_large.json's cases.
+seed = int(sys.argv[1]) if len(sys.argv) > 1 else 20261215
+prefix = sys.argv[2] if len(sys.argv) > 2 else "gp1d_large"
+rng = np.random.default_rng(seed)
 cases = [
-    case(rng, "gp1d_large_01", 300, 50, 1),
-    case(rng, "gp1d_large_02", 350, 75, 4),
-    case(rng, "gp1d_large_03", 400, 100, 1),
+    case(rng, f"{prefix}_01", 300, 50, 1),
+    case(rng, f"{prefix}_02", 350, 75, 4),
+    case(rng, f"{prefix}_03", 400, 100, 1),
     # A nearly noise-free simulator: σ_f/σ_n up to 6000.
-    case(rng, "gp1d_large_04", 300, 60, 1, noise=(0.0005, 0.002)),
+    case(rng, f"{prefix}_04", 300, 60, 1, noise=(0.0005, 0.002)),
 ]
 print(json.dumps({"cases": cases}))
