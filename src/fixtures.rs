@@ -127,3 +127,33 @@ pub fn encode_matrix(m: &DMatrix<f64>) -> Value {
         .collect();
     json!({"shape": [m.nrows(), m.ncols()], "data": rows})
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn read(text: &str) -> Result<Fixture> {
+        let path = std::env::temp_dir().join(format!(
+            "propel-fixture-{}-{}.json",
+            std::process::id(),
+            text.len()
+        ));
+        std::fs::write(&path, text).map_err(|e| load_error("temp", e.to_string()))?;
+        let f = Fixture::read(&path);
+        let _ = std::fs::remove_file(&path);
+        f
+    }
+
+    #[test]
+    fn a_fixture_may_set_its_own_tolerance() {
+        let cases = r#""function": "gp1d", "cases": [{"id": "a"}]"#;
+        let plain = read(&format!("{{{cases}}}")).expect("valid");
+        assert_eq!(plain.tolerance, None);
+        let own = read(&format!("{{{cases}, \"tolerance\": 1e-10}}")).expect("valid");
+        assert_eq!(own.tolerance, Some(1e-10));
+        for bad in ["-1", "0", "\"tight\""] {
+            let r = read(&format!("{{{cases}, \"tolerance\": {bad}}}"));
+            assert!(matches!(r, Err(Error::Load { .. })), "{bad}: {r:?}");
+        }
+    }
+}
