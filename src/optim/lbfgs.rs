@@ -32,9 +32,10 @@ pub struct MinimizeOptions {
     /// (default `None`: unscaled).
     #[serde(default)]
     pub initial_step: Option<f64>,
-    /// When a line search fails (no descent within its budget) or argmin stops with
-    /// an error, start again from the best point, rescaled, up to this many times
-    /// within the iteration budget (default 0).
+    /// When a line search fails (no descent within its budget), argmin stops with an
+    /// error, or the run ends at an iterate worse than the best point it evaluated,
+    /// start again from the best point, rescaled, up to this many times within the
+    /// iteration budget (default 0).
     #[serde(default)]
     pub retries: usize,
 }
@@ -66,7 +67,18 @@ pub struct Minimum {
     /// Why the optimiser stopped (argmin's termination reason, or the error that
     /// ended it).
     pub termination: String,
+    /// Whether the iteration budget ran out before any other stopping rule held (the
+    /// point may still be far from a minimum).
+    #[serde(default)]
+    pub budget_exhausted: bool,
 }
+
+/// How a run that stopped at an iterate worse than the best point it evaluated says
+/// so (on a non-convex objective the line search can accept a step uphill of an
+/// earlier trial point; measured on PILCO's J at 600 cart-pole points: the best point
+/// 39.26, the run stopped by its cost tolerance at 39.64). Such a run is retried from
+/// the best point like a failed line search.
+const ABOVE_BEST: &str = "ended above its best point";
 
 /// A parameter vector with its value and gradient.
 type Evaluation = (Vec<f64>, f64, Vec<f64>);
@@ -174,7 +186,8 @@ pub fn minimize<O: Objective>(
     for _ in 0..options.retries {
         let left = options.max_iterations.saturating_sub(iterations);
         let failed = best.termination.starts_with("Line search")
-            || best.termination.starts_with("stopped by error");
+            || best.termination.starts_with("stopped by error")
+            || best.termination.starts_with(ABOVE_BEST);
         if !failed || left == 0 {
             break;
         }
@@ -196,6 +209,7 @@ pub fn minimize<O: Objective>(
     best.iterations = iterations;
     best.evaluations = evaluations;
     best.termination = notes.join("; ");
+    best.budget_exhausted = iterations >= options.max_iterations;
     Ok(best)
 }
 
@@ -272,15 +286,16 @@ fn run<O: Objective>(
     let outcome = Executor::new(memo, solver)
         .configure(|s| s.param(x0).max_iters(max_iterations))
         .run();
-    let (iterations, termination) = match &outcome {
+    let (iterations, termination, last_cost) = match &outcome {
         Ok(res) => (
             res.state().get_iter(),
             res.state()
                 .get_termination_reason()
                 .map(|r| r.text().to_string())
                 .unwrap_or_else(|| "unknown".into()),
+            res.state().get_cost(),
         ),
-        Err(e) => (0, format!("stopped by error: {e}")),
+        Err(e) => (0, format!("stopped by error: {e}"), f64::NAN),
     };
     let evaluations = *seen.evaluations.borrow();
     let termination = match seen.last_failure.borrow().as_ref() {
@@ -291,6 +306,12 @@ fn run<O: Objective>(
         None => termination,
     };
     let best = seen.best.borrow().clone();
+    let termination = match &best {
+        Some((_, value, _)) if last_cost > *value => {
+            format!("{ABOVE_BEST} ({last_cost} > {value}): {termination}")
+        }
+        _ => termination,
+    };
     match best {
         Some((x, value, _)) => Ok(Minimum {
             x,
@@ -298,6 +319,7 @@ fn run<O: Objective>(
             iterations,
             evaluations,
             termination,
+            budget_exhausted: false,
         }),
         None => Err(Error::Optimisation {
             reason: termination,
@@ -355,5 +377,65 @@ mod tests {
             &MinimizeOptions::default(),
         );
         assert!(matches!(r, Err(Error::Optimisation { .. })), "{r:?}");
+    }
+
+    /// Rosenbrock's valley: L-BFGS needs a few dozen iterations from (−1.2, 1).
+    struct Rosenbrock;
+
+    impl Objective for Rosenbrock {
+        fn value_and_gradient(&self, x: &[f64]) -> Result<(f64, Vec<f64>)> {
+            let (a, b) = (1.0 - x[0], x[1] - x[0] * x[0]);
+            Ok((
+                a * a + 100.0 * b * b,
+                vec![-2.0 * a - 400.0 * x[0] * b, 200.0 * b],
+            ))
+        }
+    }
+
+    #[test]
+    fn a_run_cut_short_by_its_budget_says_so() {
+        let short = MinimizeOptions {
+            max_iterations: 3,
+            ..MinimizeOptions::default()
+        };
+        let cut = minimize(&Rosenbrock, vec![-1.2, 1.0], &short).expect("valid start");
+        assert!(cut.budget_exhausted && cut.value > 1e-3, "{cut:?}");
+        let done = minimize(&Rosenbrock, vec![-1.2, 1.0], &MinimizeOptions::default())
+            .expect("valid start");
+        assert!(!done.budget_exhausted && done.value < 1e-10, "{done:?}");
+    }
+
+    /// Rosenbrock's valley, raised by 10 everywhere after its 20th evaluation: the run
+    /// ends at an iterate above the best point it evaluated.
+    struct Raised {
+        calls: std::cell::Cell<usize>,
+    }
+
+    impl Objective for Raised {
+        fn value_and_gradient(&self, x: &[f64]) -> Result<(f64, Vec<f64>)> {
+            self.calls.set(self.calls.get() + 1);
+            let lift = if self.calls.get() > 20 { 10.0 } else { 0.0 };
+            let (f, g) = Rosenbrock.value_and_gradient(x)?;
+            Ok((f + lift, g))
+        }
+    }
+
+    #[test]
+    fn a_run_that_ends_above_its_best_point_is_retried_from_there() {
+        let options = MinimizeOptions {
+            retries: 1,
+            ..MinimizeOptions::default()
+        };
+        let raised = Raised {
+            calls: std::cell::Cell::new(0),
+        };
+        let m = minimize(&raised, vec![-1.2, 1.0], &options).expect("valid start");
+        assert!(m.value < 10.0, "{m:?}");
+        assert!(
+            m.termination.starts_with(ABOVE_BEST)
+                && m.termination.contains("restarted from the best point"),
+            "{}",
+            m.termination
+        );
     }
 }
