@@ -31,9 +31,15 @@ fn trajectory(t: &Trial) -> (Vec<Vec<f64>>, Vec<f64>, Option<f64>) {
     (t.states.clone(), t.costs.clone(), t.summary.predicted_cost)
 }
 
+/// With a restart whose 4-iteration budget always runs out, the checkpoint must carry
+/// the unfinished runner-up into the resumed trial.
 #[test]
 fn a_resumed_run_continues_exactly() {
     let scenario = || Scenario::pendulum().expect("scenario");
+    let tiny = || PilcoConfig {
+        restarts: 1,
+        ..tiny()
+    };
     let dir = temp_dir("resume");
     let mut whole = Runner::new(4, 2);
     whole.checkpoint_dir = Some(dir.join("whole"));

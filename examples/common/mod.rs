@@ -82,9 +82,8 @@ pub fn state_labels(name: &str) -> Vec<&'static str> {
     }
 }
 
-/// PILCO's settings: the defaults (10 RBF basis functions — the policy gradient's
-/// cost grows with the square of the basis: pilco's 50 take 1.5 s per J(θ)
-/// evaluation, 10 take 40 ms), or the smoke budget under `--smoke`.
+/// PILCO's settings: the defaults ([`PilcoConfig::default`] says why each), or the
+/// smoke budget under `--smoke`.
 pub fn config(args: &Args) -> PilcoConfig {
     if args.smoke {
         smoke_config(PilcoConfig::default())

@@ -64,7 +64,7 @@ impl Algorithm for UserPilco {
             plan: &plan,
             x0,
             horizon: sc.horizon,
-            options: &c.policy_optimizer,
+            options: &c.policy_options(st.solved),
         };
         let found = search.run(starts, max_starts, obs, || space.random(&sc.system, rng))?;
         let policy_seconds = clock.elapsed().as_secs_f64();
@@ -72,7 +72,8 @@ impl Algorithm for UserPilco {
         obs.phase(trial, "applying the policy");
         let policy = space.policy(&found.best.x)?;
         let ep = sc.run_episode(rng, &mut st.data, |o, _| space.act(&policy, o))?;
-        (st.policy, st.solved) = (found.best.x.clone(), sc.solved(&ep.costs));
+        st.adopt(&found, c.restarts);
+        st.solved = sc.solved(&ep.costs);
         Ok(Trial::learnt(
             trial,
             n,

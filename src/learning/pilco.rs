@@ -33,10 +33,15 @@ pub struct PilcoConfig {
     pub inducing: usize,
     /// GP hyper-parameter training.
     pub model_training: TrainingOptions,
-    /// L-BFGS for the policy, per start.
+    /// L-BFGS for the policy, per start, while the task is unsolved.
     pub policy_optimizer: MinimizeOptions,
-    /// Fresh random policy initialisations tried besides the warm start from the
-    /// previous trial's policy (the best J wins).
+    /// The iteration budget of the policy search once the last trial was solved (the
+    /// warm start alone, refining a working policy).
+    #[serde(default = "default_refine_iterations")]
+    pub refine_iterations: u64,
+    /// Starts tried besides the warm start from the previous trial's policy while the
+    /// task is unsolved (the best J wins): the previous trial's runners-up that ran out
+    /// of budget while still descending, carried on, then fresh random policies.
     pub restarts: usize,
 }
 
@@ -73,8 +78,16 @@ impl Default for PilcoConfig {
                 ..MinimizeOptions::default()
             },
             restarts: 1,
+            refine_iterations: default_refine_iterations(),
         }
     }
+}
+
+/// 50: at 400–600 cart-pole transitions an iteration costs 0.3–0.6 s, and a solved
+/// seed spent 470 of its 830 s in 150-iteration searches after solving (predicted J
+/// 12.9 → 11.3 over eight trials, every one of them solved).
+fn default_refine_iterations() -> u64 {
+    50
 }
 
 /// What PILCO keeps between trials.
@@ -92,9 +105,23 @@ pub struct PilcoState {
     /// Whether the last trial was solved (then no random restarts are tried).
     #[serde(default)]
     pub solved: bool,
+    /// The last policy search's runners-up that were cut short by their budget, best
+    /// first: the next trial's restarts continue them.
+    #[serde(default)]
+    pub unfinished: Vec<Vec<f64>>,
 }
 
 impl PilcoConfig {
+    /// The policy search's L-BFGS settings for a trial after one that was `solved`
+    /// or not: `policy_optimizer`, its budget cut to `refine_iterations` once solved.
+    pub fn policy_options(&self, solved: bool) -> MinimizeOptions {
+        let mut options = self.policy_optimizer.clone();
+        if solved {
+            options.max_iterations = options.max_iterations.min(self.refine_iterations);
+        }
+        options
+    }
+
     /// The model choice of these settings.
     pub fn model_choice(&self) -> ModelChoice<'_> {
         ModelChoice {
@@ -130,11 +157,18 @@ impl PilcoState {
         Ok(model)
     }
 
-    /// A trial's policy starts: the last policy (when there is one), then random ones
-    /// from `space` up to 1 + `restarts` (no restarts once solved: they explore while
-    /// the task is unsolved). Also how many starts may be tried in all: a start the new
-    /// model cannot evaluate is replaced by a fresh one, three times at most beyond
-    /// the restarts.
+    /// A trial's policy starts: the last policy (when there is one), then up to
+    /// `restarts` more while the task is unsolved (once solved they stop: they explore)
+    /// — the last search's unfinished runners-up first, then random policies from
+    /// `space`. Also how many starts may be tried in all: a start the new model cannot
+    /// evaluate is replaced by a fresh one, three times at most beyond the restarts.
+    ///
+    /// A random start needs more iterations than one trial's budget to leave the flat
+    /// region of J around a policy that hardly acts (measured on cart-pole, 160 points,
+    /// 150 iterations a start: 9 of 10 random starts were still descending at J ≈
+    /// 29–37, the warm start was stuck at 31.4; continued for 150 more, two of the first
+    /// four reached the swing-up, J ≈ 16). Carrying runners-up from trial to trial
+    /// gives them that budget at no cost per trial.
     pub fn policy_starts<S: System, R: Rng + ?Sized>(
         &self,
         space: &RbfPolicySpace,
@@ -147,11 +181,28 @@ impl PilcoState {
             starts.push(self.policy.clone());
         }
         let restarts = if self.solved { 0 } else { restarts };
-        while starts.len() < 1 + restarts {
+        let want = 1 + restarts;
+        let carried = self.unfinished.iter().filter(|t| t.len() == space.len());
+        starts.extend(carried.take(restarts).cloned());
+        while starts.len() < want {
             starts.push(space.random(system, rng)?);
         }
         let max_starts = starts.len() + 3 + restarts;
         Ok((starts, max_starts))
+    }
+
+    /// Takes a trial's policy search: its best θ becomes the policy, and the runners-up
+    /// it cut short (still descending when their budget ran out) are kept, best first,
+    /// at most `restarts`, for the next trial's starts. A runner-up that converged
+    /// sits in a local optimum worse than the winner's and is dropped.
+    pub fn adopt(&mut self, found: &SearchOutcome, restarts: usize) {
+        self.policy = found.best.x.clone();
+        self.unfinished = found
+            .unfinished_runners_up()
+            .into_iter()
+            .take(restarts)
+            .map(|m| m.x.clone())
+            .collect();
     }
 }
 
@@ -206,7 +257,7 @@ where
             plan: &plan,
             x0: self.scenario.system.initial(),
             horizon: self.scenario.horizon,
-            options: &self.config.policy_optimizer,
+            options: &self.config.policy_options(self.state.solved),
         };
         search.run(starts, max_starts, observer, || {
             self.space.random(&self.scenario.system, rng)
@@ -249,7 +300,7 @@ where
         let clock = Instant::now();
         let outcome = self.optimise(model, rng, observer)?;
         let policy_seconds = clock.elapsed().as_secs_f64();
-        self.state.policy = outcome.best.x.clone();
+        self.state.adopt(&outcome, self.config.restarts);
         observer.phase(trial, "applying the policy");
         let policy = self.space.policy(&outcome.best.x)?;
         let (scenario, space) = (&self.scenario, &self.space);
@@ -281,5 +332,70 @@ where
         }
         self.state = state;
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::graph::Rollout;
+    use crate::optim::Minimum;
+    use rand::SeedableRng;
+
+    fn minimum(x: f64, value: f64, budget_exhausted: bool) -> Minimum {
+        Minimum {
+            x: vec![x; 5],
+            value,
+            iterations: 1,
+            evaluations: 1,
+            termination: String::new(),
+            budget_exhausted,
+        }
+    }
+
+    #[test]
+    fn unfinished_runners_up_become_the_next_restarts() {
+        let scenario = Scenario::pendulum().expect("scenario");
+        let space = RbfPolicySpace {
+            basis: 0,
+            ..RbfPolicySpace::new(&scenario, 1)
+        };
+        assert_eq!(space.len(), 5, "3 length-scales, σ_f and σ_n for 1 action");
+        let minima = vec![
+            minimum(1.0, 9.0, true),
+            minimum(2.0, 5.0, false),
+            minimum(3.0, 7.0, true),
+            minimum(4.0, 6.0, false),
+            minimum(5.0, 8.0, true),
+        ];
+        let found = SearchOutcome {
+            best: minima[1].clone(),
+            minima,
+            iterations: 5,
+            notes: vec![],
+            prediction: Rollout {
+                beliefs: vec![],
+                cost_mean: vec![],
+                cost_var: vec![],
+                value: 5.0,
+            },
+        };
+        let mut state = PilcoState::default();
+        state.adopt(&found, 2);
+        assert_eq!(state.policy, vec![2.0; 5]);
+        // The converged runner-up (6.0) is dropped; the cut-short ones, best first.
+        assert_eq!(state.unfinished, vec![vec![3.0; 5], vec![5.0; 5]]);
+
+        let mut rng = StdRng::seed_from_u64(1);
+        let (starts, _) = state
+            .policy_starts(&space, &scenario.system, 3, &mut rng)
+            .expect("starts");
+        assert_eq!(starts.len(), 4);
+        assert_eq!(&starts[..3], &[vec![2.0; 5], vec![3.0; 5], vec![5.0; 5]]);
+        state.solved = true;
+        let (starts, _) = state
+            .policy_starts(&space, &scenario.system, 3, &mut rng)
+            .expect("starts");
+        assert_eq!(starts, vec![vec![2.0; 5]]);
     }
 }

@@ -14,12 +14,35 @@ use std::cell::RefCell;
 pub struct SearchOutcome {
     /// The best minimum over the starts.
     pub best: Minimum,
+    /// Every start's minimum, in the order the starts were tried (a start that could
+    /// not be evaluated has none).
+    pub minima: Vec<Minimum>,
     /// L-BFGS iterations over all starts.
     pub iterations: u64,
     /// What went wrong or stopped early, one line per start.
     pub notes: Vec<String>,
     /// The rollout at the best θ.
     pub prediction: Rollout,
+}
+
+impl SearchOutcome {
+    /// The starts that did not win and stopped only because their iteration budget
+    /// ran out (still descending: worth continuing), best first.
+    pub fn unfinished_runners_up(&self) -> Vec<&Minimum> {
+        let winner = self
+            .minima
+            .iter()
+            .position(|m| m.value == self.best.value && m.x == self.best.x);
+        let mut rest: Vec<&Minimum> = self
+            .minima
+            .iter()
+            .enumerate()
+            .filter(|&(i, m)| Some(i) != winner && m.budget_exhausted)
+            .map(|(_, m)| m)
+            .collect();
+        rest.sort_by(|a, b| a.value.total_cmp(&b.value));
+        rest
+    }
 }
 
 /// L-BFGS on J(θ) = `plan.rollout_at(θ, x0, horizon).value`, `options` per start.
@@ -58,7 +81,7 @@ fn search(
     mut fresh: impl FnMut() -> Result<Vec<f64>>,
 ) -> Result<SearchOutcome> {
     let (plan, x0, horizon, options) = (s.plan, s.x0, s.horizon, s.options);
-    let mut best: Option<Minimum> = None;
+    let mut minima: Vec<Minimum> = Vec::new();
     let (mut iterations, mut notes) = (0, Vec::new());
     let mut k = 0;
     while k < starts.len() {
@@ -77,25 +100,28 @@ fn search(
                 if !m.termination.contains("iterations") && !m.termination.contains("gradient") {
                     notes.push(format!("start {k}: {}", m.termination));
                 }
-                if best.as_ref().is_none_or(|b| m.value < b.value) {
-                    best = Some(m);
-                }
+                minima.push(m);
             }
             Err(e) => {
                 notes.push(format!("start {k} failed: {e}"));
-                if best.is_none() && starts.len() < max_starts {
+                if minima.is_empty() && starts.len() < max_starts {
                     starts.push(fresh()?);
                 }
             }
         }
         k += 1;
     }
-    let best = best.ok_or_else(|| Error::Optimisation {
-        reason: format!("no policy start could be evaluated: {}", notes.join("; ")),
-    })?;
+    let best = minima
+        .iter()
+        .min_by(|a, b| a.value.total_cmp(&b.value))
+        .cloned()
+        .ok_or_else(|| Error::Optimisation {
+            reason: format!("no policy start could be evaluated: {}", notes.join("; ")),
+        })?;
     let prediction = plan.rollout_at(&best.x, x0, horizon)?;
     Ok(SearchOutcome {
         best,
+        minima,
         iterations,
         notes,
         prediction,
