@@ -46,14 +46,17 @@ pub struct PilcoConfig {
 }
 
 impl Default for PilcoConfig {
-    /// The settings that learn the cart-pole swing-up: 20 basis functions (with 10
-    /// the policy search stalled at J ≈ 33 of 40 for nine trials; pilco-matlab's 50
-    /// now cost only 1.7× as much per gradient as 10, with the policy's hand adjoint,
-    /// but have not been compared on learning yet), L-BFGS for at most 150 iterations per start, stopping when an
-    /// iteration gains less than 1e-4, restarted from the best point after a failed
-    /// line search; one random restart besides the warm start while the task is
-    /// unsolved; the full GP up to 700 transitions (all of a default 15-trial run),
-    /// then FITC with 300 inducing inputs, warm-started from the previous fit.
+    /// The settings that learn the cart-pole swing-up: 20 basis functions (with 10,
+    /// pilco-matlab's cart-pole setting, the policy search stalled at J ≈ 33 of 40 for
+    /// nine trials; 50 cost 1.7× as much per gradient as 10 with the policy's hand
+    /// adjoint, but have not been compared on learning); L-BFGS for at most 150
+    /// iterations per start while unsolved (50 once solved: `refine_iterations`),
+    /// stopping when an iteration gains less than 1e-4, restarted from the best point
+    /// after a failed line search or a run that ended above its best point; one
+    /// restart besides the warm start while the task is unsolved (the last search's
+    /// unfinished runner-up, else a random policy); the full GP up to 700 transitions
+    /// (all of a default 15-trial run), then FITC with 300 inducing inputs,
+    /// warm-started from the previous fit.
     ///
     /// pilco-matlab switches to FITC at 300 points. Here, at 320 cart-pole transitions,
     /// FITC predicted the held-out transitions as well as the full GP but took 88 s to
