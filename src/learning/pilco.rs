@@ -63,7 +63,12 @@ impl Default for PilcoConfig {
     /// fit against 15.5 s, and its moment-matched predictive variances along the
     /// solved policy's trajectory were ~30× larger at step 20 (predicted J 24.6 against
     /// 7.0; the real cost was 6.7), which turns the policy search against a working
-    /// policy. `sparse_above: 300` restores pilco-matlab's behaviour.
+    /// policy. Re-checked with the stable FITC factorisation (agreeing with an
+    /// extended-precision evaluation to 1e-12): on seed 2's first 320 transitions and
+    /// its final policy FITC predicts J = 26.1 against the full GP's 7.3, its state
+    /// variances 3–30× larger at step 20 and exploding by step 30, so the cause is the
+    /// sparse model, not rounding. `sparse_above: 300` restores pilco-matlab's
+    /// behaviour.
     fn default() -> Self {
         PilcoConfig {
             basis_functions: 20,
