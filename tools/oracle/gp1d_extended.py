@@ -7,9 +7,12 @@ V = L⁻¹Kmn, G = sqrt(1 + (σ_f² − diag VᵀV)/σ_n²), Am = chol(σ_n² I 
 over the inducing inputs as in gp0). Derivatives by central differences in
 longdouble, Richardson-extrapolated over four steps (error O(h⁸) + O(noise/h)).
 
-  python3 tools/oracle/fitc_cases.py > /tmp/fitc_inputs.json
-  python3 tools/oracle/gp1d_extended.py /tmp/fitc_inputs.json \
+  python3 tools/oracle/fitc_cases.py > /tmp/fitc_large.json
+  python3 tools/oracle/fitc_cases.py 7 gp1d_extended > /tmp/fitc_more.json
+  python3 tools/oracle/gp1d_extended.py /tmp/fitc_large.json /tmp/fitc_more.json \
       tests/fixtures/conformance/gp1d_extended.json
+
+(the cases of every input file, in order, into the last argument).
 
 Outputs in the fixture encoding of gp1d.json (derivatives with respect to s already
 symmetrised, Gsym of the fixture README §4.2). A test of the oracle itself: its values
@@ -64,11 +67,6 @@ def sq_dist(a, b):
     return ((a[:, None, :] - b[None, :, :]) ** 2).sum(axis=2)
 
 
-def det(a):
-    l = chol(a)
-    return np.prod(np.diag(l)) ** 2
-
-
 def posterior(hyp, x, y, z):
     """FITC's β (np) and W (np × np) for one output."""
     d = x.shape[1]
@@ -104,12 +102,10 @@ def moments(model, m, s):
         lam = np.diag(np.exp(-hyp[:d, a]))
         scaled = ia @ lam
         b = lam @ s @ lam + np.eye(d, dtype=LD)
-        t = np.linalg.solve(b.astype(np.float64), np.eye(d)).astype(LD)
-        t = refine_inverse(b, t)
-        tt = scaled @ t
+        tt = scaled @ solve_general(b, np.eye(d, dtype=LD))
         lq = np.exp(-(scaled * tt).sum(axis=1) / 2)
         lb = lq * betas[a]
-        c = np.exp(2 * hyp[d, a]) / np.sqrt(det(b))
+        c = np.exp(2 * hyp[d, a]) / np.sqrt(det_general(b))
         mean[a] = lb.sum() * c
         cov_in[:, a] = (tt @ lam).T @ lb * c
         k.append(2 * hyp[d, a] - (scaled * scaled).sum(axis=1) / 2)
@@ -239,8 +235,8 @@ def evaluate(case):
 
 
 def main():
-    spec, dest = sys.argv[1:3]
-    cases = json.load(open(spec))["cases"]
+    *specs, dest = sys.argv[1:]
+    cases = [c for spec in specs for c in json.load(open(spec))["cases"]]
     for c in cases:
         c["outputs"] = evaluate(c)
         c.pop("corrected", None)
