@@ -73,7 +73,7 @@ impl Algorithm for UserPilco {
         let policy = space.policy(&found.best.x)?;
         let ep = sc.run_episode(rng, &mut st.data, |o, _| space.act(&policy, o))?;
         st.adopt(&found, c.restarts);
-        st.solved = sc.solved(&ep.costs);
+        st.record(sc.solved(&ep.costs));
         Ok(Trial::learnt(
             trial,
             n,

@@ -1,9 +1,11 @@
 //! The learned dynamics model of a trial: a full GP on small data sets, FITC past a
 //! size, warm-started from the previous trial's fit; usable as a node of any graph.
 
+use super::Transitions;
 use crate::belief::{Gaussian, Moments};
 use crate::derivatives::MomentJacobian;
 use crate::error::Result;
+use crate::graph::PilcoLayout;
 use crate::models::fantasy::FunctionSampler;
 use crate::models::{Gp, SparseGp, TrainingOptions};
 use crate::node::{Evaluate, ExactMoments, Node, Prediction};
@@ -61,6 +63,33 @@ impl DynamicsModel {
             };
             Ok(DynamicsModel::Full(gp))
         }
+    }
+
+    /// Fits the model on all of `data` (in `layout`'s convention), warm-started from
+    /// `warm` (the last fit's log hyper-parameters and inducing inputs, as in
+    /// [`fit`](Self::fit)), and keeps this fit in `warm` as the next warm start.
+    pub fn refit<R: Rng + ?Sized>(
+        data: &Transitions,
+        layout: &PilcoLayout,
+        choice: ModelChoice<'_>,
+        warm: (&mut Option<DMatrix<f64>>, &mut Option<DMatrix<f64>>),
+        rng: &mut R,
+    ) -> Result<Self> {
+        let (log_hyp, inducing) = warm;
+        let (inputs, targets) = data.model_data(layout)?;
+        let model = Self::fit(
+            inputs,
+            targets,
+            choice,
+            log_hyp.as_ref(),
+            inducing.as_ref(),
+            rng,
+        )?;
+        *log_hyp = Some(model.log_hyp().clone());
+        if let Some(z) = model.inducing() {
+            *inducing = Some(z.clone());
+        }
+        Ok(model)
     }
 
     /// The fitted log hyper-parameters ((D+2)×E).

@@ -39,8 +39,8 @@ pub struct PilcoConfig {
     /// warm start alone, refining a working policy).
     #[serde(default = "default_refine_iterations")]
     pub refine_iterations: u64,
-    /// Starts tried besides the warm start from the previous trial's policy while the
-    /// task is unsolved (the best J wins): the previous trial's runners-up that ran out
+    /// Starts tried besides the warm start from the previous trial's policy until the
+    /// task is first solved (the best J wins): the previous trial's runners-up that ran out
     /// of budget while still descending, carried on, then fresh random policies.
     pub restarts: usize,
 }
@@ -53,8 +53,10 @@ impl Default for PilcoConfig {
     /// iterations per start while unsolved (50 once solved: `refine_iterations`),
     /// stopping when an iteration gains less than 1e-4, restarted from the best point
     /// after a failed line search or a run that ended above its best point; one
-    /// restart besides the warm start while the task is unsolved (the last search's
-    /// unfinished runner-up, else a random policy); the full GP up to 700 transitions
+    /// restart besides the warm start until a trial is first solved (the last search's
+    /// unfinished runner-up, else a random policy; after a solved trial a failure from
+    /// an unlucky initial state cost 150 s of restarts in two of five runs, and the
+    /// warm start repaired it alone); the full GP up to 700 transitions
     /// (all of a default 15-trial run), then FITC with 300 inducing inputs,
     /// warm-started from the previous fit.
     ///
@@ -110,9 +112,15 @@ pub struct PilcoState {
     /// The last sparse model's inducing inputs (warm start of the next sparse fit).
     #[serde(default)]
     pub inducing: Option<DMatrix<f64>>,
-    /// Whether the last trial was solved (then no random restarts are tried).
+    /// Whether the last trial was solved (then the search's budget is
+    /// `refine_iterations`).
     #[serde(default)]
     pub solved: bool,
+    /// Whether any learning trial so far was solved (from then on no restarts are
+    /// tried: the last policy is in the basin of the swing-up, and a later failure
+    /// from an unlucky initial state is the warm start's to repair).
+    #[serde(default)]
+    pub solved_once: bool,
     /// The last policy search's runners-up that were cut short by their budget, best
     /// first: the next trial's restarts continue them.
     #[serde(default)]
@@ -149,24 +157,17 @@ impl PilcoState {
         choice: ModelChoice<'_>,
         rng: &mut R,
     ) -> Result<DynamicsModel> {
-        let (inputs, targets) = self.data.model_data(layout)?;
-        let model = DynamicsModel::fit(
-            inputs,
-            targets,
+        DynamicsModel::refit(
+            &self.data,
+            layout,
             choice,
-            self.model_log_hyp.as_ref(),
-            self.inducing.as_ref(),
+            (&mut self.model_log_hyp, &mut self.inducing),
             rng,
-        )?;
-        self.model_log_hyp = Some(model.log_hyp().clone());
-        if let Some(z) = model.inducing() {
-            self.inducing = Some(z.clone());
-        }
-        Ok(model)
+        )
     }
 
     /// A trial's policy starts: the last policy (when there is one), then up to
-    /// `restarts` more while the task is unsolved (once solved they stop: they explore)
+    /// `restarts` more until the task is first solved (then they stop: they explore)
     /// — the last search's unfinished runners-up first, then random policies from
     /// `space`. Also how many starts may be tried in all: a start the new model cannot
     /// evaluate is replaced by a fresh one, three times at most beyond the restarts.
@@ -188,7 +189,11 @@ impl PilcoState {
         if !self.policy.is_empty() {
             starts.push(self.policy.clone());
         }
-        let restarts = if self.solved { 0 } else { restarts };
+        let restarts = if self.solved || self.solved_once {
+            0
+        } else {
+            restarts
+        };
         let want = 1 + restarts;
         let carried = self.unfinished.iter().filter(|t| t.len() == space.len());
         starts.extend(carried.take(restarts).cloned());
@@ -197,6 +202,12 @@ impl PilcoState {
         }
         let max_starts = starts.len() + 3 + restarts;
         Ok((starts, max_starts))
+    }
+
+    /// Records whether the last learning trial was `solved`.
+    pub fn record(&mut self, solved: bool) {
+        self.solved = solved;
+        self.solved_once |= solved;
     }
 
     /// Takes a trial's policy search: its best θ becomes the policy, and the runners-up
@@ -314,7 +325,7 @@ where
         let (scenario, space) = (&self.scenario, &self.space);
         let episode =
             scenario.run_episode(rng, &mut self.state.data, |obs, _| space.act(&policy, obs))?;
-        self.state.solved = scenario.solved(&episode.costs);
+        self.state.record(scenario.solved(&episode.costs));
         Ok(Trial::learnt(
             trial,
             n,
@@ -400,7 +411,10 @@ mod tests {
             .expect("starts");
         assert_eq!(starts.len(), 4);
         assert_eq!(&starts[..3], &[vec![2.0; 5], vec![3.0; 5], vec![5.0; 5]]);
-        state.solved = true;
+        // Once a trial was solved, the warm start alone, even after a failed trial.
+        state.record(true);
+        state.record(false);
+        assert!(state.solved_once && !state.solved);
         let (starts, _) = state
             .policy_starts(&space, &scenario.system, 3, &mut rng)
             .expect("starts");
