@@ -1,12 +1,20 @@
 //! The learning loop: checkpoints keep every finished trial, a resumed run continues
 //! exactly, and PILCO's pipeline gives finite, improving predictions.
 
+use nalgebra::{DMatrix, DVector};
 use propel::Error;
+use propel::costs::TrigSaturatingCost;
+use propel::env::CartPole;
+use propel::graph::{Strategy, pilco_graph};
 use propel::learning::{
-    Algorithm, Observer, Pilco, PilcoConfig, Runner, Scenario, Silent, Trial, TrialSummary,
+    Algorithm, DynamicsModel, GpMpc, GpMpcConfig, MpcVariant, Observer, Pilco, PilcoConfig,
+    RecedingHorizon, Runner, Scenario, Silent, StateBound, Transitions, Trial, TrialSummary,
 };
-use rand::RngExt;
+use propel::models::Gp;
+use propel::optim::MinimizeOptions;
+use propel::policies::{OpenLoop, Squashed};
 use rand::rngs::StdRng;
+use rand::{RngExt, SeedableRng};
 use std::path::PathBuf;
 
 fn temp_dir(name: &str) -> PathBuf {
@@ -131,6 +139,7 @@ impl Algorithm for Flaky {
             actions: Vec::new(),
             costs: Vec::new(),
             notes: Vec::new(),
+            replan_seconds: Vec::new(),
         })
     }
     fn state(&self) -> usize {
@@ -194,4 +203,133 @@ fn pilco_from_parts_gives_the_same_trials_as_learning_pilco() {
             .predicted_cost
             .is_some_and(f64::is_finite)
     );
+}
+
+/// The cart-pole step with a GP fitted on one trial of random actions, and a squashed
+/// open-loop action sequence of `horizon` steps marked per step (GP-MPC's plan).
+fn mpc_plan(horizon: usize) -> (propel::graph::Plan, Scenario<CartPole, TrigSaturatingCost>) {
+    let scenario = Scenario::cart_pole().expect("scenario");
+    let mut rng = StdRng::seed_from_u64(3);
+    let mut data = Transitions::default();
+    scenario
+        .run_episode(&mut rng, &mut data, |_, rng| {
+            Ok(scenario.random_actions(rng))
+        })
+        .expect("episode");
+    // Fixed hyper-parameters with a noise level of 0.1: a trained, nearly noise-free
+    // GP has weights β so large that the moments carry rounding noise of ~1e-10
+    // relative (the cancellation in S = Σ βQβ − MMᵀ), too much for finite differences
+    // at 1e-6.
+    let (inputs, targets) = data.model_data(&scenario.layout).expect("data");
+    let (d, e) = (inputs.ncols(), targets.ncols());
+    let log_hyp = DMatrix::from_fn(d + 2, e, |r, _| match r {
+        r if r < d => 1.0f64.ln(),
+        r if r == d => 0.0,
+        _ => 0.1f64.ln(),
+    });
+    let model = DynamicsModel::Full(Gp::new(inputs, targets, log_hyp).expect("gp"));
+    let actions = Squashed::new(
+        OpenLoop::new(scenario.layout.policy_inputs.len(), DVector::zeros(1)).expect("u"),
+        scenario.max_u.clone(),
+    )
+    .expect("squashed");
+    let mut g =
+        pilco_graph(&scenario.layout, actions, model, scenario.cost.clone()).expect("graph");
+    g.mark_per_step("policy", horizon).expect("mark");
+    (g.compile(&[Strategy::Exact]).expect("compile"), scenario)
+}
+
+/// The MPC objective J + Σₜ gₜ, with active chance (and mean) constraints on the cart
+/// position, has the gradient of central finite differences.
+#[test]
+fn gp_mpc_objective_gradient_matches_finite_differences() {
+    let h = 4;
+    let (plan, scenario) = mpc_plan(h);
+    let x0 = scenario.system.initial.clone();
+    let mut rng = StdRng::seed_from_u64(11);
+    let theta: Vec<f64> = (0..h).map(|_| rng.random_range(-1.5..1.5)).collect();
+    let options = MinimizeOptions::default();
+    // A bound at half the predicted cart excursion: active at some steps.
+    let excursion = plan
+        .rollout_at(&theta, &x0, h)
+        .expect("rollout")
+        .beliefs
+        .iter()
+        .fold(0.0f64, |a, b| a.max(b.mean()[0].abs()));
+    for variant in [MpcVariant::Var, MpcVariant::Mean] {
+        let config = GpMpcConfig {
+            variant,
+            bound: Some(StateBound {
+                index: 0,
+                bound: 0.5 * excursion,
+            }),
+            ..GpMpcConfig::default()
+        };
+        let objective = config.constraints().expect("constraints");
+        let planner = RecedingHorizon {
+            plan: &plan,
+            horizon: h,
+            objective: &objective,
+            options: &options,
+        };
+        let r = planner.predict(&theta, &x0).expect("rollout");
+        assert!(
+            r.terms.iter().any(|&g| g > 0.0),
+            "{variant:?}: the constraint is inactive ({:?})",
+            r.terms
+        );
+        let scale = r.gradient.iter().fold(0.0f64, |a, g| a.max(g.abs()));
+        for k in 0..theta.len() {
+            let step = 1e-5;
+            let at = |d: f64| {
+                let mut t = theta.clone();
+                t[k] += d;
+                planner.predict(&t, &x0).expect("rollout").value
+            };
+            let fd = (at(step) - at(-step)) / (2.0 * step);
+            let err = (fd - r.gradient[k]).abs() / scale;
+            assert!(
+                err < 1e-6,
+                "{variant:?} θ[{k}]: reverse {} against finite differences {fd} (rel {err:.2e})",
+                r.gradient[k]
+            );
+        }
+    }
+}
+
+/// A bound no trajectory can keep (x_max = 0) still gives a finite run that reports
+/// the violation, for every variant.
+#[test]
+fn an_infeasible_bound_runs_and_reports_violations() {
+    for variant in [MpcVariant::Var, MpcVariant::Mean, MpcVariant::ZeroVar] {
+        let bound = StateBound {
+            index: 0,
+            bound: 0.0,
+        };
+        let mut config = GpMpcConfig {
+            variant,
+            horizon: 3,
+            first_iterations: 4,
+            bound: Some(bound),
+            ..GpMpcConfig::default()
+        };
+        config.replan.max_iterations = 2;
+        config.model_training.optimizer.max_iterations = 20;
+        let mut mpc = GpMpc::new(Scenario::pendulum().expect("scenario"), config);
+        let report = Runner::new(5, 1).run(&mut mpc, &mut Silent).expect("run");
+        let t = &report.trials[1];
+        assert!(
+            t.summary.predicted_cost.is_some_and(f64::is_finite),
+            "{variant:?}"
+        );
+        assert!(t.summary.real_cost.is_finite());
+        assert_eq!(t.replan_seconds.len(), t.actions.len());
+        // The pendulum's bound on its angular velocity x[0] = 0 is violated.
+        let worst = t
+            .states
+            .iter()
+            .map(|x| bound.violation(x).expect("state"))
+            .fold(0.0, f64::max);
+        assert!(worst > 0.0 && worst.is_finite(), "{variant:?}: {worst}");
+    }
 }

@@ -9,7 +9,7 @@ use std::error::Error;
 use std::path::{Path, PathBuf};
 
 /// Options of the PILCO examples.
-#[derive(Parser, Debug)]
+#[derive(Parser, Debug, Clone)]
 pub struct Args {
     /// Seed of the run.
     #[arg(long, default_value_t = 1)]
@@ -43,12 +43,13 @@ impl Args {
 
 /// Runs (or, with `--resume`, continues) `algorithm` with checkpoints, the table and
 /// the plots; writes the report; under `--smoke` fails on a degenerate result.
+/// Returns the run's report.
 pub fn run<A: Algorithm>(
     args: &Args,
     name: &str,
     algorithm: &mut A,
     labels: Vec<&'static str>,
-) -> Result<(), Box<dyn Error>> {
+) -> Result<RunReport, Box<dyn Error>> {
     let out = args.out_dir(name);
     let mut runner = Runner::new(args.seed, if args.smoke { 2 } else { args.trials });
     runner.checkpoint_dir = Some(out.clone());
@@ -65,7 +66,7 @@ pub fn run<A: Algorithm>(
     if args.smoke {
         screen.check_smoke(&report)?;
     }
-    Ok(())
+    Ok(report)
 }
 
 /// The state variables of the scenario `name` (`"cart-pole"` or `"pendulum"`), for

@@ -80,24 +80,35 @@ impl ChanceConstraint {
     /// P(xᵢ violates the bound) for x ~ N(`m`, `s`) (a step function of the mean when
     /// Sᵢᵢ = 0).
     pub fn violation_probability<T: Scalar>(&self, m: &DVector<T>, s: &DMatrix<T>) -> Result<T> {
-        let i = self.index;
-        if i >= m.len() || s.nrows() != m.len() || s.ncols() != m.len() {
-            return Err(Error::dims(
-                format!("state belief of the chance constraint on x[{i}] (needs > {i})"),
-                i + 1,
-                m.len(),
-            ));
-        }
-        let margin = match self.side {
-            Side::Upper => m[i] - T::cst(self.bound),
-            Side::Lower => T::cst(self.bound) - m[i],
-        };
-        let var = s[(i, i)];
+        let margin = violation_margin(self.index, self.bound, self.side, m, s)?;
+        let var = s[(self.index, self.index)];
         if var.re() <= 0.0 {
             return Ok(T::cst(if margin.re() > 0.0 { 1.0 } else { 0.0 }));
         }
         Ok(normal_cdf(margin / var.sqrt()))
     }
+}
+
+/// How far the mean mᵢ lies on the violating side of `bound` (negative inside), after
+/// checking that the belief N(`m`, `s`) has an entry `index`.
+pub(super) fn violation_margin<T: Scalar>(
+    index: usize,
+    bound: f64,
+    side: Side,
+    m: &DVector<T>,
+    s: &DMatrix<T>,
+) -> Result<T> {
+    if index >= m.len() || s.nrows() != m.len() || s.ncols() != m.len() {
+        return Err(Error::dims(
+            format!("state belief of the constraint on x[{index}] (needs > {index})"),
+            index + 1,
+            m.len(),
+        ));
+    }
+    Ok(match side {
+        Side::Upper => m[index] - T::cst(bound),
+        Side::Lower => T::cst(bound) - m[index],
+    })
 }
 
 impl BeliefObjective for ChanceConstraint {

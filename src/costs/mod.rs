@@ -3,7 +3,8 @@
 //! fixed) and [`TrigSaturatingCost`], the scenario costs loss_cp (cart-pole) and
 //! loss_pendulum: a saturating cost on the distance of the pendulum tip to its target.
 //! [`ChanceConstraint`] is a term of a belief objective instead of a node: a penalty
-//! on the probability that a predicted state violates a bound.
+//! on the probability that a predicted state violates a bound; [`MeanConstraint`] is
+//! the same bound on the predicted mean alone.
 //!
 //! A cost is a node with one output: `mean[0]` = E\[c\], `cov[(0, 0)]` = Var\[c\],
 //! `io` = Σ⁻¹Cov[x, c].
@@ -18,11 +19,13 @@
 //! ```
 
 mod chance_constraint;
+mod mean_constraint;
 mod quadratic;
 mod saturating;
 mod trig_saturating;
 
 pub use chance_constraint::{ChanceConstraint, Side};
+pub use mean_constraint::MeanConstraint;
 pub use quadratic::QuadraticCost;
 pub use saturating::SaturatingCost;
 pub use trig_saturating::TrigSaturatingCost;

@@ -6,7 +6,9 @@
 //! ([`Transitions`]), the dynamics model with its full/sparse switch and warm start
 //! ([`DynamicsModel`]), the policy's parameter space ([`RbfPolicySpace`]), multi-start
 //! L-BFGS on a plan's J(θ) ([`PolicySearch`]) and a trial on the system
-//! ([`Scenario::run_episode`], [`Episode`]).
+//! ([`Scenario::run_episode`], [`Episode`]). [`GpMpc`] is GP-MPC written from the
+//! same parts, with a receding-horizon controller ([`RecedingHorizon`]) instead of a
+//! policy search.
 //!
 //! ```no_run
 //! use propel::learning::{Pilco, PilcoConfig, Runner, Scenario, Silent};
@@ -19,10 +21,12 @@
 mod algorithm;
 mod dynamics_model;
 mod episode;
+mod gp_mpc;
 mod observer;
 mod pilco;
 mod policy_search;
 mod rbf_policy_space;
+mod receding_horizon;
 mod report;
 mod runner;
 mod scenario;
@@ -31,10 +35,12 @@ mod transitions;
 pub use algorithm::Algorithm;
 pub use dynamics_model::{DynamicsModel, ModelChoice};
 pub use episode::Episode;
+pub use gp_mpc::{GpMpc, GpMpcConfig, GpMpcState, MpcVariant, StateBound, StateConstraints};
 pub use observer::{Observer, Silent};
 pub use pilco::{Pilco, PilcoConfig, PilcoState};
 pub use policy_search::{PolicySearch, SearchOutcome};
 pub use rbf_policy_space::RbfPolicySpace;
+pub use receding_horizon::{RecedingHorizon, shift_blocks};
 pub use report::{RunReport, Trial, TrialSummary};
 pub use runner::{CHECKPOINT, Checkpoint, Runner};
 pub use scenario::Scenario;

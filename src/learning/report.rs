@@ -44,6 +44,10 @@ pub struct Trial {
     pub costs: Vec<f64>,
     /// Notes on what went wrong and how it was handled (restarts, line searches).
     pub notes: Vec<String>,
+    /// Seconds of every re-plan of a receding-horizon controller (empty for a
+    /// policy).
+    #[serde(default)]
+    pub replan_seconds: Vec<f64>,
 }
 
 impl Trial {
@@ -66,6 +70,7 @@ impl Trial {
             actions: episode.actions,
             costs: episode.costs,
             notes: Vec::new(),
+            replan_seconds: Vec::new(),
         }
     }
 
@@ -98,6 +103,7 @@ impl Trial {
             actions: episode.actions,
             costs: episode.costs,
             notes: outcome.notes,
+            replan_seconds: Vec::new(),
         }
     }
 }

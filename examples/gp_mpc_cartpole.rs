@@ -1,0 +1,154 @@
+//! GP-MPC (Kamthe & Deisenroth 2018) learns the cart-pole swing-up, optionally with a
+//! track bound |x| ≤ x_max: one trial of random actions, then per trial a GP dynamics
+//! model and a 4 s trial in which the H-step action sequence is re-planned on the
+//! model at every control step.
+//!
+//! `--method gp-mpc-var|gp-mpc-mean|zero-var|pilco` picks the variant (PILCO for the
+//! comparison; it does not see the bound yet). Prints the per-trial table (policy s:
+//! all re-plans of the trial; predicted J: the trial's first plan over H steps),
+//! writes the plots and a checkpoint as the PILCO examples, and with `--report FILE`
+//! the JSON summary with the constraint violations and re-plan times per trial.
+//!
+//! Run: `cargo run --release --example gp_mpc_cartpole [-- --x-max 1.5 --seed 2]`.
+
+mod common;
+
+use clap::Parser;
+use propel::learning::{
+    GpMpc, GpMpcConfig, MpcVariant, Pilco, RunReport, Scenario, StateBound, Trial,
+};
+use serde_json::json;
+use std::error::Error;
+
+/// Options: the PILCO examples' plus the method and the bound.
+#[derive(Parser, Debug)]
+struct Args {
+    #[command(flatten)]
+    common: common::Args,
+    /// gp-mpc-var, gp-mpc-mean, zero-var or pilco.
+    #[arg(long, default_value = "gp-mpc-var")]
+    method: String,
+    /// The track bound |x| ≤ x_max (m); none without.
+    #[arg(long)]
+    x_max: Option<f64>,
+}
+
+fn main() -> Result<(), Box<dyn Error>> {
+    let args = Args::parse();
+    let scenario = Scenario::cart_pole()?;
+    let bound = args.x_max.map(|b| StateBound { index: 0, bound: b });
+    let dt = scenario.system.dt * scenario.horizon as f64;
+    let labels = common::state_labels("cart-pole");
+    let name = format!("gp-mpc-{}", args.method);
+    // The report is written here, with the constraint's figures.
+    let mut run_args = args.common.clone();
+    run_args.report = None;
+    let report = match args.method.as_str() {
+        "pilco" => {
+            let mut pilco = Pilco::new(scenario, common::config(&args.common));
+            common::run(&run_args, &name, &mut pilco, labels)?
+        }
+        method => {
+            let variant = match method {
+                "gp-mpc-var" => MpcVariant::Var,
+                "gp-mpc-mean" => MpcVariant::Mean,
+                "zero-var" => MpcVariant::ZeroVar,
+                other => return Err(format!("unknown method {other}").into()),
+            };
+            let mut config = GpMpcConfig {
+                variant,
+                bound,
+                ..GpMpcConfig::default()
+            };
+            if args.common.smoke {
+                config.horizon = 5;
+                config.replan.max_iterations = 3;
+                config.first_iterations = 5;
+                config.model_training.optimizer.max_iterations = 30;
+                // The PILCO smoke check asks the optimiser to improve J; a re-plan
+                // is checked below instead.
+                run_args.smoke = false;
+                run_args.trials = 2;
+            }
+            let mut mpc = GpMpc::new(scenario, config);
+            let report = common::run(&run_args, &name, &mut mpc, labels)?;
+            if args.common.smoke {
+                check_smoke(&report)?;
+            }
+            report
+        }
+    };
+    let summary = summary(&report, &args.method, bound, dt)?;
+    if let Some(path) = &args.common.report {
+        std::fs::write(path, serde_json::to_string_pretty(&summary)?)?;
+        println!("report: {}", path.display());
+    }
+    Ok(())
+}
+
+/// The run's JSON summary (schema in the module docs of the issue: method, seed,
+/// solved_at_trial, experience_seconds_to_solve, wall_seconds, per-trial figures).
+fn summary(
+    report: &RunReport,
+    method: &str,
+    bound: Option<StateBound>,
+    trial_seconds: f64,
+) -> Result<serde_json::Value, Box<dyn Error>> {
+    let mut trials = Vec::new();
+    for t in &report.trials {
+        let max_violation = match bound {
+            Some(b) => t
+                .states
+                .iter()
+                .map(|x| b.violation(x))
+                .collect::<Result<Vec<_>, _>>()?
+                .into_iter()
+                .fold(0.0, f64::max),
+            None => 0.0,
+        };
+        let (median, max) = replan_times(t);
+        trials.push(json!({
+            "trial": t.summary.trial,
+            "data_points": t.summary.data_points,
+            "real_cost": t.summary.real_cost,
+            "solved": t.summary.solved,
+            "constraint_violated": max_violation > 0.0,
+            "max_violation": max_violation,
+            "replan_seconds_median": median,
+            "replan_seconds_max": max,
+        }));
+    }
+    Ok(json!({
+        "method": method,
+        "seed": report.seed,
+        "solved_at_trial": report.solved_at_trial,
+        "experience_seconds_to_solve": report.solved_at_trial.map(|k| (k + 1) as f64 * trial_seconds),
+        "wall_seconds": report.wall_seconds,
+        "trials": trials,
+    }))
+}
+
+/// Median and largest re-plan time of a trial (None without re-plans).
+fn replan_times(t: &Trial) -> (Option<f64>, Option<f64>) {
+    let mut s = t.replan_seconds.clone();
+    if s.is_empty() {
+        return (None, None);
+    }
+    s.sort_by(f64::total_cmp);
+    (Some(s[s.len() / 2]), s.last().copied())
+}
+
+/// The smoke run is degenerate when a cost is not finite or a learning trial has no
+/// re-plan.
+fn check_smoke(report: &RunReport) -> Result<(), Box<dyn Error>> {
+    for t in &report.trials[1..] {
+        let s = &t.summary;
+        if !(s.predicted_cost.is_some_and(f64::is_finite) && s.real_cost.is_finite()) {
+            return Err(format!("trial {}: non-finite cost", s.trial).into());
+        }
+        if t.replan_seconds.len() != t.actions.len() {
+            return Err(format!("trial {}: a re-plan per step is missing", s.trial).into());
+        }
+    }
+    Ok(())
+}

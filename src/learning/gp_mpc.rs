@@ -1,0 +1,423 @@
+//! GP-MPC (Kamthe & Deisenroth, AISTATS 2018) as an [`Algorithm`] over the engine:
+//! the same dynamics GP, moment matching, gradients and runner as [`Pilco`](super::Pilco),
+//! but instead of a feedback policy an open-loop action sequence re-planned at every
+//! control step from the measured state ([`RecedingHorizon`]), and state constraints
+//! as chance constraints on the predicted beliefs.
+//!
+//! Per trial: fit the GP on all transitions so far (warm-started), build the PILCO step
+//! graph with a squashed [`OpenLoop`] action marked per step, and run the system with
+//! the controller that, at every step, plans H actions from N(observed state,
+//! measurement noise), applies the first and shifts the rest as the next warm start.
+//! The variants ([`MpcVariant`]) are configuration of this one program.
+
+use super::{
+    Algorithm, DynamicsModel, ModelChoice, Observer, RecedingHorizon, Scenario, SearchOutcome,
+    Transitions, Trial, shift_blocks,
+};
+use crate::belief::Gaussian;
+use crate::costs::{ChanceConstraint, MeanConstraint};
+use crate::env::Dynamics;
+use crate::error::{Error, Result};
+use crate::graph::{BeliefObjective, Plan, Strategy, pilco_graph};
+use crate::models::{GpMean, TrainingOptions};
+use crate::node::{Evaluate, ExactMoments, Node};
+use crate::optim::MinimizeOptions;
+use crate::policies::{OpenLoop, Squashed};
+use crate::scalar::Scalar;
+use nalgebra::{DMatrix, DVector};
+use rand::rngs::StdRng;
+use serde::{Deserialize, Serialize};
+use std::time::Instant;
+
+/// Which GP-MPC: how much uncertainty the plan sees and what the constraint bounds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum MpcVariant {
+    /// GP-MPC-Var: beliefs propagated by exact moment matching, the state bound as a
+    /// chance constraint on every predicted marginal.
+    Var,
+    /// GP-MPC-Mean: beliefs propagated as in `Var`, the bound on the predicted means
+    /// only.
+    Mean,
+    /// Zero-Var: no uncertainty at all — the GP's posterior mean as a deterministic
+    /// model from the observed state taken as exact, the bound on the states.
+    ZeroVar,
+}
+
+/// A state bound |xᵢ| ≤ b (the cart's track).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct StateBound {
+    /// The bounded state entry i.
+    pub index: usize,
+    /// The bound b ≥ 0.
+    pub bound: f64,
+}
+
+impl StateBound {
+    /// How far the real state `x` lies outside the bound (0 inside).
+    pub fn violation(&self, x: &[f64]) -> Result<f64> {
+        let v = x.get(self.index).ok_or_else(|| {
+            Error::dims(
+                format!("state of the bound on x[{}]", self.index),
+                self.index + 1,
+                x.len(),
+            )
+        })?;
+        Ok((v.abs() - self.bound).max(0.0))
+    }
+}
+
+/// GP-MPC's settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GpMpcConfig {
+    /// The variant.
+    pub variant: MpcVariant,
+    /// The planning horizon H (control steps).
+    pub horizon: usize,
+    /// L-BFGS settings of a re-plan from the shifted warm start.
+    pub replan: MinimizeOptions,
+    /// The iteration budget of a trial's first plan (warm-started from the last
+    /// trial's first plan, which saw another model).
+    pub first_iterations: u64,
+    /// The state bound, if any.
+    pub bound: Option<StateBound>,
+    /// The allowed violation probability δ of the chance constraints (`Var`).
+    pub delta: f64,
+    /// The penalty weight of the chance constraints (`Var`: on the excess
+    /// probability) and of the mean constraints (`Mean`, `ZeroVar`: on the squared
+    /// distance beyond the bound, in state units).
+    pub constraint_weight: f64,
+    /// Past this many transitions the model is FITC …
+    pub sparse_above: usize,
+    /// … with this many inducing inputs.
+    pub inducing: usize,
+    /// GP hyper-parameter training.
+    pub model_training: TrainingOptions,
+}
+
+impl Default for GpMpcConfig {
+    /// GP-MPC-Var without a bound; H = 20 (2 s of the cart-pole); 20 L-BFGS
+    /// iterations per re-plan (stopping earlier when an iteration gains less than
+    /// 1e-4), 100 for a trial's first plan; δ = 0.05 and weight 100 for a bound; the
+    /// model as PILCO's.
+    fn default() -> Self {
+        GpMpcConfig {
+            variant: MpcVariant::Var,
+            horizon: 20,
+            replan: MinimizeOptions {
+                max_iterations: 20,
+                tolerance_cost: 1e-4,
+                retries: 1,
+                ..MinimizeOptions::default()
+            },
+            first_iterations: 100,
+            bound: None,
+            delta: 0.05,
+            constraint_weight: 100.0,
+            sparse_above: 700,
+            inducing: 300,
+            model_training: TrainingOptions::default(),
+        }
+    }
+}
+
+impl GpMpcConfig {
+    /// The belief objective of the variant: both sides of the bound as chance
+    /// constraints (`Var`) or as mean constraints; nothing without a bound.
+    pub fn constraints(&self) -> Result<StateConstraints> {
+        let Some(b) = self.bound else {
+            return Ok(StateConstraints::None);
+        };
+        let (i, x, w) = (b.index, b.bound, self.constraint_weight);
+        Ok(match self.variant {
+            MpcVariant::Var => StateConstraints::Chance(vec![
+                ChanceConstraint::upper(i, x, self.delta, w)?,
+                ChanceConstraint::lower(i, -x, self.delta, w)?,
+            ]),
+            MpcVariant::Mean | MpcVariant::ZeroVar => StateConstraints::Mean(vec![
+                MeanConstraint::upper(i, x, w)?,
+                MeanConstraint::lower(i, -x, w)?,
+            ]),
+        })
+    }
+
+    fn model_choice(&self) -> ModelChoice<'_> {
+        ModelChoice {
+            sparse_above: self.sparse_above,
+            inducing: self.inducing,
+            training: &self.model_training,
+        }
+    }
+}
+
+/// The state constraints of a variant as one belief objective.
+#[derive(Debug, Clone, PartialEq)]
+pub enum StateConstraints {
+    /// No bound.
+    None,
+    /// Chance constraints on the predicted marginals.
+    Chance(Vec<ChanceConstraint>),
+    /// Constraints on the predicted means.
+    Mean(Vec<MeanConstraint>),
+}
+
+impl BeliefObjective for StateConstraints {
+    fn term<T: Scalar>(&self, t: usize, m: &DVector<T>, s: &DMatrix<T>) -> Result<T> {
+        match self {
+            StateConstraints::None => Ok(T::zero()),
+            StateConstraints::Chance(c) => c.term(t, m, s),
+            StateConstraints::Mean(c) => c.term(t, m, s),
+        }
+    }
+}
+
+/// What GP-MPC keeps between trials.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct GpMpcState {
+    /// All transitions so far.
+    pub data: Transitions,
+    /// The last model's log hyper-parameters (warm start of the next fit).
+    pub model_log_hyp: Option<DMatrix<f64>>,
+    /// The last sparse model's inducing inputs.
+    pub inducing: Option<DMatrix<f64>>,
+    /// The last trial's first plan θ (H blocks): the next trial's first warm start.
+    pub first_plan: Vec<f64>,
+}
+
+/// GP-MPC on a [`Scenario`].
+#[derive(Debug, Clone)]
+pub struct GpMpc<D, C> {
+    /// The task.
+    pub scenario: Scenario<D, C>,
+    /// The settings.
+    pub config: GpMpcConfig,
+    state: GpMpcState,
+}
+
+impl<D, C> GpMpc<D, C>
+where
+    D: Dynamics + Clone,
+    C: ExactMoments + Evaluate + Clone + Send + Sync + std::fmt::Debug + 'static,
+{
+    /// GP-MPC with empty data.
+    pub fn new(scenario: Scenario<D, C>, config: GpMpcConfig) -> Self {
+        GpMpc {
+            scenario,
+            config,
+            state: GpMpcState::default(),
+        }
+    }
+
+    /// The squashed open-loop action (at zero) in the scenario's bounds.
+    fn actions(&self) -> Result<Squashed<OpenLoop>> {
+        let inputs = self.scenario.layout.policy_inputs.len();
+        let block = self.scenario.max_u.len();
+        Squashed::new(
+            OpenLoop::new(inputs, DVector::zeros(block))?,
+            self.scenario.max_u.clone(),
+        )
+    }
+
+    /// The planning plan on `model`: the PILCO step with the action sequence marked
+    /// per step; under `ZeroVar` the dynamics are the GP's posterior mean.
+    fn plan(&self, model: DynamicsModel) -> Result<Plan> {
+        let (layout, cost) = (&self.scenario.layout, self.scenario.cost.clone());
+        let mut g = match self.config.variant {
+            MpcVariant::Var | MpcVariant::Mean => {
+                pilco_graph(layout, self.actions()?, model, cost)?
+            }
+            MpcVariant::ZeroVar => {
+                let (inputs, targets) = self.state.data.model_data(layout)?;
+                let mean = GpMean::new(model.log_hyp().clone(), inputs, targets)?;
+                pilco_graph(layout, self.actions()?, mean, cost)?
+            }
+        };
+        g.mark_per_step("policy", self.config.horizon)?;
+        g.compile(&[Strategy::Exact])
+    }
+
+    /// The planning belief at an observation: N(obs, measurement noise), or exact
+    /// under `ZeroVar`.
+    fn belief(&self, obs: &[f64]) -> Result<Gaussian> {
+        let noise = &self.scenario.system.noise_std;
+        let var = match self.config.variant {
+            MpcVariant::ZeroVar => DVector::zeros(obs.len()),
+            _ => DVector::from_iterator(noise.len(), noise.iter().map(|s| s * s)),
+        };
+        Gaussian::new(
+            DVector::from_column_slice(obs),
+            DMatrix::from_diagonal(&var),
+        )
+    }
+}
+
+impl<D, C> Algorithm for GpMpc<D, C>
+where
+    D: Dynamics + Clone,
+    C: ExactMoments + Evaluate + Clone + Send + Sync + std::fmt::Debug + 'static,
+{
+    type State = GpMpcState;
+
+    fn trial(
+        &mut self,
+        trial: usize,
+        rng: &mut StdRng,
+        observer: &mut dyn Observer,
+    ) -> Result<Trial> {
+        let scenario = &self.scenario;
+        if trial == 0 {
+            observer.phase(trial, "random actions");
+            let episode = scenario.run_episode(rng, &mut self.state.data, |_, rng| {
+                Ok(scenario.random_actions(rng))
+            })?;
+            let solved = scenario.solved(&episode.costs);
+            return Ok(Trial::exploration(trial, episode, solved));
+        }
+        let n = self.state.data.len();
+        observer.phase(trial, "fitting the dynamics model");
+        let clock = Instant::now();
+        let st = &mut self.state;
+        let model = DynamicsModel::refit(
+            &st.data,
+            &scenario.layout,
+            self.config.model_choice(),
+            (&mut st.model_log_hyp, &mut st.inducing),
+            rng,
+        )?;
+        let gp_seconds = clock.elapsed().as_secs_f64();
+
+        observer.phase(trial, "planning at every step");
+        let plan = self.plan(model)?;
+        let objective = self.config.constraints()?;
+        let block = scenario.max_u.len();
+        let actions = self.actions()?;
+        let first_options = MinimizeOptions {
+            max_iterations: self.config.first_iterations,
+            ..self.config.replan.clone()
+        };
+        let mut controller = Controller {
+            warm: match self.state.first_plan.len() == plan.params().len() {
+                true => self.state.first_plan.clone(),
+                false => plan.params().to_vec(),
+            },
+            block,
+            seconds: Vec::new(),
+            iterations: 0,
+            notes: Vec::new(),
+            first: None,
+            best: f64::INFINITY,
+        };
+        observer.optimisation_started(0, scenario.horizon);
+        let mut data = std::mem::take(&mut self.state.data);
+        let this = &*self;
+        let episode = this.scenario.run_episode(rng, &mut data, |obs, _| {
+            let x = this.belief(obs)?;
+            let options = match controller.first {
+                None => &first_options,
+                Some(_) => &this.config.replan,
+            };
+            let planner = RecedingHorizon {
+                plan: &plan,
+                horizon: this.config.horizon,
+                objective: &objective,
+                options,
+            };
+            let theta = controller.step(&planner, &x, observer)?;
+            // The open-loop action reads no state: any point of its input size.
+            let u = actions.evaluate_with(&theta[..block], &DVector::zeros(actions.input_dim()))?;
+            Ok(u.mean.as_slice().to_vec())
+        });
+        self.state.data = data;
+        let episode = episode?;
+        let (theta, x0) = controller.first.take().ok_or_else(|| Error::Optimisation {
+            reason: "the trial had no control step".into(),
+        })?;
+        let planner = RecedingHorizon {
+            plan: &plan,
+            horizon: self.config.horizon,
+            objective: &objective,
+            options: &first_options,
+        };
+        let predicted = planner.predict(&theta.x, &x0)?;
+        self.state.first_plan = theta.x.clone();
+        let solved = self.scenario.solved(&episode.costs);
+        let outcome = SearchOutcome {
+            best: theta,
+            minima: Vec::new(),
+            iterations: controller.iterations,
+            notes: controller.notes,
+            prediction: predicted.rollout,
+        };
+        let plan_seconds = controller.seconds.iter().sum();
+        let mut result = Trial::learnt(
+            trial,
+            n,
+            (gp_seconds, plan_seconds),
+            outcome,
+            episode,
+            solved,
+        );
+        result.replan_seconds = controller.seconds;
+        Ok(result)
+    }
+
+    fn state(&self) -> GpMpcState {
+        self.state.clone()
+    }
+
+    fn restore(&mut self, state: GpMpcState) -> Result<()> {
+        self.state = state;
+        Ok(())
+    }
+}
+
+/// The receding-horizon loop's memory within a trial.
+struct Controller {
+    /// The next re-plan's warm start.
+    warm: Vec<f64>,
+    /// Actions per step.
+    block: usize,
+    /// Seconds of every re-plan.
+    seconds: Vec<f64>,
+    /// L-BFGS iterations of all re-plans.
+    iterations: u64,
+    notes: Vec<String>,
+    /// The first plan and the belief it started from.
+    first: Option<(crate::optim::Minimum, Gaussian)>,
+    best: f64,
+}
+
+impl Controller {
+    /// Re-plans from `x` and returns the plan to apply; a re-plan that fails keeps the
+    /// shifted warm start (and says so in the notes).
+    fn step<O: BeliefObjective + ?Sized>(
+        &mut self,
+        planner: &RecedingHorizon<'_, O>,
+        x: &Gaussian,
+        observer: &mut dyn Observer,
+    ) -> Result<Vec<f64>> {
+        let clock = Instant::now();
+        let found = planner.replan(x, self.warm.clone());
+        self.seconds.push(clock.elapsed().as_secs_f64());
+        let theta = match found {
+            Ok(m) => {
+                self.iterations += m.iterations;
+                self.best = self.best.min(m.value);
+                observer.evaluation(m.value, self.best);
+                let theta = m.x.clone();
+                if self.first.is_none() {
+                    self.first = Some((m, x.clone()));
+                }
+                theta
+            }
+            Err(e) => {
+                self.notes.push(format!(
+                    "step {}: re-plan failed ({e}); applied the shifted plan",
+                    self.seconds.len() - 1
+                ));
+                self.warm.clone()
+            }
+        };
+        self.warm = shift_blocks(&theta, self.block)?;
+        Ok(theta)
+    }
+}

@@ -1,0 +1,95 @@
+//! Receding-horizon planning (model-predictive control): at every control step,
+//! optimise an open-loop action sequence on the model from the current state belief,
+//! apply its first action, and shift the rest as the next step's warm start.
+//!
+//! The plan's marked parameters are H per-step blocks θ = [v₀; …; v_{H−1}] (an
+//! [`OpenLoop`](crate::policies::OpenLoop) node, usually
+//! [`Squashed`](crate::policies::Squashed), marked with
+//! [`GraphBuilder::mark_per_step`](crate::graph::GraphBuilder::mark_per_step)); the
+//! objective is J = Σₜ E\[c(xₜ)\] plus a [`BeliefObjective`] Σₜ gₜ(mₜ, Sₜ) (chance
+//! constraints), minimised with L-BFGS on the gradient of one reverse pass.
+//!
+//! **The reverse pass is the costate recursion.** Kamthe & Deisenroth (2018) write
+//! the planning problem on the belief zₜ = (mₜ, Sₜ) with the deterministic
+//! moment-matching dynamics zₜ₊₁ = f(zₜ, uₜ) and solve it with Pontryagin's principle:
+//! the Hamiltonian Hₜ = ℓ(zₜ) + λₜ₊₁ᵀ f(zₜ, uₜ), the costate λₜ = ∂ℓ/∂zₜ +
+//! (∂f/∂zₜ)ᵀλₜ₊₁ run backwards from λ_H = ∂ℓ/∂z_H, and ∂J/∂uₜ = (∂f/∂uₜ)ᵀλₜ₊₁. The
+//! engine's reverse pass carries exactly that backwards: the adjoint (m̄ₜ, S̄ₜ) it
+//! hands from step t + 1 to step t is λₜ (the step cost's E\[c\] and the term gₜ give
+//! ∂ℓ/∂zₜ, the nodes' vector–Jacobian products give (∂f/∂zₜ)ᵀλₜ₊₁), and the
+//! parameter part of step t's product is ∂H/∂uₜ, the gradient block of vₜ.
+
+use crate::belief::Gaussian;
+use crate::error::{Error, Result};
+use crate::graph::{BeliefObjective, ObjectiveRollout, Plan};
+use crate::optim::{MinimizeOptions, Minimum, Objective, minimize};
+
+/// Plans an open-loop action sequence on a compiled plan (see the module docs).
+#[derive(Clone, Copy)]
+pub struct RecedingHorizon<'a, O: ?Sized> {
+    /// The compiled plan, its marked parameters the H per-step action blocks.
+    pub plan: &'a Plan,
+    /// The planning horizon H.
+    pub horizon: usize,
+    /// The belief objective added to J (chance constraints).
+    pub objective: &'a O,
+    /// L-BFGS settings of one re-plan.
+    pub options: &'a MinimizeOptions,
+}
+
+impl<O: BeliefObjective + ?Sized> RecedingHorizon<'_, O> {
+    /// Optimises the action sequence from the state belief `x`, starting at `warm`
+    /// (θ, as long as the plan's parameters).
+    pub fn replan(&self, x: &Gaussian, warm: Vec<f64>) -> Result<Minimum> {
+        let want = self.plan.params().len();
+        if warm.len() != want {
+            return Err(Error::dims(
+                "warm start of the action sequence",
+                want,
+                warm.len(),
+            ));
+        }
+        minimize(&PlanObjective { planner: self, x }, warm, self.options)
+    }
+
+    /// The rollout of θ from `x`: the predicted beliefs, J and the objective's terms.
+    pub fn predict(&self, theta: &[f64], x: &Gaussian) -> Result<ObjectiveRollout> {
+        self.plan
+            .rollout_with_objective_at(theta, x, self.horizon, self.objective)
+    }
+}
+
+/// The next step's warm start: θ's blocks of `block` parameters moved one step
+/// earlier, the last block repeated.
+///
+/// ```
+/// use propel::learning::shift_blocks;
+/// assert_eq!(shift_blocks(&[1.0, 2.0, 3.0], 1).unwrap(), vec![2.0, 3.0, 3.0]);
+/// ```
+pub fn shift_blocks(theta: &[f64], block: usize) -> Result<Vec<f64>> {
+    if block == 0 || !theta.len().is_multiple_of(block) || theta.is_empty() {
+        return Err(Error::invalid(
+            "action sequence",
+            format!(
+                "{} parameters are not a whole number of blocks of {block}",
+                theta.len()
+            ),
+        ));
+    }
+    let mut next = theta[block..].to_vec();
+    next.extend_from_slice(&theta[theta.len() - block..]);
+    Ok(next)
+}
+
+/// The planning objective as L-BFGS sees it.
+struct PlanObjective<'a, 'p, O: ?Sized> {
+    planner: &'a RecedingHorizon<'p, O>,
+    x: &'a Gaussian,
+}
+
+impl<O: BeliefObjective + ?Sized> Objective for PlanObjective<'_, '_, O> {
+    fn value_and_gradient(&self, theta: &[f64]) -> Result<(f64, Vec<f64>)> {
+        let r = self.planner.predict(theta, self.x)?;
+        Ok((r.value, r.gradient))
+    }
+}
