@@ -122,6 +122,8 @@ pub mod guide {
     pub mod notation {}
     #[doc = include_str!("../docs/sharp_bits.md")]
     pub mod sharp_bits {}
+    #[doc = include_str!("../docs/gp_mpc.md")]
+    pub mod gp_mpc {}
 }
 
 pub use error::{Error, Result};
