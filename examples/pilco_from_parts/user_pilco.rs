@@ -26,9 +26,7 @@ impl Algorithm for UserPilco {
     fn trial(&mut self, trial: usize, rng: &mut StdRng, obs: &mut dyn Observer) -> Result<Trial> {
         let (sc, st, c, space) = (&self.scenario, &mut self.state, &self.config, &self.space);
         if trial == 0 {
-            let ep = sc.run_episode(rng, &mut st.data, |_, r| Ok(sc.random_actions(r)))?;
-            let solved = sc.solved(&ep.costs);
-            return Ok(Trial::exploration(0, ep, solved));
+            return sc.explore(0, rng, &mut st.data);
         }
         obs.phase(trial, "fitting the dynamics model");
         let (clock, n) = (Instant::now(), st.data.len());

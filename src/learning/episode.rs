@@ -1,7 +1,7 @@
 //! One trial on the real (simulated) system: a controller acts on the observed state
 //! for the scenario's horizon, and the observed transitions are recorded.
 
-use super::{Scenario, Transitions};
+use super::{Scenario, Transitions, Trial};
 use crate::env::{Dynamics, System};
 use crate::error::Result;
 use crate::node::Evaluate;
@@ -67,6 +67,19 @@ impl<D: Dynamics + Clone, C: Evaluate> Scenario<D, C> {
             && costs[costs.len() - k..]
                 .iter()
                 .all(|&c| c < self.solved_below)
+    }
+
+    /// The exploring first trial of PILCO and GP-MPC: uniformly random actions, held
+    /// for one step each; its transitions are appended to `data`.
+    pub fn explore<R: Rng + ?Sized>(
+        &self,
+        trial: usize,
+        rng: &mut R,
+        data: &mut Transitions,
+    ) -> Result<Trial> {
+        let episode = self.run_episode(rng, data, |_, rng| Ok(self.random_actions(rng)))?;
+        let solved = self.solved(&episode.costs);
+        Ok(Trial::exploration(trial, episode, solved))
     }
 
     /// Uniformly random actions in ±max_u, drawn afresh every step (PILCO's first,

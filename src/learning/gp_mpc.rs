@@ -266,11 +266,7 @@ where
         let scenario = &self.scenario;
         if trial == 0 {
             observer.phase(trial, "random actions");
-            let episode = scenario.run_episode(rng, &mut self.state.data, |_, rng| {
-                Ok(scenario.random_actions(rng))
-            })?;
-            let solved = scenario.solved(&episode.costs);
-            return Ok(Trial::exploration(trial, episode, solved));
+            return scenario.explore(trial, rng, &mut self.state.data);
         }
         let n = self.state.data.len();
         observer.phase(trial, "fitting the dynamics model");

@@ -298,14 +298,8 @@ where
         observer: &mut dyn Observer,
     ) -> Result<Trial> {
         if trial == 0 {
-            // Exploration: uniformly random actions, held for one step each.
             observer.phase(trial, "random actions");
-            let scenario = &self.scenario;
-            let episode = scenario.run_episode(rng, &mut self.state.data, |_, rng| {
-                Ok(scenario.random_actions(rng))
-            })?;
-            let solved = scenario.solved(&episode.costs);
-            return Ok(Trial::exploration(trial, episode, solved));
+            return self.scenario.explore(trial, rng, &mut self.state.data);
         }
         let n = self.state.data.len();
         observer.phase(trial, "fitting the dynamics model");
