@@ -39,7 +39,9 @@ pub enum MpcVariant {
     /// only.
     Mean,
     /// Zero-Var: no uncertainty at all — the GP's posterior mean as a deterministic
-    /// model from the observed state taken as exact, the bound on the states.
+    /// model ([`GpMean`] on all transitions with the fitted hyper-parameters, also
+    /// past `sparse_above`) from the observed state taken as exact, the bound on the
+    /// states. Its adjoint refactorises the n×n Gram matrices at every step (O(n³)).
     ZeroVar,
 }
 
@@ -179,7 +181,9 @@ pub struct GpMpcState {
     pub model_log_hyp: Option<DMatrix<f64>>,
     /// The last sparse model's inducing inputs.
     pub inducing: Option<DMatrix<f64>>,
-    /// The last trial's first plan θ (H blocks): the next trial's first warm start.
+    /// The last trial's first plan θ (H blocks): the next trial's first warm start
+    /// (the zero sequence before the first: a random one, v uniform in ±1, solved
+    /// later on seeds 1–5 — trials 6, 6, none in 6, 2 and 4 against 3, 6, 2, 4 and 6).
     pub first_plan: Vec<f64>,
 }
 
