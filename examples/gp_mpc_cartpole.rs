@@ -31,6 +31,12 @@ struct Args {
     /// The track bound |x| ≤ x_max (m); none without.
     #[arg(long)]
     x_max: Option<f64>,
+    /// The planning horizon H (default: `GpMpcConfig`'s).
+    #[arg(long)]
+    horizon: Option<usize>,
+    /// L-BFGS iterations per re-plan (default: `GpMpcConfig`'s).
+    #[arg(long)]
+    replan_iterations: Option<u64>,
 }
 
 fn main() -> Result<(), Box<dyn Error>> {
@@ -60,6 +66,12 @@ fn main() -> Result<(), Box<dyn Error>> {
                 bound,
                 ..GpMpcConfig::default()
             };
+            if let Some(h) = args.horizon {
+                config.horizon = h;
+            }
+            if let Some(k) = args.replan_iterations {
+                config.replan.max_iterations = k;
+            }
             if args.common.smoke {
                 config.horizon = 5;
                 config.replan.max_iterations = 3;
