@@ -333,3 +333,18 @@ fn an_infeasible_bound_runs_and_reports_violations() {
         assert!(worst > 0.0 && worst.is_finite(), "{variant:?}: {worst}");
     }
 }
+
+/// A negative or non-finite track bound is a typed error, not a silently empty set.
+#[test]
+fn a_bad_state_bound_is_a_typed_error() {
+    for bound in [-0.5, f64::NAN, f64::INFINITY] {
+        let config = GpMpcConfig {
+            bound: Some(StateBound { index: 0, bound }),
+            ..GpMpcConfig::default()
+        };
+        assert!(
+            matches!(config.constraints(), Err(Error::InvalidArgument { .. })),
+            "bound {bound}"
+        );
+    }
+}

@@ -129,6 +129,12 @@ impl GpMpcConfig {
         let Some(b) = self.bound else {
             return Ok(StateConstraints::None);
         };
+        if !(b.bound >= 0.0 && b.bound.is_finite()) {
+            return Err(Error::invalid(
+                "state bound",
+                format!("|x[{}]| ≤ b needs a finite b ≥ 0, got {}", b.index, b.bound),
+            ));
+        }
         let (i, x, w) = (b.index, b.bound, self.constraint_weight);
         Ok(match self.variant {
             MpcVariant::Var => StateConstraints::Chance(vec![
