@@ -4,7 +4,7 @@
 //! model at every control step.
 //!
 //! `--method gp-mpc-var|gp-mpc-mean|zero-var|pilco` picks the variant (PILCO for the
-//! comparison; it does not see the bound yet). Prints the per-trial table (policy s:
+//! comparison, with the bound's chance constraints added to its J). Prints the per-trial table (policy s:
 //! all re-plans of the trial; predicted J: the trial's first plan over H steps),
 //! writes the plots and a checkpoint as the PILCO examples, and with `--report FILE`
 //! the JSON summary with the constraint violations and re-plan times per trial.
@@ -15,7 +15,7 @@ mod common;
 
 use clap::Parser;
 use propel::learning::{
-    GpMpc, GpMpcConfig, MpcVariant, Pilco, RunReport, Scenario, StateBound, Trial,
+    BoundPenalty, GpMpc, GpMpcConfig, MpcVariant, Pilco, RunReport, Scenario, StateBound, Trial,
 };
 use serde_json::json;
 use std::error::Error;
@@ -51,7 +51,9 @@ fn main() -> Result<(), Box<dyn Error>> {
     run_args.report = None;
     let report = match args.method.as_str() {
         "pilco" => {
-            let mut pilco = Pilco::new(scenario, common::config(&args.common));
+            let mut config = common::config(&args.common);
+            config.constraint = bound.map(BoundPenalty::new);
+            let mut pilco = Pilco::new(scenario, config);
             common::run(&run_args, &name, &mut pilco, labels)?
         }
         method => {
@@ -63,7 +65,7 @@ fn main() -> Result<(), Box<dyn Error>> {
             };
             let mut config = GpMpcConfig {
                 variant,
-                bound,
+                constraint: bound.map(BoundPenalty::new),
                 ..GpMpcConfig::default()
             };
             if let Some(h) = args.horizon {

@@ -7,8 +7,9 @@ use propel::costs::TrigSaturatingCost;
 use propel::env::CartPole;
 use propel::graph::{Strategy, pilco_graph};
 use propel::learning::{
-    Algorithm, DynamicsModel, GpMpc, GpMpcConfig, MpcVariant, Observer, Pilco, PilcoConfig,
-    RecedingHorizon, Runner, Scenario, Silent, StateBound, Transitions, Trial, TrialSummary,
+    Algorithm, BoundPenalty, DynamicsModel, GpMpc, GpMpcConfig, MpcVariant, Observer, Pilco,
+    PilcoConfig, PolicySearch, RecedingHorizon, Runner, Scenario, Silent, StateBound,
+    StateConstraints, Transitions, Trial, TrialSummary,
 };
 use propel::models::Gp;
 use propel::optim::MinimizeOptions;
@@ -259,10 +260,10 @@ fn gp_mpc_objective_gradient_matches_finite_differences() {
     for variant in [MpcVariant::Var, MpcVariant::Mean] {
         let config = GpMpcConfig {
             variant,
-            bound: Some(StateBound {
+            constraint: Some(BoundPenalty::new(StateBound {
                 index: 0,
                 bound: 0.5 * excursion,
-            }),
+            })),
             ..GpMpcConfig::default()
         };
         let objective = config.constraints().expect("constraints");
@@ -310,7 +311,7 @@ fn an_infeasible_bound_runs_and_reports_violations() {
             variant,
             horizon: 3,
             first_iterations: 4,
-            bound: Some(bound),
+            constraint: Some(BoundPenalty::new(bound)),
             ..GpMpcConfig::default()
         };
         config.replan.max_iterations = 2;
@@ -339,12 +340,64 @@ fn an_infeasible_bound_runs_and_reports_violations() {
 fn a_bad_state_bound_is_a_typed_error() {
     for bound in [-0.5, f64::NAN, f64::INFINITY] {
         let config = GpMpcConfig {
-            bound: Some(StateBound { index: 0, bound }),
+            constraint: Some(BoundPenalty::new(StateBound { index: 0, bound })),
             ..GpMpcConfig::default()
         };
         assert!(
             matches!(config.constraints(), Err(Error::InvalidArgument { .. })),
             "bound {bound}"
         );
+    }
+}
+
+/// A policy search given state constraints minimises J plus their penalty (what
+/// PILCO does with a track bound), and without them J alone.
+#[test]
+fn policy_search_adds_the_constraint_penalty_to_j() {
+    let h = 4;
+    let (plan, scenario) = mpc_plan(h);
+    let x0 = scenario.system.initial.clone();
+    let theta: Vec<f64> = vec![1.0, -1.0, 1.0, -1.0];
+    let excursion = plan
+        .rollout_at(&theta, &x0, h)
+        .expect("rollout")
+        .beliefs
+        .iter()
+        .fold(0.0f64, |a, b| a.max(b.mean()[0].abs()));
+    let bound = StateBound {
+        index: 0,
+        bound: 0.5 * excursion,
+    };
+    let constraints = BoundPenalty::new(bound).chance().expect("constraints");
+    let options = MinimizeOptions {
+        max_iterations: 5,
+        ..MinimizeOptions::default()
+    };
+    for penalised in [false, true] {
+        let none = StateConstraints::None;
+        let search = PolicySearch {
+            plan: &plan,
+            x0: &x0,
+            horizon: h,
+            options: &options,
+            constraints: if penalised { &constraints } else { &none },
+        };
+        let found = search
+            .run(vec![theta.clone()], 1, &mut Silent, || Ok(theta.clone()))
+            .expect("search");
+        let planner = RecedingHorizon {
+            plan: &plan,
+            horizon: h,
+            objective: &constraints,
+            options: &options,
+        };
+        let r = planner.predict(&found.best.x, &x0).expect("rollout");
+        let want = if penalised { r.value } else { r.rollout.value };
+        assert!(
+            (found.best.value - want).abs() < 1e-12 * want.abs().max(1.0),
+            "penalised {penalised}: search value {} against {want}",
+            found.best.value
+        );
+        assert!((found.prediction.value - r.rollout.value).abs() < 1e-12);
     }
 }

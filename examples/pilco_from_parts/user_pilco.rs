@@ -63,6 +63,7 @@ impl Algorithm for UserPilco {
             x0,
             horizon: sc.horizon,
             options: &c.policy_options(st.solved),
+            constraints: &StateConstraints::None,
         };
         let found = search.run(starts, max_starts, obs, || space.random(&sc.system, rng))?;
         let policy_seconds = clock.elapsed().as_secs_f64();

@@ -11,11 +11,10 @@
 //! The variants ([`MpcVariant`]) are configuration of this one program.
 
 use super::{
-    Algorithm, DynamicsModel, ModelChoice, Observer, RecedingHorizon, Scenario, SearchOutcome,
-    Transitions, Trial, shift_blocks,
+    Algorithm, BoundPenalty, DynamicsModel, ModelChoice, Observer, RecedingHorizon, Scenario,
+    SearchOutcome, StateConstraints, Transitions, Trial, shift_blocks,
 };
 use crate::belief::Gaussian;
-use crate::costs::{ChanceConstraint, MeanConstraint};
 use crate::env::Dynamics;
 use crate::error::{Error, Result};
 use crate::graph::{BeliefObjective, Plan, Strategy, pilco_graph};
@@ -23,7 +22,6 @@ use crate::models::{GpMean, TrainingOptions};
 use crate::node::{Evaluate, ExactMoments, Node};
 use crate::optim::MinimizeOptions;
 use crate::policies::{OpenLoop, Squashed};
-use crate::scalar::Scalar;
 use nalgebra::{DMatrix, DVector};
 use rand::rngs::StdRng;
 use serde::{Deserialize, Serialize};
@@ -45,29 +43,6 @@ pub enum MpcVariant {
     ZeroVar,
 }
 
-/// A state bound |xᵢ| ≤ b (the cart's track).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct StateBound {
-    /// The bounded state entry i.
-    pub index: usize,
-    /// The bound b ≥ 0.
-    pub bound: f64,
-}
-
-impl StateBound {
-    /// How far the real state `x` lies outside the bound (0 inside).
-    pub fn violation(&self, x: &[f64]) -> Result<f64> {
-        let v = x.get(self.index).ok_or_else(|| {
-            Error::dims(
-                format!("state of the bound on x[{}]", self.index),
-                self.index + 1,
-                x.len(),
-            )
-        })?;
-        Ok((v.abs() - self.bound).max(0.0))
-    }
-}
-
 /// GP-MPC's settings.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct GpMpcConfig {
@@ -80,14 +55,9 @@ pub struct GpMpcConfig {
     /// The iteration budget of a trial's first plan (warm-started from the last
     /// trial's first plan, which saw another model).
     pub first_iterations: u64,
-    /// The state bound, if any.
-    pub bound: Option<StateBound>,
-    /// The allowed violation probability δ of the chance constraints (`Var`).
-    pub delta: f64,
-    /// The penalty weight of the chance constraints (`Var`: on the excess
-    /// probability) and of the mean constraints (`Mean`, `ZeroVar`: on the squared
-    /// distance beyond the bound, in state units).
-    pub constraint_weight: f64,
+    /// The state bound and its penalty, if any: chance constraints under `Var`,
+    /// mean constraints under `Mean` and `ZeroVar`.
+    pub constraint: Option<BoundPenalty>,
     /// Past this many transitions the model is FITC …
     pub sparse_above: usize,
     /// … with this many inducing inputs.
@@ -97,14 +67,23 @@ pub struct GpMpcConfig {
 }
 
 impl Default for GpMpcConfig {
-    /// GP-MPC-Var without a bound; H = 20 (2 s of the cart-pole); 20 L-BFGS
+    /// GP-MPC-Var without a bound; H = 10 (1 s of the cart-pole); 20 L-BFGS
     /// iterations per re-plan (stopping earlier when an iteration gains less than
-    /// 1e-4), 100 for a trial's first plan; δ = 0.05 and weight 100 for a bound; the
-    /// model as PILCO's.
+    /// 1e-4), 100 for a trial's first plan; the model as PILCO's.
+    ///
+    /// H = 10 rather than 20: an open-loop plan cannot count on later feedback, so
+    /// over 2 s the predicted spread of a balanced pole makes balancing look no
+    /// better than letting it fall and swinging it round again, and the controller
+    /// did that. From seed 1's first 240 transitions, five trials from fresh initial
+    /// states kept the pole up after the swing-up in 4 of 5 with H = 10, 2 of 3 with
+    /// H = 15 and 1 of 4 with H = 20 (2 of 3 with H = 20 and 100 iterations per
+    /// re-plan, at 5× the budget: the objective more than the budget). One second is
+    /// enough to see the swing-up once the model has seen it; before, the first
+    /// plan's J is flat at H and the re-plans find it step by step.
     fn default() -> Self {
         GpMpcConfig {
             variant: MpcVariant::Var,
-            horizon: 20,
+            horizon: 10,
             replan: MinimizeOptions {
                 max_iterations: 20,
                 tolerance_cost: 1e-4,
@@ -112,9 +91,7 @@ impl Default for GpMpcConfig {
                 ..MinimizeOptions::default()
             },
             first_iterations: 100,
-            bound: None,
-            delta: 0.05,
-            constraint_weight: 100.0,
+            constraint: None,
             sparse_above: 700,
             inducing: 300,
             model_training: TrainingOptions::default(),
@@ -126,26 +103,11 @@ impl GpMpcConfig {
     /// The belief objective of the variant: both sides of the bound as chance
     /// constraints (`Var`) or as mean constraints; nothing without a bound.
     pub fn constraints(&self) -> Result<StateConstraints> {
-        let Some(b) = self.bound else {
-            return Ok(StateConstraints::None);
-        };
-        if !(b.bound >= 0.0 && b.bound.is_finite()) {
-            return Err(Error::invalid(
-                "state bound",
-                format!("|x[{}]| ≤ b needs a finite b ≥ 0, got {}", b.index, b.bound),
-            ));
+        match (self.constraint, self.variant) {
+            (None, _) => Ok(StateConstraints::None),
+            (Some(c), MpcVariant::Var) => c.chance(),
+            (Some(c), MpcVariant::Mean | MpcVariant::ZeroVar) => c.mean(),
         }
-        let (i, x, w) = (b.index, b.bound, self.constraint_weight);
-        Ok(match self.variant {
-            MpcVariant::Var => StateConstraints::Chance(vec![
-                ChanceConstraint::upper(i, x, self.delta, w)?,
-                ChanceConstraint::lower(i, -x, self.delta, w)?,
-            ]),
-            MpcVariant::Mean | MpcVariant::ZeroVar => StateConstraints::Mean(vec![
-                MeanConstraint::upper(i, x, w)?,
-                MeanConstraint::lower(i, -x, w)?,
-            ]),
-        })
     }
 
     fn model_choice(&self) -> ModelChoice<'_> {
@@ -153,27 +115,6 @@ impl GpMpcConfig {
             sparse_above: self.sparse_above,
             inducing: self.inducing,
             training: &self.model_training,
-        }
-    }
-}
-
-/// The state constraints of a variant as one belief objective.
-#[derive(Debug, Clone, PartialEq)]
-pub enum StateConstraints {
-    /// No bound.
-    None,
-    /// Chance constraints on the predicted marginals.
-    Chance(Vec<ChanceConstraint>),
-    /// Constraints on the predicted means.
-    Mean(Vec<MeanConstraint>),
-}
-
-impl BeliefObjective for StateConstraints {
-    fn term<T: Scalar>(&self, t: usize, m: &DVector<T>, s: &DMatrix<T>) -> Result<T> {
-        match self {
-            StateConstraints::None => Ok(T::zero()),
-            StateConstraints::Chance(c) => c.term(t, m, s),
-            StateConstraints::Mean(c) => c.term(t, m, s),
         }
     }
 }

@@ -7,8 +7,8 @@
 //! user would write it.
 
 use super::{
-    Algorithm, DynamicsModel, ModelChoice, Observer, PolicySearch, RbfPolicySpace, Scenario,
-    SearchOutcome, Transitions, Trial,
+    Algorithm, BoundPenalty, DynamicsModel, ModelChoice, Observer, PolicySearch, RbfPolicySpace,
+    Scenario, SearchOutcome, StateConstraints, Transitions, Trial,
 };
 use crate::env::{Dynamics, System};
 use crate::error::{Error, Result};
@@ -43,6 +43,11 @@ pub struct PilcoConfig {
     /// task is first solved (the best J wins): the previous trial's runners-up that ran out
     /// of budget while still descending, carried on, then fresh random policies.
     pub restarts: usize,
+    /// A state bound PILCO learns to keep: its chance constraints on the predicted
+    /// marginals added to J as a penalty (GP-MPC-Var's constraint, so the two compare
+    /// fairly); none by default.
+    #[serde(default)]
+    pub constraint: Option<BoundPenalty>,
 }
 
 impl Default for PilcoConfig {
@@ -89,6 +94,7 @@ impl Default for PilcoConfig {
             },
             restarts: 1,
             refine_iterations: default_refine_iterations(),
+            constraint: None,
         }
     }
 }
@@ -272,11 +278,16 @@ where
             self.scenario.cost.clone(),
         )?
         .compile(&[Strategy::Exact])?;
+        let constraints = match &self.config.constraint {
+            Some(c) => c.chance()?,
+            None => StateConstraints::None,
+        };
         let search = PolicySearch {
             plan: &plan,
             x0: self.scenario.system.initial(),
             horizon: self.scenario.horizon,
             options: &self.config.policy_options(self.state.solved),
+            constraints: &constraints,
         };
         search.run(starts, max_starts, observer, || {
             self.space.random(&self.scenario.system, rng)

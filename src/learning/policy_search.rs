@@ -1,8 +1,8 @@
-//! Policy search: L-BFGS on J(θ) of a compiled plan from several starts, the best J
-//! winning, with the engine's gradient. One plan serves every start (θ is an argument
-//! of its evaluation).
+//! Policy search: L-BFGS on J(θ) of a compiled plan (plus state constraints, if any)
+//! from several starts, the best winning, with the engine's gradient. One plan serves
+//! every start (θ is an argument of its evaluation).
 
-use super::Observer;
+use super::{Observer, StateConstraints};
 use crate::belief::Gaussian;
 use crate::error::{Error, Result};
 use crate::graph::{Plan, Rollout};
@@ -45,7 +45,8 @@ impl SearchOutcome {
     }
 }
 
-/// L-BFGS on J(θ) = `plan.rollout_at(θ, x0, horizon).value`, `options` per start.
+/// L-BFGS on J(θ) = `plan.rollout_at(θ, x0, horizon).value` plus the constraint
+/// terms Σₜ gₜ, `options` per start.
 #[derive(Debug, Clone, Copy)]
 pub struct PolicySearch<'a> {
     /// The compiled plan whose marked parameters are θ.
@@ -56,10 +57,13 @@ pub struct PolicySearch<'a> {
     pub horizon: usize,
     /// L-BFGS settings for every start.
     pub options: &'a MinimizeOptions,
+    /// State constraints added to J as penalties ([`StateConstraints::None`]: J
+    /// alone, the only choice for plans with particle nodes).
+    pub constraints: &'a StateConstraints,
 }
 
 impl PolicySearch<'_> {
-    /// Minimises J from each of `starts`, reporting every evaluation to `observer`;
+    /// Minimises the objective from each of `starts`, reporting every evaluation to `observer`;
     /// the best J wins. A start that cannot be evaluated at all is replaced by one
     /// from `fresh` while no start has succeeded, until `max_starts` were tried.
     pub fn run(
@@ -80,7 +84,7 @@ fn search(
     observer: &mut dyn Observer,
     mut fresh: impl FnMut() -> Result<Vec<f64>>,
 ) -> Result<SearchOutcome> {
-    let (plan, x0, horizon, options) = (s.plan, s.x0, s.horizon, s.options);
+    let (plan, x0, options) = (s.plan, s.x0, s.options);
     let mut minima: Vec<Minimum> = Vec::new();
     let (mut iterations, mut notes) = (0, Vec::new());
     let mut k = 0;
@@ -88,9 +92,7 @@ fn search(
         let theta0 = starts[k].clone();
         observer.optimisation_started(k, options.max_iterations as usize);
         let objective = JObjective {
-            plan,
-            x0,
-            horizon,
+            search: s,
             observer: RefCell::new(&mut *observer),
             best: RefCell::new(f64::INFINITY),
         };
@@ -118,7 +120,7 @@ fn search(
         .ok_or_else(|| Error::Optimisation {
             reason: format!("no policy start could be evaluated: {}", notes.join("; ")),
         })?;
-    let prediction = plan.rollout_at(&best.x, x0, horizon)?;
+    let prediction = plan.rollout_at(&best.x, x0, s.horizon)?;
     Ok(SearchOutcome {
         best,
         minima,
@@ -128,25 +130,33 @@ fn search(
     })
 }
 
-/// J(θ) and its gradient, with every evaluation reported.
+/// J(θ) (with the constraint terms) and its gradient, with every evaluation reported.
 struct JObjective<'a> {
-    plan: &'a Plan,
-    x0: &'a Gaussian,
-    horizon: usize,
+    search: &'a PolicySearch<'a>,
     observer: RefCell<&'a mut dyn Observer>,
     best: RefCell<f64>,
 }
 
 impl Objective for JObjective<'_> {
     fn value_and_gradient(&self, theta: &[f64]) -> Result<(f64, Vec<f64>)> {
-        let (rollout, grad) = self
-            .plan
-            .rollout_with_gradient_at(theta, self.x0, self.horizon)?;
+        let s = self.search;
+        let (value, grad) = match s.constraints {
+            StateConstraints::None => {
+                let (r, g) = s.plan.rollout_with_gradient_at(theta, s.x0, s.horizon)?;
+                (r.value, g)
+            }
+            c => {
+                let r = s
+                    .plan
+                    .rollout_with_objective_at(theta, s.x0, s.horizon, c)?;
+                (r.value, r.gradient)
+            }
+        };
         let mut best = self.best.borrow_mut();
-        if rollout.value < *best {
-            *best = rollout.value;
+        if value < *best {
+            *best = value;
         }
-        self.observer.borrow_mut().evaluation(rollout.value, *best);
-        Ok((rollout.value, grad))
+        self.observer.borrow_mut().evaluation(value, *best);
+        Ok((value, grad))
     }
 }
