@@ -4,7 +4,7 @@
 //! model at every control step.
 //!
 //! `--method gp-mpc-var|gp-mpc-mean|zero-var|pilco` picks the variant (PILCO for the
-//! comparison, with the bound's chance constraints added to its J). Prints the per-trial table (policy s:
+//! comparison, with a cost of 1 for every step off the track added to its cost). Prints the per-trial table (policy s:
 //! all re-plans of the trial; predicted J: the trial's first plan over H steps),
 //! writes the plots and a checkpoint as the PILCO examples, and with `--report FILE`
 //! the JSON summary with the constraint violations and re-plan times per trial.
@@ -52,7 +52,7 @@ fn main() -> Result<(), Box<dyn Error>> {
     let report = match args.method.as_str() {
         "pilco" => {
             let mut config = common::config(&args.common);
-            config.constraint = bound.map(BoundPenalty::new);
+            config.bound = bound;
             let mut pilco = Pilco::new(scenario, config);
             common::run(&run_args, &name, &mut pilco, labels)?
         }

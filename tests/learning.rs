@@ -240,8 +240,9 @@ fn mpc_plan(horizon: usize) -> (propel::graph::Plan, Scenario<CartPole, TrigSatu
     (g.compile(&[Strategy::Exact]).expect("compile"), scenario)
 }
 
-/// The MPC objective J + Σₜ gₜ, with active chance (and mean) constraints on the cart
-/// position, has the gradient of central finite differences.
+/// The MPC objective J + Σₜ gₜ, with active chance constraints, mean constraints or
+/// expected violation costs on the cart position, has the gradient of central finite
+/// differences.
 #[test]
 fn gp_mpc_objective_gradient_matches_finite_differences() {
     let h = 4;
@@ -257,16 +258,28 @@ fn gp_mpc_objective_gradient_matches_finite_differences() {
         .beliefs
         .iter()
         .fold(0.0f64, |a, b| a.max(b.mean()[0].abs()));
-    for variant in [MpcVariant::Var, MpcVariant::Mean] {
-        let config = GpMpcConfig {
-            variant,
-            constraint: Some(BoundPenalty::new(StateBound {
-                index: 0,
-                bound: 0.5 * excursion,
-            })),
-            ..GpMpcConfig::default()
-        };
-        let objective = config.constraints().expect("constraints");
+    let bound = StateBound {
+        index: 0,
+        bound: 0.5 * excursion,
+    };
+    let objectives = [MpcVariant::Var, MpcVariant::Mean]
+        .map(|variant| {
+            let config = GpMpcConfig {
+                variant,
+                constraint: Some(BoundPenalty::new(bound)),
+                ..GpMpcConfig::default()
+            };
+            (
+                format!("{variant:?}"),
+                config.constraints().expect("constraints"),
+            )
+        })
+        .into_iter()
+        .chain([(
+            "PILCO's expected violation cost".to_string(),
+            bound.expected_cost(1.0).expect("constraints"),
+        )]);
+    for (variant, objective) in objectives {
         let planner = RecedingHorizon {
             plan: &plan,
             horizon: h,
@@ -276,7 +289,7 @@ fn gp_mpc_objective_gradient_matches_finite_differences() {
         let r = planner.predict(&theta, &x0).expect("rollout");
         assert!(
             r.terms.iter().any(|&g| g > 0.0),
-            "{variant:?}: the constraint is inactive ({:?})",
+            "{variant}: the constraint is inactive ({:?})",
             r.terms
         );
         let scale = r.gradient.iter().fold(0.0f64, |a, g| a.max(g.abs()));
@@ -291,7 +304,7 @@ fn gp_mpc_objective_gradient_matches_finite_differences() {
             let err = (fd - r.gradient[k]).abs() / scale;
             assert!(
                 err < 1e-6,
-                "{variant:?} θ[{k}]: reverse {} against finite differences {fd} (rel {err:.2e})",
+                "{variant} θ[{k}]: reverse {} against finite differences {fd} (rel {err:.2e})",
                 r.gradient[k]
             );
         }
@@ -333,6 +346,37 @@ fn an_infeasible_bound_runs_and_reports_violations() {
             .fold(0.0, f64::max);
         assert!(worst > 0.0 && worst.is_finite(), "{variant:?}: {worst}");
     }
+}
+
+/// PILCO under a bound it cannot keep (the pendulum's angular velocity at 0) still
+/// learns a finite policy, and a bad bound is a typed error before any trial.
+#[test]
+fn pilco_under_an_infeasible_bound_runs() {
+    let bound = StateBound {
+        index: 0,
+        bound: 0.0,
+    };
+    let config = PilcoConfig {
+        bound: Some(bound),
+        ..tiny()
+    };
+    let mut pilco = Pilco::new(Scenario::pendulum().expect("scenario"), config);
+    let report = Runner::new(5, 1).run(&mut pilco, &mut Silent).expect("run");
+    let t = &report.trials[1];
+    assert!(t.summary.predicted_cost.is_some_and(f64::is_finite));
+    assert!(t.summary.real_cost.is_finite());
+    let bad = PilcoConfig {
+        bound: Some(StateBound {
+            index: 0,
+            bound: f64::NAN,
+        }),
+        ..tiny()
+    };
+    let mut pilco = Pilco::new(Scenario::pendulum().expect("scenario"), bad);
+    assert!(matches!(
+        Runner::new(5, 1).run(&mut pilco, &mut Silent),
+        Err(Error::InvalidArgument { .. })
+    ));
 }
 
 /// A negative or non-finite track bound is a typed error, not a silently empty set.

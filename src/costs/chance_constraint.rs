@@ -62,12 +62,7 @@ impl ChanceConstraint {
                 format!("the allowed violation probability must be in [0, 1), got {delta}"),
             ));
         }
-        if weight < 0.0 {
-            return Err(Error::invalid(
-                "weight",
-                format!("the penalty weight must not be negative, got {weight}"),
-            ));
-        }
+        check_weight(weight)?;
         Ok(ChanceConstraint {
             index,
             bound,
@@ -80,13 +75,36 @@ impl ChanceConstraint {
     /// P(xᵢ violates the bound) for x ~ N(`m`, `s`) (a step function of the mean when
     /// Sᵢᵢ = 0).
     pub fn violation_probability<T: Scalar>(&self, m: &DVector<T>, s: &DMatrix<T>) -> Result<T> {
-        let margin = violation_margin(self.index, self.bound, self.side, m, s)?;
-        let var = s[(self.index, self.index)];
-        if var.re() <= 0.0 {
-            return Ok(T::cst(if margin.re() > 0.0 { 1.0 } else { 0.0 }));
-        }
-        Ok(normal_cdf(margin / var.sqrt()))
+        violation_probability(self.index, self.bound, self.side, m, s)
     }
+}
+
+/// P(xᵢ lies on the violating side of `bound`) for x ~ N(`m`, `s`), a step function
+/// of the mean when Sᵢᵢ = 0.
+pub(super) fn violation_probability<T: Scalar>(
+    index: usize,
+    bound: f64,
+    side: Side,
+    m: &DVector<T>,
+    s: &DMatrix<T>,
+) -> Result<T> {
+    let margin = violation_margin(index, bound, side, m, s)?;
+    let var = s[(index, index)];
+    if var.re() <= 0.0 {
+        return Ok(T::cst(if margin.re() > 0.0 { 1.0 } else { 0.0 }));
+    }
+    Ok(normal_cdf(margin / var.sqrt()))
+}
+
+/// A penalty weight: finite and not negative.
+pub(super) fn check_weight(weight: f64) -> Result<()> {
+    if !(weight >= 0.0 && weight.is_finite()) {
+        return Err(Error::invalid(
+            "weight",
+            format!("the penalty weight must be finite and not negative, got {weight}"),
+        ));
+    }
+    Ok(())
 }
 
 /// How far the mean mᵢ lies on the violating side of `bound` (negative inside), after

@@ -2,8 +2,8 @@
 //! constraint of GP-MPC-Mean and of the deterministic Zero-Var ablation).
 
 use super::Side;
-use super::chance_constraint::violation_margin;
-use crate::error::{Error, Result};
+use super::chance_constraint::{check_weight, violation_margin};
+use crate::error::Result;
 use crate::graph::BeliefObjective;
 use crate::scalar::Scalar;
 use nalgebra::{DMatrix, DVector};
@@ -50,12 +50,7 @@ impl MeanConstraint {
 
     fn new(index: usize, bound: f64, side: Side, weight: f64) -> Result<Self> {
         crate::linalg::check_finite("mean constraint", &[bound, weight])?;
-        if weight < 0.0 {
-            return Err(Error::invalid(
-                "weight",
-                format!("the penalty weight must not be negative, got {weight}"),
-            ));
-        }
+        check_weight(weight)?;
         Ok(MeanConstraint {
             index,
             bound,

@@ -4,7 +4,8 @@
 //! loss_pendulum: a saturating cost on the distance of the pendulum tip to its target.
 //! [`ChanceConstraint`] is a term of a belief objective instead of a node: a penalty
 //! on the probability that a predicted state violates a bound; [`MeanConstraint`] is
-//! the same bound on the predicted mean alone.
+//! the same bound on the predicted mean alone; [`ViolationCost`] is the expected cost
+//! w · P(violation) of a cost that charges w for every step outside the bound.
 //!
 //! A cost is a node with one output: `mean[0]` = E\[c\], `cov[(0, 0)]` = Var\[c\],
 //! `io` = Σ⁻¹Cov[x, c].
@@ -23,12 +24,14 @@ mod mean_constraint;
 mod quadratic;
 mod saturating;
 mod trig_saturating;
+mod violation_cost;
 
 pub use chance_constraint::{ChanceConstraint, Side};
 pub use mean_constraint::MeanConstraint;
 pub use quadratic::QuadraticCost;
 pub use saturating::SaturatingCost;
 pub use trig_saturating::TrigSaturatingCost;
+pub use violation_cost::ViolationCost;
 
 use crate::error::{Error, Result};
 use crate::linalg::{check_finite, check_symmetric};

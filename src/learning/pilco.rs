@@ -7,8 +7,8 @@
 //! user would write it.
 
 use super::{
-    Algorithm, BoundPenalty, DynamicsModel, ModelChoice, Observer, PolicySearch, RbfPolicySpace,
-    Scenario, SearchOutcome, StateConstraints, Transitions, Trial,
+    Algorithm, DynamicsModel, ModelChoice, Observer, PolicySearch, RbfPolicySpace, Scenario,
+    SearchOutcome, StateBound, StateConstraints, Transitions, Trial,
 };
 use crate::env::{Dynamics, System};
 use crate::error::{Error, Result};
@@ -43,11 +43,19 @@ pub struct PilcoConfig {
     /// task is first solved (the best J wins): the previous trial's runners-up that ran out
     /// of budget while still descending, carried on, then fresh random policies.
     pub restarts: usize,
-    /// A state bound PILCO learns to keep: its chance constraints on the predicted
-    /// marginals added to J as a penalty (GP-MPC-Var's constraint, so the two compare
-    /// fairly); none by default.
+    /// A state bound PILCO learns to keep, as a penalty in its cost: every step
+    /// outside costs `violation_cost` on top of the task cost, so J gains
+    /// `violation_cost` · P(violation) per step ([`StateBound::expected_cost`]); none
+    /// by default.
     #[serde(default)]
-    pub constraint: Option<BoundPenalty>,
+    pub bound: Option<StateBound>,
+    /// The cost of a step outside `bound`: 1, the saturating cost's maximum (a step
+    /// off the track is as bad as the worst step on it). GP-MPC-Var's chance
+    /// constraints (weight 100 on the squared excess over δ = 0.05) over PILCO's
+    /// 40-step beliefs outweighed the swing-up: on seeds 1 and 2 every policy search
+    /// of ten trials ended at a policy that leaves the pole hanging (J ≈ 39.5).
+    #[serde(default = "default_violation_cost")]
+    pub violation_cost: f64,
 }
 
 impl Default for PilcoConfig {
@@ -94,7 +102,8 @@ impl Default for PilcoConfig {
             },
             restarts: 1,
             refine_iterations: default_refine_iterations(),
-            constraint: None,
+            bound: None,
+            violation_cost: default_violation_cost(),
         }
     }
 }
@@ -104,6 +113,11 @@ impl Default for PilcoConfig {
 /// 12.9 → 11.3 over eight trials, every one of them solved).
 fn default_refine_iterations() -> u64 {
     50
+}
+
+/// 1: see [`PilcoConfig::violation_cost`].
+fn default_violation_cost() -> f64 {
+    1.0
 }
 
 /// What PILCO keeps between trials.
@@ -278,8 +292,8 @@ where
             self.scenario.cost.clone(),
         )?
         .compile(&[Strategy::Exact])?;
-        let constraints = match &self.config.constraint {
-            Some(c) => c.chance()?,
+        let constraints = match &self.config.bound {
+            Some(b) => b.expected_cost(self.config.violation_cost)?,
             None => StateConstraints::None,
         };
         let search = PolicySearch {

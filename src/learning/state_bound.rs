@@ -1,7 +1,7 @@
 //! A bound on one state entry (the cart's track, |x| ≤ x_max) and the penalties a
-//! planner sees it through: chance constraints on the predicted marginals (GP-MPC-Var,
-//! and PILCO given the same bound) or constraints on the predicted means (GP-MPC-Mean,
-//! Zero-Var).
+//! planner sees it through: chance constraints on the predicted marginals (GP-MPC-Var),
+//! constraints on the predicted means (GP-MPC-Mean, Zero-Var) or the expected cost of
+//! a step outside (PILCO).
 //!
 //! ```
 //! use propel::learning::{BoundPenalty, StateBound};
@@ -12,7 +12,7 @@
 //! # Ok::<(), propel::Error>(())
 //! ```
 
-use crate::costs::{ChanceConstraint, MeanConstraint};
+use crate::costs::{ChanceConstraint, MeanConstraint, ViolationCost};
 use crate::error::{Error, Result};
 use crate::graph::BeliefObjective;
 use crate::scalar::Scalar;
@@ -39,6 +39,17 @@ impl StateBound {
             )
         })?;
         Ok((v.abs() - self.bound).max(0.0))
+    }
+
+    /// The expected cost w · P(violation) of every step for both sides of the bound,
+    /// w = `cost`: a cost of the task rather than a constraint (no probability is
+    /// allowed for free, and it never outweighs the task by more than w a step).
+    pub fn expected_cost(&self, cost: f64) -> Result<StateConstraints> {
+        let (i, b) = (self.index, self.checked()?);
+        Ok(StateConstraints::Expected(vec![
+            ViolationCost::upper(i, b, cost)?,
+            ViolationCost::lower(i, -b, cost)?,
+        ]))
     }
 
     /// The bound itself, checked: a finite b ≥ 0.
@@ -106,6 +117,8 @@ pub enum StateConstraints {
     Chance(Vec<ChanceConstraint>),
     /// Constraints on the predicted means.
     Mean(Vec<MeanConstraint>),
+    /// Expected costs of the steps outside.
+    Expected(Vec<ViolationCost>),
 }
 
 impl BeliefObjective for StateConstraints {
@@ -114,6 +127,7 @@ impl BeliefObjective for StateConstraints {
             StateConstraints::None => Ok(T::zero()),
             StateConstraints::Chance(c) => c.term(t, m, s),
             StateConstraints::Mean(c) => c.term(t, m, s),
+            StateConstraints::Expected(c) => c.term(t, m, s),
         }
     }
 }
