@@ -18,6 +18,6 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args = common::Args::parse();
     let mut pilco = Pilco::new(Scenario::cart_pole()?, common::config(&args));
     let labels = common::state_labels("cart-pole");
-    common::run(&args, "cart-pole", &mut pilco, labels)?;
+    common::run(&args, "cart-pole", &mut pilco, labels, None)?;
     Ok(())
 }

@@ -18,6 +18,6 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args = common::Args::parse();
     let mut pilco = Pilco::new(Scenario::pendulum()?, common::config(&args));
     let labels = common::state_labels("pendulum");
-    common::run(&args, "pendulum", &mut pilco, labels)?;
+    common::run(&args, "pendulum", &mut pilco, labels, None)?;
     Ok(())
 }

@@ -42,18 +42,20 @@ impl Args {
 }
 
 /// Runs (or, with `--resume`, continues) `algorithm` with checkpoints, the table and
-/// the plots; writes the report; under `--smoke` fails on a degenerate result.
-/// Returns the run's report.
+/// the plots (with the state bound |x\[i\]| ≤ b of `bound` = (i, b) drawn); writes the
+/// report; under `--smoke` fails on a degenerate result. Returns the run's report.
 pub fn run<A: Algorithm>(
     args: &Args,
     name: &str,
     algorithm: &mut A,
     labels: Vec<&'static str>,
+    bound: Option<(usize, f64)>,
 ) -> Result<RunReport, Box<dyn Error>> {
     let out = args.out_dir(name);
     let mut runner = Runner::new(args.seed, if args.smoke { 2 } else { args.trials });
     runner.checkpoint_dir = Some(out.clone());
     let mut screen = Screen::new(&out, labels);
+    screen.bound = bound;
     let report = match &args.resume {
         Some(dir) => {
             let checkpoint = Runner::load(dir)?;
@@ -106,6 +108,8 @@ fn smoke_config(mut config: PilcoConfig) -> PilcoConfig {
 pub struct Screen {
     out: PathBuf,
     labels: Vec<&'static str>,
+    /// A state bound |x[i]| ≤ b to draw into the trial plots.
+    pub bound: Option<(usize, f64)>,
     bar: Option<ProgressBar>,
     /// Per learning trial: the first and the best J the optimiser saw.
     pub improvement: Vec<(f64, f64)>,
@@ -123,6 +127,7 @@ impl Screen {
         Screen {
             out: out.to_path_buf(),
             labels,
+            bound: None,
             bar: None,
             improvement: Vec::new(),
             first: None,
@@ -214,14 +219,20 @@ impl Observer for Screen {
         for note in &trial.notes {
             println!("        note: {note}");
         }
-        if let Err(e) = trial_plot(trial, &self.labels, &self.out) {
+        if let Err(e) = trial_plot(trial, &self.labels, self.bound, &self.out) {
             println!("        (plot failed: {e})");
         }
     }
 }
 
-/// Predicted state mean ± 2σ against the real trajectory, one panel per state.
-fn trial_plot(trial: &Trial, labels: &[&str], out: &Path) -> Result<(), Box<dyn Error>> {
+/// Predicted state mean ± 2σ against the real trajectory, one panel per state, with
+/// the bound ±b of `bound` = (i, b) dashed on state i's panel.
+fn trial_plot(
+    trial: &Trial,
+    labels: &[&str],
+    bound: Option<(usize, f64)>,
+    out: &Path,
+) -> Result<(), Box<dyn Error>> {
     std::fs::create_dir_all(out)?;
     let path = out.join(format!("trial_{:02}.svg", trial.summary.trial));
     let root = SVGBackend::new(&path, (1000, 700)).into_drawing_area();
@@ -240,15 +251,18 @@ fn trial_plot(trial: &Trial, labels: &[&str], out: &Path) -> Result<(), Box<dyn 
                 (t as f64, b.mean()[k] - 2.0 * sd, b.mean()[k] + 2.0 * sd)
             })
             .collect();
+        let limit = bound.filter(|&(i, _)| i == k).map(|(_, b)| b);
         let lo = real
             .iter()
             .map(|p| p.1)
             .chain(band.iter().map(|b| b.1))
+            .chain(limit.map(|b| -b))
             .fold(f64::INFINITY, f64::min);
         let hi = real
             .iter()
             .map(|p| p.1)
             .chain(band.iter().map(|b| b.2))
+            .chain(limit)
             .fold(f64::NEG_INFINITY, f64::max);
         let pad = 0.05 * (hi - lo).max(1e-3);
         let mut chart = ChartBuilder::on(panel)
@@ -258,6 +272,10 @@ fn trial_plot(trial: &Trial, labels: &[&str], out: &Path) -> Result<(), Box<dyn 
             .y_label_area_size(45)
             .build_cartesian_2d(0.0..(steps.max(2) - 1) as f64, (lo - pad)..(hi + pad))?;
         chart.configure_mesh().x_desc("step").draw()?;
+        for b in limit.into_iter().flat_map(|b| [-b, b]) {
+            let edge = [(0.0, b), ((steps.max(2) - 1) as f64, b)];
+            chart.draw_series(DashedLineSeries::new(edge, 6, 4, BLACK.into()))?;
+        }
         if !band.is_empty() {
             let mut area: Vec<(f64, f64)> = band.iter().map(|b| (b.0, b.2)).collect();
             area.extend(band.iter().rev().map(|b| (b.0, b.1)));

@@ -23,6 +23,6 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         state: PilcoState::default(),
     };
     let labels = common::state_labels("cart-pole");
-    common::run(&args, "cart-pole-from-parts", &mut pilco, labels)?;
+    common::run(&args, "cart-pole-from-parts", &mut pilco, labels, None)?;
     Ok(())
 }

@@ -49,11 +49,15 @@ pub struct PilcoConfig {
     /// by default.
     #[serde(default)]
     pub bound: Option<StateBound>,
-    /// The cost of a step outside `bound`: 1, the saturating cost's maximum (a step
-    /// off the track is as bad as the worst step on it). GP-MPC-Var's chance
-    /// constraints (weight 100 on the squared excess over δ = 0.05) over PILCO's
-    /// 40-step beliefs outweighed the swing-up: on seeds 1 and 2 every policy search
-    /// of ten trials ended at a policy that leaves the pole hanging (J ≈ 39.5).
+    /// The cost of a step outside `bound`: 0.1, a tenth of the saturating cost's
+    /// maximum, so a swing-up that leaves the track for its last second pays 1 on a
+    /// J of about 10. Heavier penalties stop PILCO from learning at all: the
+    /// penalty's gradient draws the search to a policy that leaves the pole hanging,
+    /// where the saturating cost is flat and nothing leads back. On seed 1 with a
+    /// track of ±0.75 m, a cost of 1 ended every search of ten trials there within two
+    /// iterations (J = 39.99), as did GP-MPC-Var's chance constraints (weight 100 on
+    /// the squared excess over δ = 0.05) on seeds 1 and 2; with 0.1 trials 2–4 learn
+    /// as without a bound (J 32–33).
     #[serde(default = "default_violation_cost")]
     pub violation_cost: f64,
 }
@@ -115,9 +119,9 @@ fn default_refine_iterations() -> u64 {
     50
 }
 
-/// 1: see [`PilcoConfig::violation_cost`].
+/// 0.1: see [`PilcoConfig::violation_cost`].
 fn default_violation_cost() -> f64 {
-    1.0
+    0.1
 }
 
 /// What PILCO keeps between trials.

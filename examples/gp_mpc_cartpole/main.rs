@@ -4,14 +4,23 @@
 //! model at every control step.
 //!
 //! `--method gp-mpc-var|gp-mpc-mean|zero-var|pilco` picks the variant (PILCO for the
-//! comparison, with a cost of 1 for every step off the track added to its cost). Prints the per-trial table (policy s:
+//! comparison, with a cost of 0.1 for every step off the track added to its cost). Prints the per-trial table (policy s:
 //! all re-plans of the trial; predicted J: the trial's first plan over H steps),
 //! writes the plots and a checkpoint as the PILCO examples, and with `--report FILE`
 //! the JSON summary with the constraint violations and re-plan times per trial.
 //!
-//! Run: `cargo run --release --example gp_mpc_cartpole [-- --x-max 1.5 --seed 2]`.
+//! `--compare` runs every method of `--methods` on every seed of `--seeds` (a run
+//! whose report is already in `--out` is read, not run again), then prints the
+//! comparison table — seeds solved, experience to solve, constraint violations per
+//! 100 trials, re-plan times — and plots success and violations against the trial
+//! number (`compare.rs`).
+//!
+//! Run: `cargo run --release --example gp_mpc_cartpole [-- --x-max 0.75 --seed 2]`;
+//! `cargo run --release --example gp_mpc_cartpole -- --compare --x-max 0.75 --out cmp`.
 
+#[path = "../common/mod.rs"]
 mod common;
+mod compare;
 
 use clap::Parser;
 use propel::learning::{
@@ -21,7 +30,7 @@ use serde_json::json;
 use std::error::Error;
 
 /// Options: the PILCO examples' plus the method and the bound.
-#[derive(Parser, Debug)]
+#[derive(Parser, Debug, Clone)]
 struct Args {
     #[command(flatten)]
     common: common::Args,
@@ -34,15 +43,73 @@ struct Args {
     /// The planning horizon H (default: `GpMpcConfig`'s).
     #[arg(long)]
     horizon: Option<usize>,
+    /// PILCO's cost of a step off the track (default: `PilcoConfig`'s).
+    #[arg(long)]
+    violation_cost: Option<f64>,
     /// L-BFGS iterations per re-plan (default: `GpMpcConfig`'s).
     #[arg(long)]
     replan_iterations: Option<u64>,
+    /// Run and compare `--methods` over `--seeds` instead of one run.
+    #[arg(long)]
+    compare: bool,
+    /// The methods `--compare` runs.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "gp-mpc-var,gp-mpc-mean,zero-var,pilco"
+    )]
+    methods: Vec<String>,
+    /// The seeds `--compare` runs.
+    #[arg(long, value_delimiter = ',', default_value = "1,2,3,4,5")]
+    seeds: Vec<u64>,
 }
 
 fn main() -> Result<(), Box<dyn Error>> {
     let args = Args::parse();
+    if !args.compare {
+        let summary = run(&args)?;
+        if let Some(path) = &args.common.report {
+            std::fs::write(path, serde_json::to_string_pretty(&summary)?)?;
+            println!("report: {}", path.display());
+        }
+        return Ok(());
+    }
+    let root = args
+        .common
+        .out
+        .clone()
+        .unwrap_or_else(|| "gp_mpc_compare".into());
+    let mut reports = Vec::new();
+    for method in &args.methods {
+        for &seed in &args.seeds {
+            let path = root.join(format!("{method}-seed{seed}.json"));
+            let summary = match std::fs::read_to_string(&path) {
+                Ok(text) => serde_json::from_str(&text)?,
+                Err(_) => {
+                    let mut one = args.clone();
+                    (one.method, one.common.seed) = (method.clone(), seed);
+                    one.common.out = Some(root.join(format!("{method}-seed{seed}")));
+                    let summary = run(&one)?;
+                    std::fs::write(&path, serde_json::to_string_pretty(&summary)?)?;
+                    summary
+                }
+            };
+            reports.push(summary);
+        }
+    }
+    let table = compare::Table::new(&reports)?;
+    println!("{table}");
+    let plot = root.join("comparison.svg");
+    table.plot(&plot)?;
+    println!("plot: {}", plot.display());
+    Ok(())
+}
+
+/// One run of `args.method` on `args.common.seed`: its JSON summary.
+fn run(args: &Args) -> Result<serde_json::Value, Box<dyn Error>> {
     let scenario = Scenario::cart_pole()?;
     let bound = args.x_max.map(|b| StateBound { index: 0, bound: b });
+    let drawn = bound.map(|b| (b.index, b.bound));
     let dt = scenario.system.dt * scenario.horizon as f64;
     let labels = common::state_labels("cart-pole");
     let name = format!("gp-mpc-{}", args.method);
@@ -53,8 +120,11 @@ fn main() -> Result<(), Box<dyn Error>> {
         "pilco" => {
             let mut config = common::config(&args.common);
             config.bound = bound;
+            if let Some(w) = args.violation_cost {
+                config.violation_cost = w;
+            }
             let mut pilco = Pilco::new(scenario, config);
-            common::run(&run_args, &name, &mut pilco, labels)?
+            common::run(&run_args, &name, &mut pilco, labels, drawn)?
         }
         method => {
             let variant = match method {
@@ -85,19 +155,14 @@ fn main() -> Result<(), Box<dyn Error>> {
                 run_args.trials = 2;
             }
             let mut mpc = GpMpc::new(scenario, config);
-            let report = common::run(&run_args, &name, &mut mpc, labels)?;
+            let report = common::run(&run_args, &name, &mut mpc, labels, drawn)?;
             if args.common.smoke {
                 check_smoke(&report)?;
             }
             report
         }
     };
-    let summary = summary(&report, &args.method, bound, dt)?;
-    if let Some(path) = &args.common.report {
-        std::fs::write(path, serde_json::to_string_pretty(&summary)?)?;
-        println!("report: {}", path.display());
-    }
-    Ok(())
+    summary(&report, &args.method, bound, dt)
 }
 
 /// The run's JSON summary (schema in the module docs of the issue: method, seed,
