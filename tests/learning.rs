@@ -8,7 +8,7 @@ use propel::env::CartPole;
 use propel::graph::{Strategy, pilco_graph};
 use propel::learning::{
     Algorithm, BoundPenalty, DynamicsModel, GpMpc, GpMpcConfig, MpcVariant, Observer, Pilco,
-    PilcoConfig, PolicySearch, RecedingHorizon, Runner, Scenario, Silent, StateBound,
+    PilcoConfig, PolicySearch, RESTARTED, RecedingHorizon, Runner, Scenario, Silent, StateBound,
     StateConstraints, Transitions, Trial, TrialSummary,
 };
 use propel::models::Gp;
@@ -444,4 +444,37 @@ fn policy_search_adds_the_constraint_penalty_to_j() {
         );
         assert!((found.prediction.value - r.rollout.value).abs() < 1e-12);
     }
+}
+
+/// A warm start with every action saturated is a stationary point of the squash
+/// (zero gradient): the re-plan then also starts from zero actions and keeps the
+/// better plan, instead of keeping the saturated one.
+#[test]
+fn a_saturated_warm_start_is_replanned_from_zero_actions() {
+    let h = 4;
+    let (plan, scenario) = mpc_plan(h);
+    let x0 = scenario.system.initial.clone();
+    let options = MinimizeOptions {
+        max_iterations: 30,
+        ..MinimizeOptions::default()
+    };
+    let planner = RecedingHorizon {
+        plan: &plan,
+        horizon: h,
+        objective: &StateConstraints::None,
+        options: &options,
+    };
+    let saturated = vec![std::f64::consts::FRAC_PI_2; h];
+    let at_warm = planner.predict(&saturated, &x0).expect("rollout").value;
+    let found = planner.replan(&x0, saturated).expect("re-plan");
+    assert!(
+        found.termination.ends_with(RESTARTED),
+        "{}",
+        found.termination
+    );
+    assert!(
+        found.value < at_warm - 1e-3,
+        "{} against {at_warm}",
+        found.value
+    );
 }

@@ -11,8 +11,8 @@
 //! The variants ([`MpcVariant`]) are configuration of this one program.
 
 use super::{
-    Algorithm, BoundPenalty, DynamicsModel, ModelChoice, Observer, RecedingHorizon, Scenario,
-    SearchOutcome, StateConstraints, Transitions, Trial, shift_blocks,
+    Algorithm, BoundPenalty, DynamicsModel, ModelChoice, Observer, RESTARTED, RecedingHorizon,
+    Scenario, SearchOutcome, StateConstraints, Transitions, Trial, shift_blocks,
 };
 use crate::belief::Gaussian;
 use crate::env::Dynamics;
@@ -252,6 +252,7 @@ where
             notes: Vec::new(),
             first: None,
             best: f64::INFINITY,
+            restarted: 0,
         };
         observer.optimisation_started(0, scenario.horizon);
         let mut data = std::mem::take(&mut self.state.data);
@@ -275,6 +276,13 @@ where
         });
         self.state.data = data;
         let episode = episode?;
+        if controller.restarted > 0 {
+            controller.notes.push(format!(
+                "{} re-plans could not move from the shifted plan (saturated actions) and \
+                 were re-planned from zero actions",
+                controller.restarted
+            ));
+        }
         let (theta, x0) = controller.first.take().ok_or_else(|| Error::Optimisation {
             reason: "the trial had no control step".into(),
         })?;
@@ -331,6 +339,8 @@ struct Controller {
     /// The first plan and the belief it started from.
     first: Option<(crate::optim::Minimum, Gaussian)>,
     best: f64,
+    /// Re-plans whose warm start could not move, re-planned from zero actions.
+    restarted: usize,
 }
 
 impl Controller {
@@ -348,6 +358,9 @@ impl Controller {
         let theta = match found {
             Ok(m) => {
                 self.iterations += m.iterations;
+                if m.termination.ends_with(RESTARTED) {
+                    self.restarted += 1;
+                }
                 self.best = self.best.min(m.value);
                 observer.evaluation(m.value, self.best);
                 let theta = m.x.clone();

@@ -41,7 +41,7 @@ pub use observer::{Observer, Silent};
 pub use pilco::{Pilco, PilcoConfig, PilcoState};
 pub use policy_search::{PolicySearch, SearchOutcome};
 pub use rbf_policy_space::RbfPolicySpace;
-pub use receding_horizon::{RecedingHorizon, shift_blocks};
+pub use receding_horizon::{RESTARTED, RecedingHorizon, shift_blocks};
 pub use report::{RunReport, Trial, TrialSummary};
 pub use runner::{CHECKPOINT, Checkpoint, Runner};
 pub use scenario::Scenario;

@@ -24,6 +24,10 @@ use crate::error::{Error, Result};
 use crate::graph::{BeliefObjective, ObjectiveRollout, Plan};
 use crate::optim::{MinimizeOptions, Minimum, Objective, minimize};
 
+/// What [`RecedingHorizon::replan`] appends to the termination of a plan found from
+/// the plan's own θ after the warm start could not move.
+pub const RESTARTED: &str = "; re-planned from the plan's own θ";
+
 /// Plans an open-loop action sequence on a compiled plan (see the module docs).
 #[derive(Clone, Copy)]
 pub struct RecedingHorizon<'a, O: ?Sized> {
@@ -40,16 +44,41 @@ pub struct RecedingHorizon<'a, O: ?Sized> {
 impl<O: BeliefObjective + ?Sized> RecedingHorizon<'_, O> {
     /// Optimises the action sequence from the state belief `x`, starting at `warm`
     /// (θ, as long as the plan's parameters).
+    ///
+    /// A warm start L-BFGS cannot move from (at most one iteration) is re-planned
+    /// from the plan's own θ as well (for GP-MPC the zero actions), the better kept,
+    /// with [`RESTARTED`] appended to its termination. Such a start is a trap of the
+    /// squashed actions: where every action is saturated at ±max the squash's slope
+    /// is zero, so is the whole gradient, and the shifted plan stays saturated step
+    /// after step. Before this rule, GP-MPC drove the cart off at full force (2–46
+    /// m, 25–37 of 40 steps saturated) in 8 of 75 cart-pole learning trials on seeds
+    /// 1–5, with the track bound and without.
     pub fn replan(&self, x: &Gaussian, warm: Vec<f64>) -> Result<Minimum> {
-        let want = self.plan.params().len();
-        if warm.len() != want {
+        let own = self.plan.params();
+        if warm.len() != own.len() {
             return Err(Error::dims(
                 "warm start of the action sequence",
-                want,
+                own.len(),
                 warm.len(),
             ));
         }
-        minimize(&PlanObjective { planner: self, x }, warm, self.options)
+        let objective = PlanObjective { planner: self, x };
+        let stuck = |m: &Minimum| m.iterations <= 1;
+        let found = minimize(&objective, warm.clone(), self.options);
+        match found {
+            Ok(m) if !stuck(&m) || warm.as_slice() == own => Ok(m),
+            first => {
+                let fresh = minimize(&objective, own.to_vec(), self.options);
+                Ok(match (first, fresh) {
+                    (Ok(m), Ok(f)) if m.value <= f.value => m,
+                    (_, Ok(mut f)) => {
+                        f.termination.push_str(RESTARTED);
+                        f
+                    }
+                    (first, Err(_)) => first?,
+                })
+            }
+        }
     }
 
     /// The rollout of θ from `x`: the predicted beliefs, J and the objective's terms.
