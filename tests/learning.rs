@@ -240,6 +240,26 @@ fn mpc_plan(horizon: usize) -> (propel::graph::Plan, Scenario<CartPole, TrigSatu
     (g.compile(&[Strategy::Exact]).expect("compile"), scenario)
 }
 
+/// A bound on the cart position at half its largest predicted excursion under θ:
+/// active at some steps.
+fn half_excursion(
+    plan: &propel::graph::Plan,
+    theta: &[f64],
+    x0: &propel::belief::Gaussian,
+    h: usize,
+) -> StateBound {
+    let excursion = plan
+        .rollout_at(theta, x0, h)
+        .expect("rollout")
+        .beliefs
+        .iter()
+        .fold(0.0f64, |a, b| a.max(b.mean()[0].abs()));
+    StateBound {
+        index: 0,
+        bound: 0.5 * excursion,
+    }
+}
+
 /// The MPC objective J + Σₜ gₜ, with active chance constraints, mean constraints or
 /// expected violation costs on the cart position, has the gradient of central finite
 /// differences.
@@ -251,17 +271,7 @@ fn gp_mpc_objective_gradient_matches_finite_differences() {
     let mut rng = StdRng::seed_from_u64(11);
     let theta: Vec<f64> = (0..h).map(|_| rng.random_range(-1.5..1.5)).collect();
     let options = MinimizeOptions::default();
-    // A bound at half the predicted cart excursion: active at some steps.
-    let excursion = plan
-        .rollout_at(&theta, &x0, h)
-        .expect("rollout")
-        .beliefs
-        .iter()
-        .fold(0.0f64, |a, b| a.max(b.mean()[0].abs()));
-    let bound = StateBound {
-        index: 0,
-        bound: 0.5 * excursion,
-    };
+    let bound = half_excursion(&plan, &theta, &x0, h);
     let objectives = [MpcVariant::Var, MpcVariant::Mean]
         .map(|variant| {
             let config = GpMpcConfig {
@@ -402,16 +412,7 @@ fn policy_search_adds_the_constraint_penalty_to_j() {
     let (plan, scenario) = mpc_plan(h);
     let x0 = scenario.system.initial.clone();
     let theta: Vec<f64> = vec![1.0, -1.0, 1.0, -1.0];
-    let excursion = plan
-        .rollout_at(&theta, &x0, h)
-        .expect("rollout")
-        .beliefs
-        .iter()
-        .fold(0.0f64, |a, b| a.max(b.mean()[0].abs()));
-    let bound = StateBound {
-        index: 0,
-        bound: 0.5 * excursion,
-    };
+    let bound = half_excursion(&plan, &theta, &x0, h);
     let constraints = BoundPenalty::new(bound).chance().expect("constraints");
     let options = MinimizeOptions {
         max_iterations: 5,
