@@ -322,10 +322,12 @@ fn gp_mpc_objective_gradient_matches_finite_differences() {
 }
 
 /// A bound no trajectory can keep (x_max = 0) still gives a finite run that reports
-/// the violation, for every variant.
+/// the violation, for every variant, with the model conditioned within the trial and
+/// without.
 #[test]
 fn an_infeasible_bound_runs_and_reports_violations() {
-    for variant in [MpcVariant::Var, MpcVariant::Mean, MpcVariant::ZeroVar] {
+    let variants = [MpcVariant::Var, MpcVariant::Mean, MpcVariant::ZeroVar];
+    for (variant, condition) in variants.into_iter().flat_map(|v| [(v, false), (v, true)]) {
         let bound = StateBound {
             index: 0,
             bound: 0.0,
@@ -335,6 +337,7 @@ fn an_infeasible_bound_runs_and_reports_violations() {
             horizon: 3,
             first_iterations: 4,
             constraint: Some(BoundPenalty::new(bound)),
+            condition_within_trial: condition,
             ..GpMpcConfig::default()
         };
         config.replan.max_iterations = 2;
@@ -348,6 +351,11 @@ fn an_infeasible_bound_runs_and_reports_violations() {
         );
         assert!(t.summary.real_cost.is_finite());
         assert_eq!(t.replan_seconds.len(), t.actions.len());
+        assert!(
+            t.notes.iter().all(|n| !n.contains("not conditioned")),
+            "{:?}",
+            t.notes
+        );
         // The pendulum's bound on its angular velocity x[0] = 0 is violated.
         let worst = t
             .states

@@ -686,6 +686,50 @@ proptest! {
 }
 
 proptest! {
+    #![proptest_config(config(16))]
+
+    /// Conditioning a GP on new points one at a time (the O(n²) extension) gives the
+    /// GP built afresh on all the points: the same posterior weights, variance term
+    /// and moments.
+    #[test]
+    fn conditioning_on_new_points_equals_a_fresh_gp(seed in any::<u64>()) {
+        let mut rng = StdRng::seed_from_u64(seed);
+        let d = rng.random_range(1..5);
+        let e = rng.random_range(1..4);
+        let n = rng.random_range(3..12);
+        let more = rng.random_range(1..6);
+        let (x, y, h) = data(&mut rng, n + more, d, e);
+        let mut gp = Gp::new(x.rows(0, n).into_owned(), y.rows(0, n).into_owned(), h.clone()).expect("gp");
+        for i in n..n + more {
+            let (xi, yi): (Vec<f64>, Vec<f64>) = (x.row(i).iter().copied().collect(), y.row(i).iter().copied().collect());
+            gp = gp.condition(&xi, &yi).expect("condition");
+        }
+        let fresh = Gp::new(x, y, h).expect("fresh gp");
+        prop_assert_eq!(&gp.data().inputs, &fresh.data().inputs);
+        for a in 0..e {
+            rel_close("β", &DMatrix::from_column_slice(n + more, 1, gp.summary().beta[a].as_slice()), &DMatrix::from_column_slice(n + more, 1, fresh.summary().beta[a].as_slice()), 1e-8)?;
+        }
+        let g = gaussian(&mut rng, d, 0.3);
+        let (ours, theirs) = (gp.propagate(&g).expect("moments"), fresh.propagate(&g).expect("moments"));
+        rel_close("mean", &DMatrix::from_column_slice(e, 1, ours.mean.as_slice()), &DMatrix::from_column_slice(e, 1, theirs.mean.as_slice()), 1e-9)?;
+        rel_close("covariance", &ours.cov, &theirs.cov, 1e-8)?;
+        rel_close("input-output", &ours.io, &theirs.io, 1e-8)?;
+    }
+
+    #[test]
+    fn conditioning_rejects_bad_points(seed in any::<u64>()) {
+        let mut rng = StdRng::seed_from_u64(seed);
+        let d = rng.random_range(1..4);
+        let e = rng.random_range(1..3);
+        let g = gp(&mut rng, d, e);
+        let x: Vec<f64> = g.data().inputs.row(0).iter().copied().collect();
+        prop_assert!(g.condition(&x[..d - 1], &vec![0.0; e]).is_err());
+        prop_assert!(g.condition(&x, &vec![0.0; e + 1]).is_err());
+        prop_assert!(g.condition(&x, &vec![f64::NAN; e]).is_err());
+    }
+}
+
+proptest! {
     #![proptest_config(config(12))]
 
     #[test]

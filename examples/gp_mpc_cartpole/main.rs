@@ -49,6 +49,9 @@ struct Args {
     /// L-BFGS iterations per re-plan (default: `GpMpcConfig`'s).
     #[arg(long)]
     replan_iterations: Option<u64>,
+    /// Condition the GP-MPC model on every transition of a trial as it comes.
+    #[arg(long)]
+    condition: bool,
     /// Run and compare `--methods` over `--seeds` instead of one run.
     #[arg(long)]
     compare: bool,
@@ -136,6 +139,7 @@ fn run(args: &Args) -> Result<serde_json::Value, Box<dyn Error>> {
             let mut config = GpMpcConfig {
                 variant,
                 constraint: bound.map(BoundPenalty::new),
+                condition_within_trial: args.condition,
                 ..GpMpcConfig::default()
             };
             if let Some(h) = args.horizon {

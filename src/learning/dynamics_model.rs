@@ -92,6 +92,39 @@ impl DynamicsModel {
         Ok(model)
     }
 
+    /// The model conditioned on more transitions (`inputs` n×D, `targets` n×E, in
+    /// the model's convention) with its hyper-parameters fixed: the full GP extended
+    /// point by point in O(n²) each ([`Gp::condition`]). `None` for FITC, which is
+    /// kept as fitted (its inducing inputs would have to move with the data).
+    pub fn condition(&self, inputs: &DMatrix<f64>, targets: &DMatrix<f64>) -> Result<Option<Self>> {
+        let DynamicsModel::Full(gp) = self else {
+            return Ok(None);
+        };
+        if targets.nrows() != inputs.nrows() {
+            return Err(crate::Error::dims(
+                "new GP targets (rows = new points)",
+                inputs.nrows(),
+                targets.nrows(),
+            ));
+        }
+        let mut gp = gp.clone();
+        for r in 0..inputs.nrows() {
+            let x: Vec<f64> = inputs.row(r).iter().copied().collect();
+            let y: Vec<f64> = targets.row(r).iter().copied().collect();
+            gp = gp.condition(&x, &y)?;
+        }
+        Ok(Some(DynamicsModel::Full(gp)))
+    }
+
+    /// The training data (inputs n×D, targets n×E).
+    pub fn training_data(&self) -> (&DMatrix<f64>, &DMatrix<f64>) {
+        let data = match self {
+            DynamicsModel::Full(gp) => gp.data(),
+            DynamicsModel::Sparse(gp) => &gp.data().gp,
+        };
+        (&data.inputs, &data.targets)
+    }
+
     /// The fitted log hyper-parameters ((D+2)×E).
     pub fn log_hyp(&self) -> &DMatrix<f64> {
         match self {

@@ -64,6 +64,12 @@ pub struct GpMpcConfig {
     pub inducing: usize,
     /// GP hyper-parameter training.
     pub model_training: TrainingOptions,
+    /// Whether the model is conditioned on every transition of the trial as it is
+    /// observed (hyper-parameters fixed, [`DynamicsModel::condition`]), so that each
+    /// re-plan sees the data up to its step; otherwise the model stays as fitted
+    /// before the trial. FITC models are never conditioned.
+    #[serde(default)]
+    pub condition_within_trial: bool,
 }
 
 impl Default for GpMpcConfig {
@@ -95,6 +101,7 @@ impl Default for GpMpcConfig {
             sparse_above: 700,
             inducing: 300,
             model_training: TrainingOptions::default(),
+            condition_within_trial: false,
         }
     }
 }
@@ -177,8 +184,8 @@ where
                 pilco_graph(layout, self.actions()?, model, cost)?
             }
             MpcVariant::ZeroVar => {
-                let (inputs, targets) = self.state.data.model_data(layout)?;
-                let mean = GpMean::new(model.log_hyp().clone(), inputs, targets)?;
+                let (inputs, targets) = model.training_data();
+                let mean = GpMean::new(model.log_hyp().clone(), inputs.clone(), targets.clone())?;
                 pilco_graph(layout, self.actions()?, mean, cost)?
             }
         };
@@ -233,7 +240,7 @@ where
         let gp_seconds = clock.elapsed().as_secs_f64();
 
         observer.phase(trial, "planning at every step");
-        let plan = self.plan(model)?;
+        let plan = self.plan(model.clone())?;
         let objective = self.config.constraints()?;
         let block = scenario.max_u.len();
         let actions = self.actions()?;
@@ -253,26 +260,39 @@ where
             first: None,
             best: f64::INFINITY,
             restarted: 0,
+            model,
+            last: None,
         };
         observer.optimisation_started(0, scenario.horizon);
         let mut data = std::mem::take(&mut self.state.data);
         let this = &*self;
+        // The plan on the model conditioned on the trial's transitions so far, once
+        // there are any (with `condition_within_trial`).
+        let mut conditioned = None;
         let episode = this.scenario.run_episode(rng, &mut data, |obs, _| {
+            let clock = Instant::now();
+            if this.config.condition_within_trial
+                && let Some(p) = controller.condition(this, obs)?
+            {
+                conditioned = Some(p);
+            }
             let x = this.belief(obs)?;
             let options = match controller.first {
                 None => &first_options,
                 Some(_) => &this.config.replan,
             };
             let planner = RecedingHorizon {
-                plan: &plan,
+                plan: conditioned.as_ref().unwrap_or(&plan),
                 horizon: this.config.horizon,
                 objective: &objective,
                 options,
             };
-            let theta = controller.step(&planner, &x, observer)?;
+            let theta = controller.step(&planner, &x, observer, clock)?;
             // The open-loop action reads no state: any point of its input size.
             let u = actions.evaluate_with(&theta[..block], &DVector::zeros(actions.input_dim()))?;
-            Ok(u.mean.as_slice().to_vec())
+            let u = u.mean.as_slice().to_vec();
+            controller.last = Some((obs.to_vec(), u.clone()));
+            Ok(u)
         });
         self.state.data = data;
         let episode = episode?;
@@ -341,18 +361,55 @@ struct Controller {
     best: f64,
     /// Re-plans whose warm start could not move, re-planned from zero actions.
     restarted: usize,
+    /// The model the current plan was compiled on.
+    model: DynamicsModel,
+    /// The last observation and the action applied there.
+    last: Option<(Vec<f64>, Vec<f64>)>,
 }
 
 impl Controller {
+    /// Conditions the model on the transition that ended at `obs` (from the last
+    /// observation and action) and returns the plan compiled on it. A model that
+    /// cannot be conditioned (FITC, or a transition the factorisation rejects) is
+    /// kept (`None`), and for the latter the notes say so.
+    fn condition<D, C>(&mut self, mpc: &GpMpc<D, C>, obs: &[f64]) -> Result<Option<Plan>>
+    where
+        D: Dynamics + Clone,
+        C: ExactMoments + Evaluate + Clone + Send + Sync + std::fmt::Debug + 'static,
+    {
+        let Some((x, u)) = self.last.take() else {
+            return Ok(None);
+        };
+        let mut step = Transitions::default();
+        step.push(x, u, obs.to_vec());
+        let (inputs, targets) = step.model_data(&mpc.scenario.layout)?;
+        match self.model.condition(&inputs, &targets) {
+            Ok(Some(model)) => {
+                let plan = mpc.plan(model.clone())?;
+                self.model = model;
+                Ok(Some(plan))
+            }
+            Ok(None) => Ok(None),
+            Err(e) => {
+                self.notes.push(format!(
+                    "step {}: the model was not conditioned on the last transition ({e})",
+                    self.seconds.len()
+                ));
+                Ok(None)
+            }
+        }
+    }
+
     /// Re-plans from `x` and returns the plan to apply; a re-plan that fails keeps the
-    /// shifted warm start (and says so in the notes).
+    /// shifted warm start (and says so in the notes). The step's time counts from
+    /// `clock` (started before any conditioning of the model).
     fn step<O: BeliefObjective + ?Sized>(
         &mut self,
         planner: &RecedingHorizon<'_, O>,
         x: &Gaussian,
         observer: &mut dyn Observer,
+        clock: Instant,
     ) -> Result<Vec<f64>> {
-        let clock = Instant::now();
         let found = planner.replan(x, self.warm.clone());
         self.seconds.push(clock.elapsed().as_secs_f64());
         let theta = match found {

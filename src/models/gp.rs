@@ -1,5 +1,6 @@
 //! The full GP dynamics model: SE-ARD kernel, E independent outputs on shared inputs.
 
+use super::conditioning::extend_full_posterior;
 use super::fast_moments::{MomentMatcher, MomentWorkspace};
 use super::moment_matching::{GpSummary, gp_moments, predict_summary};
 use super::posterior::full_posterior;
@@ -168,6 +169,40 @@ impl Gp {
             &hyp,
         )?
         .summary)
+    }
+
+    /// The GP conditioned on one more training point, input `x` (D) and targets `y`
+    /// (E), with the hyper-parameters fixed, in O(n²) per output
+    /// ([`extend_full_posterior`]); the same GP as [`Gp::new`] on the extended data.
+    ///
+    /// ```
+    /// use nalgebra::{DMatrix, dmatrix, dvector};
+    /// use propel::models::Gp;
+    /// let x = DMatrix::from_fn(10, 1, |i, _| i as f64 / 2.0 - 2.5);
+    /// let gp = Gp::new(x.clone(), x.map(f64::sin), dmatrix![0.0; 0.0; -3.0]).unwrap();
+    /// let more = gp.condition(&[3.0], &[3.0f64.sin()]).unwrap();
+    /// let (m, _) = more.predict(&dvector![3.0]).unwrap();
+    /// assert!((m[0] - 3.0f64.sin()).abs() < 1e-3);
+    /// ```
+    pub fn condition(&self, x: &[f64], y: &[f64]) -> Result<Gp> {
+        let summary = extend_full_posterior(&self.summary, &self.data.targets, x, y)?;
+        let grow = |m: &DMatrix<f64>, row: &[f64]| {
+            let n = m.nrows();
+            let mut out = m.clone().insert_row(n, 0.0);
+            out.row_mut(n).copy_from_slice(row);
+            out
+        };
+        Ok(Gp {
+            data: GpData {
+                inputs: grow(&self.data.inputs, x),
+                targets: grow(&self.data.targets, y),
+                log_hyp: self.data.log_hyp.clone(),
+            },
+            matcher: MomentMatcher::new(&summary),
+            pool: WorkspacePool::default(),
+            summary,
+            jitter: self.jitter,
+        })
     }
 
     /// Latent predictive mean and variance (without noise) at the point `x`.

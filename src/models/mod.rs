@@ -2,6 +2,7 @@
 //! [`GpMean`], all with the SE-ARD [`kernel`] and exact moment matching
 //! ([`moment_matching`]).
 
+pub mod conditioning;
 pub mod fantasy;
 pub mod fast_moments;
 pub mod fitc_training;
