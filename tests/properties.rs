@@ -228,16 +228,19 @@ fn finite_differences<N: ExactMoments>(
 /// The largest condition number of the mean-only GP's K_a + σ_n²I (σ_n forced when
 /// given, as the RBF policy does).
 fn gram_condition(gp: &GpMean, forced_sn: Option<f64>) -> f64 {
-    let (n, d) = gp.inputs.shape();
-    (0..gp.targets.ncols())
+    let (n, d) = gp.inputs().shape();
+    (0..gp.targets().ncols())
         .map(|a| {
-            let sf2 = (2.0 * gp.log_hyp[(d, a)]).exp();
+            let sf2 = (2.0 * gp.log_hyp()[(d, a)]).exp();
             let sf2 = if forced_sn.is_some() { 1.0 } else { sf2 };
-            let sn2 = forced_sn.unwrap_or((gp.log_hyp[(d + 1, a)]).exp()).powi(2);
+            let sn2 = forced_sn
+                .unwrap_or((gp.log_hyp()[(d + 1, a)]).exp())
+                .powi(2);
             let k = DMatrix::from_fn(n, n, |i, j| {
                 let r2: f64 = (0..d)
                     .map(|k| {
-                        ((gp.inputs[(i, k)] - gp.inputs[(j, k)]) / gp.log_hyp[(k, a)].exp()).powi(2)
+                        ((gp.inputs()[(i, k)] - gp.inputs()[(j, k)]) / gp.log_hyp()[(k, a)].exp())
+                            .powi(2)
                     })
                     .sum();
                 sf2 * (-0.5 * r2).exp() + if i == j { sn2 } else { 0.0 }
@@ -455,16 +458,16 @@ fn mean_fn(
     node: &GpMean,
     forced: bool,
 ) -> impl Fn(&DVector<f64>, &mut StdRng) -> DVector<f64> + Sync {
-    let d = node.inputs.ncols();
-    let e = node.targets.ncols();
-    let mut hyp = node.log_hyp.clone();
+    let d = node.inputs().ncols();
+    let e = node.targets().ncols();
+    let mut hyp = node.log_hyp().clone();
     if forced {
         for a in 0..e {
             hyp[(d, a)] = 0.0;
             hyp[(d + 1, a)] = 0.01f64.ln();
         }
     }
-    let x = node.inputs.clone();
+    let x = node.inputs().clone();
     let betas: Vec<DVector<f64>> = (0..e)
         .map(|a| {
             let mut k = DMatrix::from_fn(x.nrows(), x.nrows(), |i, j| {
@@ -478,7 +481,7 @@ fn mean_fn(
             }
             k.cholesky()
                 .expect("kernel")
-                .solve(&node.targets.column(a).into_owned())
+                .solve(&node.targets().column(a).into_owned())
         })
         .collect();
     move |p: &DVector<f64>, _: &mut StdRng| {
@@ -714,6 +717,26 @@ proptest! {
         rel_close("mean", &DMatrix::from_column_slice(e, 1, ours.mean.as_slice()), &DMatrix::from_column_slice(e, 1, theirs.mean.as_slice()), 1e-9)?;
         rel_close("covariance", &ours.cov, &theirs.cov, 1e-8)?;
         rel_close("input-output", &ours.io, &theirs.io, 1e-8)?;
+    }
+
+    /// A mean-only GP at its own parameters (weights solved once and kept) gives the
+    /// moments and point values of the path that solves at parameters handed in.
+    #[test]
+    fn gp_mean_at_its_own_parameters_equals_the_parameter_path(seed in any::<u64>()) {
+        use propel::node::Evaluate;
+        let mut rng = StdRng::seed_from_u64(seed);
+        let d = rng.random_range(1..5);
+        let e = rng.random_range(1..4);
+        let node = gp_mean(&mut rng, d, e);
+        let g = gaussian(&mut rng, d, 0.3);
+        let own = node.params();
+        let (kept, solved) = (node.propagate(&g).expect("kept"), node.moments_with(&own, g.mean(), g.cov()).expect("solved"));
+        rel_close("mean", &DMatrix::from_column_slice(e, 1, kept.mean.as_slice()), &DMatrix::from_column_slice(e, 1, solved.mean.as_slice()), 1e-12)?;
+        rel_close("covariance", &kept.cov, &solved.cov, 1e-12)?;
+        rel_close("input-output", &kept.io, &solved.io, 1e-12)?;
+        let x = g.mean().clone();
+        let (kept, solved) = (node.evaluate(&x).expect("kept"), node.evaluate_with(&own, &x).expect("solved"));
+        rel_close("point", &DMatrix::from_column_slice(e, 1, kept.mean.as_slice()), &DMatrix::from_column_slice(e, 1, solved.mean.as_slice()), 1e-12)?;
     }
 
     #[test]

@@ -178,11 +178,16 @@ impl Gp {
     /// ```
     /// use nalgebra::{DMatrix, dmatrix, dvector};
     /// use propel::models::Gp;
+    /// let hyp = dmatrix![0.0; 0.0; -3.0];
     /// let x = DMatrix::from_fn(10, 1, |i, _| i as f64 / 2.0 - 2.5);
-    /// let gp = Gp::new(x.clone(), x.map(f64::sin), dmatrix![0.0; 0.0; -3.0]).unwrap();
+    /// let gp = Gp::new(x.clone(), x.map(f64::sin), hyp.clone()).unwrap();
     /// let more = gp.condition(&[3.0], &[3.0f64.sin()]).unwrap();
-    /// let (m, _) = more.predict(&dvector![3.0]).unwrap();
-    /// assert!((m[0] - 3.0f64.sin()).abs() < 1e-3);
+    /// let all = x.insert_row(10, 3.0);
+    /// let fresh = Gp::new(all.clone(), all.map(f64::sin), hyp).unwrap();
+    /// let at = dvector![3.0];
+    /// let ((m, v), (mf, vf)) = (more.predict(&at).unwrap(), fresh.predict(&at).unwrap());
+    /// assert!((m[0] - mf[0]).abs() < 1e-10 && (v[0] - vf[0]).abs() < 1e-10);
+    /// assert!(v[0] < gp.predict(&at).unwrap().1[0]);
     /// ```
     pub fn condition(&self, x: &[f64], y: &[f64]) -> Result<Gp> {
         let summary = extend_full_posterior(&self.summary, &self.data.targets, x, y)?;

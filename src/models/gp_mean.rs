@@ -2,7 +2,7 @@
 //! core of the RBF-network policy.
 
 use super::moment_adjoint::MeanGpAdjoint;
-use super::moment_matching::{gp_moments, predict_summary};
+use super::moment_matching::{GpSummary, gp_moments, predict_summary};
 use super::posterior::mean_posterior;
 use crate::belief::{Gaussian, Moments};
 use crate::derivatives::MomentAdjoint;
@@ -14,6 +14,7 @@ use crate::node::{
 use crate::scalar::Scalar;
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
+use std::sync::OnceLock;
 
 /// pilco's fixed diagonal jitter on the covariance of the mean-only GP.
 pub const MEAN_ONLY_JITTER: f64 = 1e-6;
@@ -25,14 +26,52 @@ pub const MEAN_ONLY_JITTER: f64 = 1e-6;
 /// Parameters ([`Node::params`]): `[vec(log_hyp); vec(inputs); vec(targets)]`
 /// (pilco's alphabetical field order), so that training inputs and targets can be
 /// optimised like any parameter.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+///
+/// At its own parameters (a plan that does not optimise them, as Zero-Var's dynamics)
+/// the moments and their input adjoint reuse the weights β, computed once on first
+/// use; at parameters handed in (an RBF policy being optimised) every evaluation
+/// solves with the Gram matrix at those parameters.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(try_from = "GpMeanData", into = "GpMeanData")]
 pub struct GpMean {
-    /// (D+2)×E log hyper-parameters.
-    pub log_hyp: DMatrix<f64>,
-    /// n×D centres.
-    pub inputs: DMatrix<f64>,
-    /// n×E targets.
-    pub targets: DMatrix<f64>,
+    log_hyp: DMatrix<f64>,
+    inputs: DMatrix<f64>,
+    targets: DMatrix<f64>,
+    /// The posterior at the node's own parameters, once computed.
+    posterior: OnceLock<GpSummary<f64>>,
+}
+
+/// A [`GpMean`]'s stored form.
+#[derive(Serialize, Deserialize)]
+struct GpMeanData {
+    log_hyp: DMatrix<f64>,
+    inputs: DMatrix<f64>,
+    targets: DMatrix<f64>,
+}
+
+impl TryFrom<GpMeanData> for GpMean {
+    type Error = Error;
+    fn try_from(d: GpMeanData) -> Result<Self> {
+        GpMean::new(d.log_hyp, d.inputs, d.targets)
+    }
+}
+
+impl From<GpMean> for GpMeanData {
+    fn from(g: GpMean) -> Self {
+        GpMeanData {
+            log_hyp: g.log_hyp,
+            inputs: g.inputs,
+            targets: g.targets,
+        }
+    }
+}
+
+impl PartialEq for GpMean {
+    fn eq(&self, other: &Self) -> bool {
+        self.log_hyp == other.log_hyp
+            && self.inputs == other.inputs
+            && self.targets == other.targets
+    }
 }
 
 impl GpMean {
@@ -56,7 +95,32 @@ impl GpMean {
             log_hyp,
             inputs,
             targets,
+            posterior: OnceLock::new(),
         })
+    }
+
+    /// (D+2)×E log hyper-parameters.
+    pub fn log_hyp(&self) -> &DMatrix<f64> {
+        &self.log_hyp
+    }
+
+    /// n×D centres.
+    pub fn inputs(&self) -> &DMatrix<f64> {
+        &self.inputs
+    }
+
+    /// n×E targets.
+    pub fn targets(&self) -> &DMatrix<f64> {
+        &self.targets
+    }
+
+    /// The posterior at the node's own parameters (computed on first use).
+    fn posterior(&self) -> Result<&GpSummary<f64>> {
+        if let Some(p) = self.posterior.get() {
+            return Ok(p);
+        }
+        let p = mean_posterior(&self.inputs, &self.targets, &self.log_hyp, MEAN_ONLY_JITTER)?;
+        Ok(self.posterior.get_or_init(|| p))
     }
 }
 
@@ -117,12 +181,32 @@ impl ExactMoments for GpMean {
         mean_gp_moments(&hyp, &inputs, &targets, m, s)
     }
 
+    fn moments<T: Scalar>(&self, m: &DVector<T>, s: &DMatrix<T>) -> Result<Moments<T>> {
+        check_input(self, None, m, s)?;
+        gp_moments(&self.posterior()?.cast(), m, s)
+    }
+
     fn moments_with_adjoint(
         &self,
         params: Option<&[f64]>,
         input: &Gaussian,
     ) -> Option<Result<Box<dyn MomentAdjoint>>> {
-        Some(mean_gp_adjoint(self, params, input, |_| {}, Vec::new()))
+        if params.is_some() {
+            return Some(mean_gp_adjoint(self, params, input, |_| {}, Vec::new()));
+        }
+        let adjoint = || -> Result<Box<dyn MomentAdjoint>> {
+            check_input(self, None, input.mean(), input.cov())?;
+            let post = self.posterior()?;
+            Ok(Box::new(MeanGpAdjoint::at_weights(
+                &self.inputs,
+                &self.log_hyp,
+                post.beta.clone(),
+                MEAN_ONLY_JITTER,
+                input.mean(),
+                input.cov(),
+            )?))
+        };
+        Some(adjoint())
     }
 }
 
@@ -161,6 +245,11 @@ impl Evaluate for GpMean {
         let (n, d) = self.inputs.shape();
         let (hyp, inputs, targets) = split_params(p, d, n, self.targets.ncols());
         mean_gp_value(&hyp, &inputs, &targets, x)
+    }
+
+    fn evaluate<T: Scalar>(&self, x: &DVector<T>) -> Result<Prediction<T>> {
+        check_point(self, x)?;
+        Ok(predict_summary(&self.posterior()?.cast(), x))
     }
 }
 

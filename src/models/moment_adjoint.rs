@@ -88,9 +88,41 @@ impl MeanGpAdjoint {
             beta.push(f.solve_vec(&targets.column(a).into_owned()));
             factors.push(f);
         }
+        let mut adjoint = Self::at_weights(inputs, log_hyp, beta, jitter, m, s)?;
+        if with_params {
+            adjoint.factors = factors;
+            adjoint.fixed_rows = fixed_rows;
+            adjoint.with_params = true;
+        }
+        Ok(adjoint)
+    }
+
+    /// As [`new`](Self::new) without the parameter part, for the weights `beta`
+    /// (per output, length n) already solved: the adjoint with respect to the input
+    /// mean and covariance only, without refactorising the Gram matrices.
+    pub fn at_weights(
+        inputs: &DMatrix<f64>,
+        log_hyp: &DMatrix<f64>,
+        beta: Vec<DVector<f64>>,
+        jitter: f64,
+        m: &DVector<f64>,
+        s: &DMatrix<f64>,
+    ) -> Result<Self> {
+        let (n, d) = inputs.shape();
+        let e = beta.len();
+        if log_hyp.nrows() != d + 2 || log_hyp.ncols() != e {
+            return Err(Error::dims(
+                "mean-only GP log hyper-parameters",
+                d + 2,
+                log_hyp.nrows(),
+            ));
+        }
+        if let Some(b) = beta.iter().find(|b| b.len() != n) {
+            return Err(Error::dims("mean-only GP weights", n, b.len()));
+        }
         let summary = GpSummary {
             centres: vec![inputs.clone(); e],
-            beta: beta.clone(),
+            beta,
             log_hyp: log_hyp.clone(),
             variance: VarianceTerm::MeanOnly(jitter),
         };
@@ -101,11 +133,11 @@ impl MeanGpAdjoint {
             s: s.clone(),
             inputs: inputs.clone(),
             log_hyp: log_hyp.clone(),
-            beta,
-            factors,
-            fixed_rows,
+            beta: summary.beta,
+            factors: Vec::new(),
+            fixed_rows: Vec::new(),
             jitter,
-            with_params,
+            with_params: false,
         })
     }
 }

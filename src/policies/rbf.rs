@@ -97,8 +97,8 @@ impl ExactMoments for RbfPolicy {
 impl RbfPolicy {
     /// Splits θ and forces σ_f = 1, σ_n = 0.01.
     fn forced<T: Scalar>(&self, p: &[T]) -> (DMatrix<T>, DMatrix<T>, DMatrix<T>) {
-        let (n, d) = self.gp.inputs.shape();
-        let u = self.gp.targets.ncols();
+        let (n, d) = self.gp.inputs().shape();
+        let u = self.gp.targets().ncols();
         let (mut hyp, inputs, targets) = crate::models::gp_mean::split_params(p, d, n, u);
         for a in 0..u {
             hyp[(d, a)] = T::cst(FORCED[0]);
