@@ -9,14 +9,15 @@
 //! `policy_basis/exact_J_grad/<N>`, the exact gradient at n = 100 with N ∈ {10, 20, 50}
 //! basis functions (the cost of the policy's parameter adjoint).
 
+#[path = "support/mod.rs"]
+mod support;
+
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use nalgebra::{DMatrix, DVector};
 use propel::belief::Gaussian;
 use propel::costs::TrigSaturatingCost;
-use propel::env::{CartPole, random_transitions};
 use propel::graph::{PilcoLayout, Plan, Strategy, pilco_graph};
-use propel::models::{Gp, TrainingOptions};
-use propel::optim::MinimizeOptions;
+use propel::models::Gp;
 use propel::policies::{RbfPolicy, Squashed};
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
@@ -29,22 +30,7 @@ const H: usize = 40;
 /// transitions.
 fn setup(n: usize, basis: usize) -> (Gp, Squashed<RbfPolicy>, TrigSaturatingCost, Gaussian) {
     let mut rng = StdRng::seed_from_u64(11);
-    let cart_pole = CartPole::default();
-    let (states, actions, mut next) =
-        random_transitions(&cart_pole, n, &[1.0, 2.0, 6.0, PI], 10.0, 0.1, &mut rng);
-    next.iter_mut()
-        .for_each(|v| *v += 0.01 * rng.random_range(-1.0..1.0));
-    let (inputs, targets) = PilcoLayout::cart_pole()
-        .model_data(&states, &actions, &next)
-        .expect("data");
-    let options = TrainingOptions {
-        optimizer: MinimizeOptions {
-            max_iterations: 100,
-            ..MinimizeOptions::default()
-        },
-        ..TrainingOptions::default()
-    };
-    let (gp, _) = Gp::fit(inputs, targets, &options).expect("GP");
+    let gp = support::cart_pole_gp(n, &mut rng);
     let centres = DMatrix::from_fn(basis, 5, |_, _| rng.random_range(-1.0..1.0));
     let actions = DMatrix::from_fn(basis, 1, |_, _| rng.random_range(-1.0..1.0));
     let mut hyp = DMatrix::zeros(7, 1);
