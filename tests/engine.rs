@@ -11,7 +11,7 @@
 use nalgebra::{DMatrix, DVector};
 use propel::Error;
 use propel::belief::Gaussian;
-use propel::costs::{ChanceConstraint, QuadraticCost, Side, TrigSaturatingCost};
+use propel::costs::{ChanceConstraint, QuadraticCost, TrigSaturatingCost};
 use propel::graph::{ExactNode, GraphBuilder, PilcoLayout, Plan, Strategy, pilco_graph};
 use propel::models::Gp;
 use propel::policies::{LinearPolicy, OpenLoop, RbfPolicy, Squashed};
@@ -750,15 +750,9 @@ proptest! {
         prop_assert!((out.value - out.rollout.value - penalty).abs() <= 1e-12 * out.value.abs().max(1.0));
         for (t, term) in out.terms.iter().enumerate() {
             let b = &out.rollout.beliefs[t + 1];
-            // m + zσ ≤ b (upper; m − zσ ≥ b lower) with z = Φ⁻¹(1 − δ), in closed form.
             let want: f64 = c.constraints.iter().map(|k| {
-                let (m, sd) = (b.mean()[k.index], b.cov()[(k.index, k.index)].sqrt());
-                let z = statrs::distribution::ContinuousCDF::inverse_cdf(&statrs::distribution::Normal::standard(), 1.0 - k.delta);
-                let excess = match k.side {
-                    Side::Upper => m + z * sd - k.bound,
-                    Side::Lower => k.bound - (m - z * sd),
-                };
-                k.weight * excess.max(0.0).powi(2)
+                let p: f64 = k.violation_probability(b.mean(), b.cov()).expect("p");
+                k.weight * (p - k.delta).max(0.0).powi(2)
             }).sum();
             prop_assert!((term - want).abs() <= 1e-12 * want.max(1.0), "term {t}");
         }

@@ -6,7 +6,6 @@ use crate::graph::BeliefObjective;
 use crate::scalar::{Scalar, normal_cdf};
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
-use statrs::distribution::{ContinuousCDF, Normal};
 
 /// Which side of the bound violates the constraint.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -17,32 +16,18 @@ pub enum Side {
     Lower,
 }
 
-/// The chance constraint P(xᵢ violates a bound b) ≤ δ on the state belief of every
-/// step. For a Gaussian marginal it is the deterministic constraint on the mean and
-/// standard deviation σᵢ = √Sᵢᵢ that Kamthe & Deisenroth (2018) solve,
-/// mᵢ + z σᵢ ≤ b for an upper bound (mᵢ − z σᵢ ≥ b for a lower one) with
-/// z = Φ⁻¹(1 − δ), and its objective term is the squared excess in state units,
-/// gₜ = w · max(0, mᵢ − b + z σᵢ)² (upper): zero while the constraint holds,
-/// continuously differentiable, so L-BFGS can follow it.
-///
-/// Not a penalty on the excess probability max(0, pₜ − δ)²: Φ saturates, so a plan
-/// whose predicted cart is well past the track has p ≈ 1 and almost no gradient back,
-/// and near δ the square of a small excess is flat. With the excess in state units the
-/// push back grows with the distance. Where Sᵢᵢ = 0 the term is that of the mean.
+/// The chance constraint P(xᵢ violates `bound`) ≤ δ on the state belief of every step,
+/// as the objective term gₜ = w · max(0, pₜ − δ)² with pₜ = Φ((mᵢ − b)/√Sᵢᵢ) for an
+/// upper bound (Φ((b − mᵢ)/√Sᵢᵢ) for a lower one): zero while the constraint holds,
+/// continuously differentiable everywhere, so L-BFGS can follow it.
 ///
 /// ```
 /// use nalgebra::{dmatrix, dvector};
 /// use propel::costs::ChanceConstraint;
-/// use propel::graph::BeliefObjective;
 /// let c = ChanceConstraint::upper(0, 1.0, 0.05, 100.0).unwrap();
 /// // m = 1 is on the bound: half the mass violates it.
-/// let (m, s) = (dvector![1.0, 0.0], dmatrix![0.01, 0.0; 0.0, 0.01]);
-/// let p: f64 = c.violation_probability(&m, &s).unwrap();
+/// let p: f64 = c.violation_probability(&dvector![1.0, 0.0], &dmatrix![0.1, 0.0; 0.0, 0.1]).unwrap();
 /// assert!((p - 0.5).abs() < 1e-15);
-/// // The tightened bound is exceeded by z σ = 1.645 · 0.1.
-/// let g: f64 = c.term(1, &m, &s).unwrap();
-/// assert!((g - 100.0 * (c.quantile() * 0.1).powi(2)).abs() < 1e-12);
-/// assert!((c.quantile() - 1.6449).abs() < 1e-4);
 /// ```
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ChanceConstraint {
@@ -52,9 +37,9 @@ pub struct ChanceConstraint {
     pub bound: f64,
     /// Which side violates.
     pub side: Side,
-    /// The allowed violation probability δ, in (0, 1).
+    /// The allowed violation probability δ.
     pub delta: f64,
-    /// The penalty weight w (per squared state unit).
+    /// The penalty weight w.
     pub weight: f64,
 }
 
@@ -71,10 +56,10 @@ impl ChanceConstraint {
 
     fn new(index: usize, bound: f64, side: Side, delta: f64, weight: f64) -> Result<Self> {
         crate::linalg::check_finite("chance constraint", &[bound, delta, weight])?;
-        if !(delta > 0.0 && delta < 1.0) {
+        if !(0.0..1.0).contains(&delta) {
             return Err(Error::invalid(
                 "delta",
-                format!("the allowed violation probability must be in (0, 1), got {delta}"),
+                format!("the allowed violation probability must be in [0, 1), got {delta}"),
             ));
         }
         check_weight(weight)?;
@@ -85,11 +70,6 @@ impl ChanceConstraint {
             delta,
             weight,
         })
-    }
-
-    /// z = Φ⁻¹(1 − δ): how many standard deviations the mean keeps from the bound.
-    pub fn quantile(&self) -> f64 {
-        Normal::standard().inverse_cdf(1.0 - self.delta)
     }
 
     /// P(xᵢ violates the bound) for x ~ N(`m`, `s`) (a step function of the mean when
@@ -151,13 +131,7 @@ pub(super) fn violation_margin<T: Scalar>(
 
 impl BeliefObjective for ChanceConstraint {
     fn term<T: Scalar>(&self, _t: usize, m: &DVector<T>, s: &DMatrix<T>) -> Result<T> {
-        let margin = violation_margin(self.index, self.bound, self.side, m, s)?;
-        let var = s[(self.index, self.index)];
-        // √S has no derivative at 0: there the term is the mean's.
-        let excess = match var.re() > 0.0 {
-            true => margin + var.sqrt() * T::cst(self.quantile()),
-            false => margin,
-        };
+        let excess = self.violation_probability(m, s)? - T::cst(self.delta);
         Ok(if excess.re() > 0.0 {
             excess * excess * T::cst(self.weight)
         } else {

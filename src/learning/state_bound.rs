@@ -72,16 +72,15 @@ pub struct BoundPenalty {
     pub bound: StateBound,
     /// The allowed violation probability δ of the chance constraints.
     pub delta: f64,
-    /// The penalty weight on the squared distance beyond the bound in state units:
-    /// the bound tightened by z σ (chance constraints, z = Φ⁻¹(1 − δ)) or the bound
-    /// itself (mean constraints).
+    /// The penalty weight: on the squared excess probability (chance constraints) or
+    /// on the squared distance beyond the bound in state units (mean constraints).
     pub weight: f64,
 }
 
 impl BoundPenalty {
-    /// `bound` with δ = 0.05 (z = 1.645) and weight 100: a plan whose predicted
-    /// mean, or tightened bound, is 10 cm over at one step pays 1, a step at the
-    /// saturating cost's maximum.
+    /// `bound` with δ = 0.05 and weight 100: a plan that puts 10 % of the mass over
+    /// the track at one step pays 0.25, a quarter of a step at the saturating cost's
+    /// maximum.
     pub fn new(bound: StateBound) -> Self {
         BoundPenalty {
             bound,
