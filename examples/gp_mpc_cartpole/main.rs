@@ -52,6 +52,13 @@ struct Args {
     /// Condition the GP-MPC model on every transition of a trial as it comes.
     #[arg(long)]
     condition: bool,
+    /// The allowed violation probability δ of GP-MPC-Var's chance constraints
+    /// (default: `BoundPenalty::new`'s).
+    #[arg(long)]
+    delta: Option<f64>,
+    /// The weight of GP-MPC's constraint penalty (default: `BoundPenalty::new`'s).
+    #[arg(long)]
+    constraint_weight: Option<f64>,
     /// Run and compare `--methods` over `--seeds` instead of one run.
     #[arg(long)]
     compare: bool,
@@ -144,6 +151,10 @@ fn run(args: &Args) -> Result<serde_json::Value, Box<dyn Error>> {
             };
             if let Some(h) = args.horizon {
                 config.horizon = h;
+            }
+            if let Some(c) = config.constraint.as_mut() {
+                c.delta = args.delta.unwrap_or(c.delta);
+                c.weight = args.constraint_weight.unwrap_or(c.weight);
             }
             if let Some(k) = args.replan_iterations {
                 config.replan.max_iterations = k;
