@@ -87,9 +87,7 @@ pub fn extend_full_posterior(
         let yn = DVector::from_iterator(n + 1, targets.column(a).iter().copied().chain([y[a]]));
         beta.push(&wn * yn);
         ws.push(wn);
-        let mut cn = c.clone().insert_row(n, 0.0);
-        cn.row_mut(n).copy_from(&xrow.row(0));
-        centres.push(cn);
+        centres.push(with_row(c, x));
     }
     Ok(GpSummary {
         centres,
@@ -97,4 +95,12 @@ pub fn extend_full_posterior(
         log_hyp: g.log_hyp.clone(),
         variance: VarianceTerm::Model(ws),
     })
+}
+
+/// `m` with `row` appended (its length the number of columns).
+pub(crate) fn with_row(m: &DMatrix<f64>, row: &[f64]) -> DMatrix<f64> {
+    let n = m.nrows();
+    let mut out = m.clone().insert_row(n, 0.0);
+    out.row_mut(n).copy_from_slice(row);
+    out
 }

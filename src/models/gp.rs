@@ -1,6 +1,6 @@
 //! The full GP dynamics model: SE-ARD kernel, E independent outputs on shared inputs.
 
-use super::conditioning::extend_full_posterior;
+use super::conditioning::{extend_full_posterior, with_row};
 use super::fast_moments::{MomentMatcher, MomentWorkspace};
 use super::moment_matching::{GpSummary, gp_moments, predict_summary};
 use super::posterior::full_posterior;
@@ -191,16 +191,10 @@ impl Gp {
     /// ```
     pub fn condition(&self, x: &[f64], y: &[f64]) -> Result<Gp> {
         let summary = extend_full_posterior(&self.summary, &self.data.targets, x, y)?;
-        let grow = |m: &DMatrix<f64>, row: &[f64]| {
-            let n = m.nrows();
-            let mut out = m.clone().insert_row(n, 0.0);
-            out.row_mut(n).copy_from_slice(row);
-            out
-        };
         Ok(Gp {
             data: GpData {
-                inputs: grow(&self.data.inputs, x),
-                targets: grow(&self.data.targets, y),
+                inputs: with_row(&self.data.inputs, x),
+                targets: with_row(&self.data.targets, y),
                 log_hyp: self.data.log_hyp.clone(),
             },
             matcher: MomentMatcher::new(&summary),

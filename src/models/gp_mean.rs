@@ -196,12 +196,8 @@ impl ExactMoments for GpMean {
         }
         let adjoint = || -> Result<Box<dyn MomentAdjoint>> {
             check_input(self, None, input.mean(), input.cov())?;
-            let post = self.posterior()?;
-            Ok(Box::new(MeanGpAdjoint::at_weights(
-                &self.inputs,
-                &self.log_hyp,
-                post.beta.clone(),
-                MEAN_ONLY_JITTER,
+            Ok(Box::new(MeanGpAdjoint::at_posterior(
+                self.posterior()?,
                 input.mean(),
                 input.cov(),
             )?))

@@ -88,7 +88,13 @@ impl MeanGpAdjoint {
             beta.push(f.solve_vec(&targets.column(a).into_owned()));
             factors.push(f);
         }
-        let mut adjoint = Self::at_weights(inputs, log_hyp, beta, jitter, m, s)?;
+        let summary = GpSummary {
+            centres: vec![inputs.clone(); e],
+            beta,
+            log_hyp: log_hyp.clone(),
+            variance: VarianceTerm::MeanOnly(jitter),
+        };
+        let mut adjoint = Self::at_posterior(&summary, m, s)?;
         if with_params {
             adjoint.factors = factors;
             adjoint.fixed_rows = fixed_rows;
@@ -97,43 +103,39 @@ impl MeanGpAdjoint {
         Ok(adjoint)
     }
 
-    /// As [`new`](Self::new) without the parameter part, for the weights `beta`
-    /// (per output, length n) already solved: the adjoint with respect to the input
-    /// mean and covariance only, without refactorising the Gram matrices.
-    pub fn at_weights(
-        inputs: &DMatrix<f64>,
-        log_hyp: &DMatrix<f64>,
-        beta: Vec<DVector<f64>>,
-        jitter: f64,
-        m: &DVector<f64>,
-        s: &DMatrix<f64>,
-    ) -> Result<Self> {
+    /// As [`new`](Self::new) without the parameter part, at a mean-only posterior
+    /// `post` already solved (shared centres, weights β): the adjoint with respect to
+    /// the input mean and covariance only, without refactorising the Gram matrices.
+    pub fn at_posterior(post: &GpSummary<f64>, m: &DVector<f64>, s: &DMatrix<f64>) -> Result<Self> {
+        let VarianceTerm::MeanOnly(jitter) = post.variance else {
+            return Err(Error::invalid(
+                "mean-only GP posterior",
+                "the adjoint of the mean-only GP needs a posterior without a variance term",
+            ));
+        };
+        let e = post.beta.len();
+        let inputs = post
+            .centres
+            .first()
+            .ok_or_else(|| Error::dims("mean-only GP centres (outputs)", e, 0))?;
         let (n, d) = inputs.shape();
-        let e = beta.len();
-        if log_hyp.nrows() != d + 2 || log_hyp.ncols() != e {
+        if post.log_hyp.nrows() != d + 2 || post.log_hyp.ncols() != e {
             return Err(Error::dims(
                 "mean-only GP log hyper-parameters",
                 d + 2,
-                log_hyp.nrows(),
+                post.log_hyp.nrows(),
             ));
         }
-        if let Some(b) = beta.iter().find(|b| b.len() != n) {
+        if let Some(b) = post.beta.iter().find(|b| b.len() != n) {
             return Err(Error::dims("mean-only GP weights", n, b.len()));
         }
-        let summary = GpSummary {
-            centres: vec![inputs.clone(); e],
-            beta,
-            log_hyp: log_hyp.clone(),
-            variance: VarianceTerm::MeanOnly(jitter),
-        };
-        let moments = gp_moments(&summary, m, s)?;
         Ok(MeanGpAdjoint {
-            moments,
+            moments: gp_moments(post, m, s)?,
             m: m.clone(),
             s: s.clone(),
             inputs: inputs.clone(),
-            log_hyp: log_hyp.clone(),
-            beta: summary.beta,
+            log_hyp: post.log_hyp.clone(),
+            beta: post.beta.clone(),
             factors: Vec::new(),
             fixed_rows: Vec::new(),
             jitter,
