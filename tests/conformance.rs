@@ -12,7 +12,7 @@ use propel::costs::{QuadraticCost, SaturatingCost, TrigSaturatingCost};
 use propel::derivatives::{MomentJacobian, moment_jacobian};
 use propel::fixtures::{Fixture, decode_array, decode_matrix, encode_matrix};
 use propel::graph::{PilcoLayout, Plan, Strategy, pilco_graph};
-use propel::models::{Gp, GpMean, MomentWorkspace, SparseGp};
+use propel::models::{Blr, Features, Gp, GpMean, MomentWorkspace, SparseGp};
 use propel::node::{ExactMoments, Node};
 use propel::policies::{LinearPolicy, RbfPolicy, Squashed};
 use propel::transforms::{Sin, SinSat, Trig};
@@ -411,6 +411,46 @@ fn run_value(case: &Value) -> Res<Outputs> {
     Ok(o)
 }
 
+/// A BLR fixture case (`blr.json`'s `fields`): features, the weight posterior and the
+/// input, with the nine outputs of the GP fixtures (derivatives by dual numbers).
+fn run_blr(case: &Value) -> Res<Outputs> {
+    let spec = field(case, "inputs.features")?;
+    let kind = spec
+        .get("kind")
+        .and_then(Value::as_str)
+        .ok_or("features without kind")?;
+    let features = match kind {
+        "linear" => Features::linear(mat(case, "inputs.m")?.nrows()),
+        "rbf" => Features::rbf(
+            mat(case, "inputs.features.centres")?,
+            vector(case, "inputs.features.log_lengthscales")?,
+        ),
+        "rff" => Features::rff(
+            mat(case, "inputs.features.omega")?,
+            vector(case, "inputs.features.phase")?,
+        ),
+        other => return Err(format!("unknown feature kind {other}")),
+    }
+    .map_err(err)?;
+    let weight_mean = mat(case, "inputs.weight_mean")?;
+    let (shape, data) = array(field(case, "inputs.weight_cov")?)?;
+    let [f, f2, e] = shape[..] else {
+        return Err(format!("weight_cov shape {shape:?}, expected [F, F, E]"));
+    };
+    let weight_cov = (0..e)
+        .map(|a| DMatrix::from_fn(f, f2, |i, j| data[(i * f2 + j) * e + a]))
+        .collect();
+    let blr = Blr::new(
+        features,
+        weight_mean,
+        weight_cov,
+        vector(case, "inputs.noise_var")?,
+    )
+    .map_err(err)?;
+    let j = moment_jacobian(&blr, &gaussian(case, "inputs.m", "inputs.s")?, false).map_err(err)?;
+    Ok(moment_outputs(&j, ["M", "S", "V"], ["m", "s"]))
+}
+
 fn run(function: &str, case: &Value) -> Res<Outputs> {
     match function {
         "gp0" => run_gp(case, false, false),
@@ -443,6 +483,7 @@ fn run(function: &str, case: &Value) -> Res<Outputs> {
         "loss_pendulum" => run_scenario_cost(case, false),
         "propagated" => run_propagated(case),
         "value" => run_value(case),
+        "blr" => run_blr(case),
         other => Err(format!("unknown function {other}")),
     }
 }
@@ -460,6 +501,7 @@ fn tolerance(function: &str, output: &str) -> f64 {
             }
         }
         "propagated" => 1e-9,
+        "blr" => 1e-10,
         "value" => {
             if output.starts_with("dJdp") {
                 1e-6
@@ -500,8 +542,13 @@ fn input_dim(case: &Value) -> Option<usize> {
         .map(|m| m.nrows())
 }
 
+/// The absolute limit for fixture arrays that are zero (README §7), and the largest
+/// entry below which an array counts as zero up to rounding.
+const ZERO_ARRAY: f64 = 1e-12;
+
 /// err(Y) of §7 after Gsym for covariance derivatives, and the limit it must meet:
-/// `tol` relative, or an absolute 1e-12 where the fixture array is identically zero.
+/// `tol` relative, or an absolute 1e-12 where the fixture array is zero (up to
+/// rounding: every entry below 1e-12).
 fn compare(
     name: &str,
     ours: &DMatrix<f64>,
@@ -525,8 +572,11 @@ fn compare(
     }
     let diff = (a - &b).amax();
     let scale = b.amax();
-    Ok(if scale == 0.0 {
-        (diff, 1e-12)
+    // A fixture array that is zero up to its oracle's rounding (BLR's dVds for linear
+    // features: V = s⁻¹·s·μ does not depend on s, and the oracle's entries are 1e-15)
+    // is compared absolutely, as README §7 does for arrays that are exactly zero.
+    Ok(if scale < ZERO_ARRAY {
+        (diff, ZERO_ARRAY)
     } else {
         (diff / scale, tol)
     })

@@ -22,7 +22,8 @@
 //! * all scratch lives in a reusable [`MomentWorkspace`]: no allocation per step once
 //!   it has grown to the model's size.
 
-use super::moment_matching::{GpSummary, VarianceTerm, log_det};
+use super::moment_matching::{GpSummary, VarianceTerm};
+use super::se_expectations::log_det;
 use crate::belief::Moments;
 use crate::derivatives::MomentJacobian;
 use crate::error::{Error, Result};

@@ -2,14 +2,17 @@
 //! [`GpMean`], all with the SE-ARD [`kernel`] and exact moment matching
 //! ([`moment_matching`]).
 
+mod blr;
 pub mod conditioning;
 pub mod fantasy;
 pub mod fast_moments;
+pub mod features;
 pub mod fitc_training;
 pub mod kernel;
 pub mod moment_adjoint;
 pub mod moment_matching;
 pub mod posterior;
+pub mod se_expectations;
 pub mod training;
 
 mod gp;
@@ -17,7 +20,9 @@ pub(crate) mod gp_mean;
 mod sparse_gp;
 mod workspace_pool;
 
+pub use blr::{Blr, BlrData};
 pub use fast_moments::{MomentMatcher, MomentWorkspace};
+pub use features::{FeatureMoments, FeatureSpec, Features};
 pub use gp::{Gp, GpData};
 pub use gp_mean::{GpMean, MEAN_ONLY_JITTER};
 pub use sparse_gp::{SparseGp, SparseGpData};

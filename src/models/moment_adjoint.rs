@@ -27,7 +27,8 @@
 //! the whole adjoint against the dual-number Jacobian.
 
 use super::kernel::se_ard_cross;
-use super::moment_matching::{GpSummary, VarianceTerm, gp_moments, log_det};
+use super::moment_matching::{GpSummary, VarianceTerm, gp_moments};
+use super::se_expectations::log_det;
 use crate::belief::Moments;
 use crate::derivatives::{InputAdjoint, MomentAdjoint, check_adjoint_shape};
 use crate::error::{Error, Result};

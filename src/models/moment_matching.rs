@@ -1,6 +1,9 @@
 //! Exact moments of SE-ARD GP predictions under a Gaussian input, generic over the
 //! scalar (pilco-matlab's gp0/gp1/gp2 formulas; conformance README §5.2–5.4).
 //!
+//! The kernel expectations q and Q are [`se_expectations`](super::se_expectations)'s,
+//! shared with the RBF features of Bayesian linear regression.
+//!
 //! A GP here is summarised by its per-output centres X_a (training or inducing
 //! inputs), weights β_a and the variance term: for the full GP W_a = (K_a + σ_n²I)⁻¹,
 //! for FITC W_a = K_mm⁻¹ − B⁻¹, or none for the posterior mean alone. With ν_i = x_i − m,
@@ -10,10 +13,11 @@
 //! * S_ab = β_aᵀ Q_ab β_b − M_a M_b + [a = b](σ_f² − tr(W_a Q_aa))   (full GP, FITC)
 //!   or + 1e-6 [a = b] (posterior mean only, as pilco's gp2).
 
+use super::se_expectations::{SeFirst, se_first, se_second};
 use crate::belief::Moments;
-use crate::error::{Error, Result};
+use crate::error::Result;
 use crate::scalar::Scalar;
-use nalgebra::{DMatrix, DVector, Dyn, LU};
+use nalgebra::{DMatrix, DVector};
 
 /// The variance contribution of the model.
 #[derive(Debug, Clone)]
@@ -45,92 +49,34 @@ pub fn gp_moments<T: Scalar>(
 ) -> Result<Moments<T>> {
     let d = m.len();
     let e = g.beta.len();
-    let half = T::cst(0.5);
-    let eye = DMatrix::<T>::identity(d, d);
     let mut mean = DVector::zeros(e);
     let mut io = DMatrix::zeros(d, e);
-    // ν_a Λ_a⁻¹ rows and the log kernel values k_a(x_i, m).
-    let mut scaled: Vec<DMatrix<T>> = Vec::with_capacity(e);
-    let mut logk: Vec<DVector<T>> = Vec::with_capacity(e);
+    let mut first: Vec<SeFirst<T>> = Vec::with_capacity(e);
     for a in 0..e {
-        let x = &g.centres[a];
-        let n = x.nrows();
-        let inv_ell: Vec<T> = (0..d).map(|k| (-g.log_hyp[(k, a)]).exp()).collect();
-        let sf2 = (g.log_hyp[(d, a)] * T::cst(2.0)).exp();
-        // in = ν diag(1/ℓ)
-        let inp = DMatrix::from_fn(n, d, |i, k| (x[(i, k)] - m[k]) * inv_ell[k]);
-        let il = DMatrix::from_diagonal(&DVector::from_vec(inv_ell.clone()));
-        let b = &il * s * &il + &eye;
-        let lu = b.clone().lu();
-        let t = lu
-            .solve(&inp.transpose())
-            .ok_or_else(|| singular("I + ℓ⁻¹ s ℓ⁻¹"))?; // d × n = B⁻¹ inᵀ
-        let log_det = log_det(&lu).ok_or_else(|| singular("I + ℓ⁻¹ s ℓ⁻¹"))?;
-        let c = (sf2.ln() - log_det * half).exp();
-        let mut lb = DVector::zeros(n);
-        let mut sum = T::zero();
-        for i in 0..n {
-            let mut q = T::zero();
-            for k in 0..d {
-                q += inp[(i, k)] * t[(k, i)];
-            }
-            let l = (-q * half).exp();
-            lb[i] = l * g.beta[a][i];
-            sum += lb[i];
-        }
-        mean[a] = sum * c;
-        // C(:, a) = c · diag(1/ℓ) B⁻¹ inᵀ lb
-        let v = &il * (&t * &lb) * c;
-        io.column_mut(a).copy_from(&v);
-        let sq = DMatrix::from_fn(n, d, |i, k| inp[(i, k)] * inv_ell[k]);
-        scaled.push(sq);
-        logk.push(DVector::from_fn(n, |i, _| {
-            let mut r = T::zero();
-            for k in 0..d {
-                r += inp[(i, k)] * inp[(i, k)];
-            }
-            sf2.ln() - r * half
-        }));
+        let log_ell: Vec<T> = (0..d).map(|k| g.log_hyp[(k, a)]).collect();
+        let f = se_first(&g.centres[a], &log_ell, g.log_hyp[(d, a)], m, s)?;
+        let bq = f.q.component_mul(&g.beta[a]);
+        mean[a] = bq.sum();
+        // C(:, a) = Σ_i β_ai q_ai d_ai
+        io.column_mut(a).copy_from(&(&f.dir * bq));
+        first.push(f);
     }
     let mut cov = DMatrix::zeros(e, e);
     for a in 0..e {
         for b in 0..=a {
-            let lam = DVector::from_fn(d, |k, _| {
-                (g.log_hyp[(k, a)] * T::cst(-2.0)).exp() + (g.log_hyp[(k, b)] * T::cst(-2.0)).exp()
-            });
-            let r = s * DMatrix::from_diagonal(&lam) + &eye;
-            let lu = r.clone().lu();
-            let log_det = log_det(&lu).ok_or_else(|| singular("I + s(Λa⁻¹ + Λb⁻¹)"))?;
-            let tm = lu.solve(s).ok_or_else(|| singular("I + s(Λa⁻¹ + Λb⁻¹)"))? * half;
-            let za = &scaled[a];
-            let zb = &scaled[b];
-            let zat = za * &tm; // n_a × d
-            let zbt = zb * &tm;
-            let qa = DVector::from_fn(za.nrows(), |i, _| logk[a][i] + zat.row(i).dot(&za.row(i)));
-            let qb = DVector::from_fn(zb.nrows(), |j, _| logk[b][j] + zbt.row(j).dot(&zb.row(j)));
-            let cross = &zat * zb.transpose() * T::cst(2.0);
-            // Q_ij / (σ_fa² σ_fb²) is the expectation of a product of two kernels, so
-            // log Q_ij ≤ log σ_fa² + log σ_fb². The expansion below cancels large terms
-            // for extreme length-scales; the bound keeps rounding from overflowing exp.
-            let bound = (g.log_hyp[(d, a)] + g.log_hyp[(d, b)]) * T::cst(2.0);
-            let offset = -log_det * half;
+            let (ba, bb) = (&g.beta[a], &g.beta[b]);
+            let w = match &g.variance {
+                VarianceTerm::Model(w) if a == b => Some(&w[a]),
+                _ => None,
+            };
             let mut acc = T::zero();
             let mut tr = T::zero();
-            for j in 0..zb.nrows() {
-                for i in 0..za.nrows() {
-                    let mut expo = qa[i] + qb[j] + cross[(i, j)];
-                    if expo.re() > bound.re() {
-                        expo = bound;
-                    }
-                    let q = (expo + offset).exp();
-                    acc += g.beta[a][i] * q * g.beta[b][j];
-                    if a == b
-                        && let VarianceTerm::Model(w) = &g.variance
-                    {
-                        tr += w[a][(i, j)] * q;
-                    }
+            se_second(&first[a], &first[b], s, |i, j, q| {
+                acc += ba[i] * q * bb[j];
+                if let Some(w) = w {
+                    tr += w[(i, j)] * q;
                 }
-            }
+            })?;
             let mut sab = acc - mean[a] * mean[b];
             if a == b {
                 if let VarianceTerm::Model(_) = &g.variance {
@@ -150,30 +96,6 @@ pub fn gp_moments<T: Scalar>(
         }
     }
     Ok(Moments { mean, cov, io })
-}
-
-/// log |A| from A's LU factors, or `None` when the determinant is not positive (or
-/// not finite). Summing log |u_ii| never overflows, unlike the determinant itself,
-/// which reaches ∞ for length-scales of e⁻⁹⁰ and turns ∞·0 into NaN.
-pub(crate) fn log_det<T: Scalar>(lu: &LU<T, Dyn, Dyn>) -> Option<T> {
-    let u = lu.u();
-    let mut sign: f64 = lu.p().determinant();
-    let mut acc = T::zero();
-    for i in 0..u.nrows() {
-        let v = u[(i, i)];
-        if v.re() < 0.0 {
-            sign = -sign;
-        }
-        acc += v.abs().ln();
-    }
-    (sign > 0.0 && acc.re().is_finite()).then_some(acc)
-}
-
-fn singular(what: &str) -> Error {
-    Error::invalid(
-        "input covariance",
-        format!("{what} is singular or has a non-positive determinant"),
-    )
 }
 
 /// The GP prediction at a point over any scalar: mean Σ_i β_i k(x, c_i) and, for

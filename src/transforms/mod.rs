@@ -3,7 +3,9 @@
 //! the smooth saturation e(9 sin x + sin 3x)/8 that squashes a policy to its bounds).
 //!
 //! All three are sums of amplitude-weighted sines of affine "phases" a·x_i + b, so
-//! they share one kernel (`phase_moments`, over [`Phase`]s).
+//! they share one kernel (`phase_moments`, over [`Phase`]s), whose core
+//! [`sine_moments`] also serves the random Fourier features of
+//! [`Features`](crate::models::Features).
 //!
 //! ```
 //! use nalgebra::{dmatrix, dvector};
@@ -23,7 +25,7 @@ mod trig;
 
 pub use affine::Affine;
 pub(crate) use affine::affine_moments;
-pub use phases::Phase;
+pub use phases::{Phase, SineMoments, sine_moments};
 pub use sin::Sin;
 pub use sin_sat::SinSat;
 pub use trig::Trig;

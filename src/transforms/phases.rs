@@ -6,6 +6,10 @@
 //! * Cov[y_j, y_k] = e_j e_k/2 · [q(e^{σ_jk} − 1) cos(μ_j − μ_k) − q(e^{−σ_jk} − 1) cos(μ_j + μ_k)],
 //!   q = exp(−(σ_jj + σ_kk)/2)
 //! * Σx⁻¹Cov[x, y_k] = a_k e_k exp(−σ_kk/2) cos μ_k · unit(i_k)   (Stein's lemma)
+//!
+//! [`sine_moments`] is the kernel for any Gaussian phase vector: the sine transforms
+//! use it with one input variable per phase, random Fourier features with dense
+//! directions u_j = ω_jᵀx + b_j.
 
 use crate::belief::Moments;
 use crate::scalar::Scalar;
@@ -28,7 +32,6 @@ pub struct Phase {
 pub fn phase_moments<T: Scalar>(phases: &[Phase], m: &DVector<T>, s: &DMatrix<T>) -> Moments<T> {
     let k = phases.len();
     let d = m.len();
-    let half = T::cst(0.5);
     let mu: Vec<T> = phases
         .iter()
         .map(|p| m[p.index] * T::cst(p.scale) + T::cst(p.shift))
@@ -36,10 +39,39 @@ pub fn phase_moments<T: Scalar>(phases: &[Phase], m: &DVector<T>, s: &DMatrix<T>
     let sig = DMatrix::from_fn(k, k, |a, b| {
         s[(phases[a].index, phases[b].index)] * T::cst(phases[a].scale * phases[b].scale)
     });
+    let amplitude: Vec<f64> = phases.iter().map(|p| p.amplitude).collect();
+    let sines = sine_moments(&mu, &sig, &amplitude);
+    let mut io = DMatrix::zeros(d, k);
+    for (j, p) in phases.iter().enumerate() {
+        io[(p.index, j)] = sines.slope[j] * T::cst(p.scale);
+    }
+    Moments {
+        mean: sines.mean,
+        cov: sines.cov,
+        io,
+    }
+}
+
+/// Moments of y_k = e_k sin u_k for a Gaussian phase vector u ~ N(μ, Σ_u).
+#[derive(Debug, Clone)]
+pub struct SineMoments<T: Scalar> {
+    /// E[y].
+    pub mean: DVector<T>,
+    /// Cov[y].
+    pub cov: DMatrix<T>,
+    /// g_k = e_k E[cos u_k] = e_k exp(−σ_kk/2) cos μ_k: by Stein's lemma
+    /// Cov[x, y_k] = s ω_k g_k when u_k = ω_kᵀx + b_k.
+    pub slope: DVector<T>,
+}
+
+/// The kernel shared by the sine transforms and random Fourier features: moments of
+/// e_k sin u_k for u ~ N(`mu`, `sig`) with amplitudes `amplitude`.
+pub fn sine_moments<T: Scalar>(mu: &[T], sig: &DMatrix<T>, amplitude: &[f64]) -> SineMoments<T> {
+    let k = mu.len();
+    let half = T::cst(0.5);
     let damp: Vec<T> = (0..k).map(|j| (-sig[(j, j)] * half).exp()).collect();
-    let mean = DVector::from_fn(k, |j, _| {
-        damp[j] * mu[j].sin() * T::cst(phases[j].amplitude)
-    });
+    let mean = DVector::from_fn(k, |j, _| damp[j] * mu[j].sin() * T::cst(amplitude[j]));
+    let slope = DVector::from_fn(k, |j, _| damp[j] * mu[j].cos() * T::cst(amplitude[j]));
     let mut cov = DMatrix::zeros(k, k);
     for j in 0..k {
         for l in 0..=j {
@@ -51,16 +83,12 @@ pub fn phase_moments<T: Scalar>(phases: &[Phase], m: &DVector<T>, s: &DMatrix<T>
             let v = sig[(j, l)];
             let c = (((v - h).exp() - q) * (mu[j] - mu[l]).cos()
                 - ((-v - h).exp() - q) * (mu[j] + mu[l]).cos())
-                * T::cst(0.5 * phases[j].amplitude * phases[l].amplitude);
+                * T::cst(0.5 * amplitude[j] * amplitude[l]);
             cov[(j, l)] = c;
             cov[(l, j)] = c;
         }
     }
-    let mut io = DMatrix::zeros(d, k);
-    for (j, p) in phases.iter().enumerate() {
-        io[(p.index, j)] = damp[j] * mu[j].cos() * T::cst(p.amplitude * p.scale);
-    }
-    Moments { mean, cov, io }
+    SineMoments { mean, cov, slope }
 }
 
 /// The values (e_k sin u_k)_k at a point x.
