@@ -20,8 +20,8 @@ use propel::derivatives::{
 };
 use propel::linalg::SimdLevel;
 use propel::models::training::neg_log_likelihood_generic;
-use propel::models::{Gp, GpMean, MomentWorkspace, SparseGp};
-use propel::node::{ExactMoments, Node};
+use propel::models::{Blr, Features, Gp, GpMean, MomentWorkspace, SparseGp};
+use propel::node::{Evaluate, ExactMoments, Node};
 use propel::policies::{LinearPolicy, RbfPolicy, Squashed};
 use propel::transforms::{Sin, SinSat, Trig};
 use proptest::prelude::*;
@@ -106,6 +106,27 @@ fn rbf(rng: &mut StdRng, d: usize, u: usize) -> RbfPolicy {
     let n = rng.random_range(3..8);
     let (x, y, h) = data(rng, n, d, u);
     RbfPolicy::new(h, x, y).expect("rbf")
+}
+
+/// The three BLR feature kinds with random hyper-parameters.
+fn features(rng: &mut StdRng, d: usize) -> [Features; 3] {
+    let f = rng.random_range(2..12);
+    let log_ell = DVector::from_fn(d, |_, _| uniform(rng, -0.5, 0.8));
+    let centres = DMatrix::from_fn(f, d, |_, _| uniform(rng, -2.0, 2.0));
+    [
+        Features::linear(d).expect("linear"),
+        Features::rbf(centres, log_ell.clone()).expect("rbf"),
+        Features::rff_sampled(f, log_ell, rng).expect("rff"),
+    ]
+}
+
+/// A BLR over `phi` with a random weight posterior.
+fn blr(rng: &mut StdRng, phi: Features, e: usize) -> Blr {
+    let f = phi.len();
+    let mean = DMatrix::from_fn(f, e, |_, _| uniform(rng, -1.0, 1.0));
+    let cov = (0..e).map(|_| spd(rng, f, 0.1)).collect();
+    let noise = DVector::from_fn(e, |_, _| uniform(rng, 0.01, 0.1));
+    Blr::new(phi, mean, cov, noise).expect("blr")
 }
 
 fn indices(rng: &mut StdRng, d: usize) -> Vec<usize> {
@@ -517,6 +538,9 @@ proptest! {
         let z = DVector::from_fn(d, |_, _| uniform(&mut rng, -1.0, 1.0));
         check_psd("SaturatingCost", &SaturatingCost::new(z.clone(), spd(&mut rng, d, 1.0)).expect("sat").propagate(&g).expect("c").cov)?;
         check_psd("QuadraticCost", &QuadraticCost::new(z, spd(&mut rng, d, 1.0)).expect("quad").propagate(&g).expect("c").cov)?;
+        for phi in features(&mut rng, d) {
+            check_psd("Blr", &blr(&mut rng, phi, e).propagate(&g).expect("blr").cov)?;
+        }
     }
 
     /// The line search of the policy optimisation visits extreme parameters: log
@@ -780,6 +804,9 @@ proptest! {
         let g4 = gaussian(&mut rng, 4, 0.3);
         let cp = TrigSaturatingCost::cart_pole(0.5, DVector::from_vec(vec![0.0, 0.0, 0.0, std::f64::consts::PI]), vec![0.25, 0.5]).expect("cp");
         check_fd("cart-pole cost", &cp, &g4, false)?;
+        for phi in features(&mut rng, d) {
+            check_fd("Blr", &blr(&mut rng, phi, e), &g, false)?;
+        }
     }
 }
 
@@ -827,6 +854,14 @@ proptest! {
             let r = x - &q2.target;
             DVector::from_element(1, r.dot(&(&q2.weight * &r)))
         }, 0.0)?;
+        // Given x the outputs are independent N(μ_aᵀφ, φᵀΣ_aφ): the weight uncertainty.
+        for phi in features(&mut rng, d) {
+            let model = blr(&mut rng, phi, e);
+            check_mc("Blr", &model, &g, mc_seed, |x, r| {
+                let p = model.evaluate(x).expect("evaluate");
+                draw((p.mean, p.variance.expect("variance")), r)
+            }, 0.0)?;
+        }
     }
 }
 

@@ -224,3 +224,135 @@ impl Evaluate for Blr {
         })
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::belief::Gaussian;
+    use crate::derivatives::moment_jacobian;
+    use nalgebra::dmatrix;
+
+    fn input() -> Gaussian {
+        Gaussian::new(
+            DVector::from_vec(vec![0.3, -0.7]),
+            dmatrix![0.4, 0.1; 0.1, 0.25],
+        )
+        .expect("input")
+    }
+
+    /// With linear features and known weights, y = Aᵀx + b: the moments are the
+    /// Kalman prediction (AᵀmA + b, AᵀsA, s⁻¹Cov[x, y] = A), and the weight uncertainty
+    /// adds tr(Σ_a E[φφᵀ]) to each output's variance.
+    #[test]
+    fn linear_features_give_the_kalman_prediction() {
+        let a = dmatrix![1.0, -0.5; 0.3, 2.0];
+        let b = DVector::from_vec(vec![0.2, -1.0]);
+        let mut w = DMatrix::zeros(3, 2);
+        w.view_mut((0, 0), (2, 2)).copy_from(&a);
+        w.row_mut(2).copy_from(&b.transpose());
+        let g = input();
+        let (m, s) = (g.mean(), g.cov());
+        let zero = vec![DMatrix::zeros(3, 3); 2];
+        let exact = Blr::new(
+            Features::linear(2).expect("features"),
+            w.clone(),
+            zero,
+            DVector::from_vec(vec![0.1, 0.1]),
+        )
+        .expect("blr");
+        let mo = exact.propagate(&g).expect("moments");
+        let tol = 1e-14;
+        assert!((&mo.mean - (a.tr_mul(m) + &b)).amax() < tol);
+        assert!((&mo.cov - a.tr_mul(&(s * &a))).amax() < tol);
+        assert!((&mo.io - &a).amax() < tol);
+        let sigma = vec![
+            DMatrix::identity(3, 3) * 0.02,
+            dmatrix![0.1, 0.0, 0.01; 0.0, 0.05, 0.0; 0.01, 0.0, 0.2],
+        ];
+        let uncertain = Blr::new(
+            Features::linear(2).expect("features"),
+            w,
+            sigma.clone(),
+            DVector::from_vec(vec![0.1, 0.1]),
+        )
+        .expect("blr");
+        let mu = uncertain.propagate(&g).expect("moments");
+        let mut second = DMatrix::from_element(3, 3, 1.0);
+        second
+            .view_mut((0, 0), (2, 2))
+            .copy_from(&(s + m * m.transpose()));
+        for i in 0..2 {
+            second[(i, 2)] = m[i];
+            second[(2, i)] = m[i];
+        }
+        for k in 0..2 {
+            let extra = (&sigma[k] * &second).trace();
+            assert!((mu.cov[(k, k)] - mo.cov[(k, k)] - extra).abs() < tol);
+        }
+        assert!((mu.cov[(0, 1)] - mo.cov[(0, 1)]).abs() < tol);
+        assert_eq!(mu.mean, mo.mean);
+    }
+
+    #[test]
+    fn bad_posteriors_give_typed_errors() {
+        let phi = Features::linear(2).expect("features");
+        let ok = vec![DMatrix::identity(3, 3)];
+        let noise = DVector::from_vec(vec![0.1]);
+        let mean = DMatrix::zeros(3, 1);
+        assert!(matches!(
+            Blr::new(phi.clone(), DMatrix::zeros(4, 1), ok.clone(), noise.clone()),
+            Err(Error::DimensionMismatch { .. })
+        ));
+        let indefinite = vec![dmatrix![1.0, 2.0, 0.0; 2.0, 1.0, 0.0; 0.0, 0.0, 1.0]];
+        assert!(matches!(
+            Blr::new(phi.clone(), mean.clone(), indefinite, noise.clone()),
+            Err(Error::NotPositiveSemiDefinite { .. })
+        ));
+        let mut nan = mean.clone();
+        nan[(1, 0)] = f64::NAN;
+        assert!(matches!(
+            Blr::new(phi.clone(), nan, ok.clone(), noise),
+            Err(Error::NonFinite { .. })
+        ));
+        assert!(matches!(
+            Blr::new(phi.clone(), mean.clone(), ok, DVector::from_vec(vec![0.0])),
+            Err(Error::InvalidArgument { .. })
+        ));
+        assert!(Features::linear(0).is_err());
+        assert!(Features::rbf(DMatrix::zeros(0, 2), DVector::zeros(2)).is_err());
+        assert!(Features::rff(DMatrix::zeros(3, 2), DVector::zeros(2)).is_err());
+        let blr = Blr::new(
+            phi,
+            mean,
+            vec![DMatrix::identity(3, 3)],
+            DVector::from_vec(vec![0.1]),
+        )
+        .expect("blr");
+        let g3 = Gaussian::new(DVector::zeros(3), DMatrix::identity(3, 3)).expect("g");
+        assert!(matches!(
+            blr.propagate(&g3),
+            Err(Error::DimensionMismatch { .. })
+        ));
+        assert!(moment_jacobian(&blr, &input(), false).is_ok());
+    }
+
+    #[test]
+    fn a_blr_round_trips_through_serde_and_rejects_corruption() {
+        let mut rng = <rand::rngs::StdRng as rand::SeedableRng>::seed_from_u64(2);
+        let phi =
+            Features::rff_sampled(5, DVector::from_vec(vec![0.1, -0.2]), &mut rng).expect("rff");
+        let blr = Blr::new(
+            phi,
+            DMatrix::from_element(5, 1, 0.3),
+            vec![DMatrix::identity(5, 5) * 0.1],
+            DVector::from_vec(vec![0.1]),
+        )
+        .expect("blr");
+        let text = serde_json::to_string(&blr).expect("serialise");
+        let back: Blr = serde_json::from_str(&text).expect("deserialise");
+        assert_eq!(back, blr);
+        let bad = text.replacen("\"noise_var\":[[", "\"noise_var\":[[-", 1);
+        assert_ne!(bad, text);
+        assert!(serde_json::from_str::<Blr>(&bad).is_err());
+    }
+}

@@ -3,6 +3,7 @@
 //! ([`moment_matching`]).
 
 mod blr;
+pub mod blr_training;
 pub mod conditioning;
 pub mod fantasy;
 pub mod fast_moments;
@@ -21,6 +22,7 @@ mod sparse_gp;
 mod workspace_pool;
 
 pub use blr::{Blr, BlrData};
+pub use blr_training::{BlrFitOptions, BlrFitReport};
 pub use fast_moments::{MomentMatcher, MomentWorkspace};
 pub use features::{FeatureMoments, FeatureSpec, Features};
 pub use gp::{Gp, GpData};
