@@ -285,8 +285,8 @@ mod tests {
             second[(i, 2)] = m[i];
             second[(2, i)] = m[i];
         }
-        for k in 0..2 {
-            let extra = (&sigma[k] * &second).trace();
+        for (k, sk) in sigma.iter().enumerate() {
+            let extra = (sk * &second).trace();
             assert!((mu.cov[(k, k)] - mo.cov[(k, k)] - extra).abs() < tol);
         }
         assert!((mu.cov[(0, 1)] - mo.cov[(0, 1)]).abs() < tol);
