@@ -57,6 +57,13 @@ impl Scalar for f64 {
     fn lift(self, f0: f64, _f1: f64, _f2: f64) -> Self {
         f0
     }
+
+    /// With independent accumulators ([`dot`](crate::linalg::vexp::dot)), so that
+    /// the additions vectorise instead of waiting on each other.
+    #[inline]
+    fn dot_real(a: &[Self], b: &[f64]) -> Self {
+        crate::linalg::vexp::dot::<crate::linalg::vexp::Unfused>(a, b)
+    }
 }
 
 impl Scalar for Dual64 {

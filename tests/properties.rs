@@ -20,7 +20,7 @@ use propel::derivatives::{
 };
 use propel::linalg::SimdLevel;
 use propel::models::training::neg_log_likelihood_generic;
-use propel::models::{Blr, Features, Gp, GpMean, MomentWorkspace, SparseGp};
+use propel::models::{Blr, Ensemble, Features, Gp, GpMean, MomentWorkspace, SparseGp};
 use propel::node::{Evaluate, ExactMoments, Node};
 use propel::policies::{LinearPolicy, RbfPolicy, Squashed};
 use propel::transforms::{Sin, SinSat, Trig};
@@ -127,6 +127,18 @@ fn blr(rng: &mut StdRng, phi: Features, e: usize) -> Blr {
     let cov = (0..e).map(|_| spd(rng, f, 0.1)).collect();
     let noise = DVector::from_fn(e, |_, _| uniform(rng, 0.01, 0.1));
     Blr::new(phi, mean, cov, noise).expect("blr")
+}
+
+/// An ensemble of 2–4 BLRs with RFF features (members that disagree).
+fn ensemble(rng: &mut StdRng, d: usize, e: usize) -> Ensemble<Blr> {
+    let k = rng.random_range(2..5);
+    let members = (0..k)
+        .map(|_| {
+            let phi = Features::rff_sampled(6, DVector::from_element(d, 0.3), rng).expect("rff");
+            blr(rng, phi, e)
+        })
+        .collect();
+    Ensemble::new(members).expect("ensemble")
 }
 
 fn indices(rng: &mut StdRng, d: usize) -> Vec<usize> {
@@ -541,6 +553,7 @@ proptest! {
         for phi in features(&mut rng, d) {
             check_psd("Blr", &blr(&mut rng, phi, e).propagate(&g).expect("blr").cov)?;
         }
+        check_psd("Ensemble", &ensemble(&mut rng, d, e).propagate(&g).expect("ensemble").cov)?;
     }
 
     /// The line search of the policy optimisation visits extreme parameters: log
@@ -807,6 +820,7 @@ proptest! {
         for phi in features(&mut rng, d) {
             check_fd("Blr", &blr(&mut rng, phi, e), &g, false)?;
         }
+        check_fd("Ensemble", &ensemble(&mut rng, d, e), &g, false)?;
     }
 }
 
@@ -862,6 +876,13 @@ proptest! {
                 draw((p.mean, p.variance.expect("variance")), r)
             }, 0.0)?;
         }
+        // The mixture: a member drawn per sample, then its output.
+        let ens = ensemble(&mut rng, d, e);
+        check_mc("Ensemble", &ens, &g, mc_seed, |x, r| {
+            let k = r.random_range(0..ens.members().len());
+            let p = ens.members()[k].evaluate(x).expect("evaluate");
+            draw((p.mean, p.variance.expect("variance")), r)
+        }, 0.0)?;
     }
 }
 

@@ -13,7 +13,7 @@ use super::{
 use crate::env::{Dynamics, System};
 use crate::error::{Error, Result};
 use crate::graph::{PilcoLayout, Strategy, pilco_graph};
-use crate::models::TrainingOptions;
+use crate::models::{GpMean, TrainingOptions};
 use crate::node::{Evaluate, ExactMoments};
 use crate::optim::MinimizeOptions;
 use nalgebra::DMatrix;
@@ -60,6 +60,13 @@ pub struct PilcoConfig {
     /// as without a bound (J 32–33).
     #[serde(default = "default_violation_cost")]
     pub violation_cost: f64,
+    /// The deterministic-model ablation: plan on the GP's posterior mean alone
+    /// ([`GpMean`] on all transitions with the fitted hyper-parameters), so that the
+    /// input distribution is still propagated through the mean function but the model's
+    /// uncertainty is discarded (default false). With FITC past `sparse_above` it is
+    /// the full GP's mean on the same data and hyper-parameters.
+    #[serde(default)]
+    pub mean_only_dynamics: bool,
 }
 
 impl Default for PilcoConfig {
@@ -108,6 +115,7 @@ impl Default for PilcoConfig {
             refine_iterations: default_refine_iterations(),
             bound: None,
             violation_cost: default_violation_cost(),
+            mean_only_dynamics: false,
         }
     }
 }
@@ -288,14 +296,19 @@ where
             self.config.restarts,
             rng,
         )?;
-        let theta0 = starts[0].clone();
-        let plan = pilco_graph(
+        let (layout, policy, cost) = (
             &self.scenario.layout,
-            self.space.policy(&theta0)?,
-            model,
+            self.space.policy(&starts[0])?,
             self.scenario.cost.clone(),
-        )?
-        .compile(&[Strategy::Exact])?;
+        );
+        let graph = if self.config.mean_only_dynamics {
+            let (inputs, targets) = model.training_data();
+            let mean = GpMean::new(model.log_hyp().clone(), inputs.clone(), targets.clone())?;
+            pilco_graph(layout, policy, mean, cost)?
+        } else {
+            pilco_graph(layout, policy, model, cost)?
+        };
+        let plan = graph.compile(&[Strategy::Exact])?;
         let constraints = match &self.config.bound {
             Some(b) => b.expected_cost(self.config.violation_cost)?,
             None => StateConstraints::None,

@@ -12,12 +12,14 @@
 //! * s⁻¹Cov[x, f_a] = s⁻¹Cov[x, φ] μ_a.
 //!
 //! Written over any scalar: dual numbers give every derivative. With linear features
-//! on linear-Gaussian data the moments are the Kalman prediction.
+//! on linear-Gaussian data the moments are the Kalman prediction. In f64
+//! ([`ExactMoments::propagate`]) the F×F pair loop of random Fourier features runs
+//! vectorised; the combination below is the same code for both paths.
 
-use super::features::Features;
-use crate::belief::Moments;
+use super::features::{FeatureMoments, Features};
+use crate::belief::{Gaussian, Moments};
 use crate::error::{Error, Result};
-use crate::linalg::{check_finite, check_psd};
+use crate::linalg::{SimdLevel, check_finite, check_psd};
 use crate::node::{Evaluate, ExactMoments, Node, Prediction, check_input, check_point};
 use crate::scalar::Scalar;
 use nalgebra::{DMatrix, DVector};
@@ -186,20 +188,40 @@ impl ExactMoments for Blr {
 
     fn moments<T: Scalar>(&self, m: &DVector<T>, s: &DMatrix<T>) -> Result<Moments<T>> {
         check_input::<_, T>(self, None, m, s)?;
-        let fm = self.data.features.moments(m, s)?;
+        Ok(self.combine(self.data.features.moments(m, s)?))
+    }
+
+    /// The f64 path: the feature moments' pair loop vectorised
+    /// ([`Features::moments_fast`]), the same combination as the generic path.
+    fn propagate(&self, input: &Gaussian) -> Result<Moments<f64>> {
+        check_input::<_, f64>(self, None, input.mean(), input.cov())?;
+        let fm =
+            self.data
+                .features
+                .moments_fast(input.mean(), input.cov(), SimdLevel::detected())?;
+        Ok(self.combine(fm))
+    }
+}
+
+impl Blr {
+    /// The output moments from the feature moments (the formulas of the
+    /// [module docs](self)), for both paths.
+    fn combine<T: Scalar>(&self, fm: FeatureMoments<T>) -> Moments<T> {
         let mu = self.data.weight_mean.map(T::cst);
         let mean = mu.tr_mul(&fm.mean);
         let mut cov = mu.tr_mul(&(&fm.cov * &mu));
         for (a, sigma) in self.data.weight_cov.iter().enumerate() {
             // tr(Σ_a Cov[φ]) + E[φ]ᵀΣ_a E[φ], both symmetric
             let tr = T::dot_real(fm.cov.as_slice(), sigma.as_slice());
-            let sm = sigma.map(T::cst) * &fm.mean;
-            let v = cov[(a, a)] + tr + fm.mean.dot(&sm);
+            let quad = (0..sigma.ncols()).fold(T::zero(), |acc, j| {
+                acc + fm.mean[j] * T::dot_real(fm.mean.as_slice(), sigma.column(j).as_slice())
+            });
+            let v = cov[(a, a)] + tr + quad;
             // A variance is never negative; rounding of the quadratic forms may be.
             cov[(a, a)] = if v.re() < 0.0 { T::zero() } else { v };
         }
         let io = &fm.io * &mu;
-        Ok(Moments { mean, cov, io })
+        Moments { mean, cov, io }
     }
 }
 
@@ -228,7 +250,6 @@ impl Evaluate for Blr {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::belief::Gaussian;
     use crate::derivatives::moment_jacobian;
     use nalgebra::dmatrix;
 
@@ -291,6 +312,39 @@ mod tests {
         }
         assert!((mu.cov[(0, 1)] - mo.cov[(0, 1)]).abs() < tol);
         assert_eq!(mu.mean, mo.mean);
+    }
+
+    /// `propagate` (the vectorised f64 path) equals the generic moments in f64.
+    #[test]
+    fn the_fast_path_equals_the_generic_one() {
+        let mut rng = <rand::rngs::StdRng as rand::SeedableRng>::seed_from_u64(4);
+        let log_ell = DVector::from_vec(vec![0.2, -0.3]);
+        let centres = DMatrix::from_fn(9, 2, |i, k| (i as f64 - 4.0) / 3.0 + k as f64 * 0.1);
+        for phi in [
+            Features::linear(2).expect("linear"),
+            Features::rbf(centres, log_ell.clone()).expect("rbf"),
+            Features::rff_sampled(40, log_ell, &mut rng).expect("rff"),
+        ] {
+            let f = phi.len();
+            let w = DMatrix::from_fn(f, 3, |i, a| ((i + 2 * a) % 5) as f64 / 4.0 - 0.5);
+            let cov = (0..3)
+                .map(|a| DMatrix::identity(f, f) * (0.01 * (a + 1) as f64))
+                .collect();
+            let blr = Blr::new(phi, w, cov, DVector::from_element(3, 0.1)).expect("blr");
+            let g = input();
+            let fast = blr.propagate(&g).expect("fast");
+            let generic = blr.moments(g.mean(), g.cov()).expect("generic");
+            for (x, y) in [
+                (&fast.cov, &generic.cov),
+                (&fast.io, &generic.io),
+                (
+                    &DMatrix::from_column_slice(3, 1, fast.mean.as_slice()),
+                    &DMatrix::from_column_slice(3, 1, generic.mean.as_slice()),
+                ),
+            ] {
+                assert!((x - y).amax() <= 1e-13 * y.amax().max(1e-300), "{x} vs {y}");
+            }
+        }
     }
 
     #[test]

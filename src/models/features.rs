@@ -28,9 +28,10 @@
 
 use super::se_expectations::{se_first, se_second};
 use crate::error::{Error, Result};
+use crate::linalg::SimdLevel;
 use crate::linalg::check_finite;
 use crate::scalar::Scalar;
-use crate::transforms::sine_moments;
+use crate::transforms::{SineMoments, sine_moments, sine_moments_fast};
 use nalgebra::{DMatrix, DVector};
 use rand::Rng;
 use rand::RngExt;
@@ -121,6 +122,14 @@ impl From<Features> for FeatureSpec {
     fn from(f: Features) -> FeatureSpec {
         f.spec
     }
+}
+
+/// a·diag(w): column j of `a` times w_j.
+fn scale_columns<T: Scalar>(mut a: DMatrix<T>, w: &DVector<T>) -> DMatrix<T> {
+    for (j, mut col) in a.column_iter_mut().enumerate() {
+        col *= w[j];
+    }
+    a
 }
 
 fn check_table(what: &str, table: &DMatrix<f64>, log_ell: &DVector<f64>) -> Result<()> {
@@ -334,6 +343,28 @@ impl Features {
 
     /// E[φ], Cov[φ] and s⁻¹Cov[x, φ] for x ~ N(m, s), over any scalar.
     pub fn moments<T: Scalar>(&self, m: &DVector<T>, s: &DMatrix<T>) -> Result<FeatureMoments<T>> {
+        self.moments_by(m, s, sine_moments)
+    }
+
+    /// [`Features::moments`] in f64, with the F×F pair loop of random Fourier features
+    /// vectorised at `simd` ([`sine_moments_fast`]); the same as the generic path
+    /// otherwise. A test runs both.
+    pub fn moments_fast(
+        &self,
+        m: &DVector<f64>,
+        s: &DMatrix<f64>,
+        simd: SimdLevel,
+    ) -> Result<FeatureMoments<f64>> {
+        self.moments_by(m, s, |mu, sig, amp| sine_moments_fast(mu, sig, amp, simd))
+    }
+
+    /// The moments with `sines` as the kernel of random Fourier features.
+    fn moments_by<T: Scalar>(
+        &self,
+        m: &DVector<T>,
+        s: &DMatrix<T>,
+        sines: impl FnOnce(&[T], &DMatrix<T>, &[f64]) -> SineMoments<T>,
+    ) -> Result<FeatureMoments<T>> {
         let d = self.input_dim();
         if m.len() != d || s.nrows() != d || s.ncols() != d {
             return Err(Error::dims("feature input", d, m.len()));
@@ -360,7 +391,7 @@ impl Features {
                 se_second(&first, &first, s, |i, j, q| {
                     cov[(i, j)] = q - first.q[i] * first.q[j];
                 })?;
-                let io = &first.dir * DMatrix::from_diagonal(&first.q);
+                let io = scale_columns(first.dir.clone(), &first.q);
                 Ok(FeatureMoments {
                     mean: first.q,
                     cov,
@@ -380,8 +411,8 @@ impl Features {
                 let mu: Vec<T> = (0..f).map(|j| om[j] + T::cst(phase[j] + shift)).collect();
                 let sig = &omega * s * omega.transpose();
                 let amp = vec![(2.0 / f as f64).sqrt(); f];
-                let sines = sine_moments(&mu, &sig, &amp);
-                let io = omega.transpose() * DMatrix::from_diagonal(&sines.slope);
+                let sines = sines(&mu, &sig, &amp);
+                let io = scale_columns(omega.transpose(), &sines.slope);
                 Ok(FeatureMoments {
                     mean: sines.mean,
                     cov: sines.cov,

@@ -1,10 +1,15 @@
 //! Learned models: the full [`Gp`], the FITC [`SparseGp`] and the mean-only
 //! [`GpMean`], all with the SE-ARD [`kernel`] and exact moment matching
-//! ([`moment_matching`]).
+//! ([`moment_matching`]); Bayesian linear regression [`Blr`] over linear, RBF and
+//! random Fourier [`Features`] (trained by evidence maximisation, [`blr_training`]);
+//! and [`Ensemble`]s of any of them (exact mixture moments, bootstrap training). The
+//! SE kernel's Gaussian expectations ([`se_expectations`]) serve both the GP and the
+//! RBF features.
 
 mod blr;
 pub mod blr_training;
 pub mod conditioning;
+mod ensemble;
 pub mod fantasy;
 pub mod fast_moments;
 pub mod features;
@@ -23,6 +28,7 @@ mod workspace_pool;
 
 pub use blr::{Blr, BlrData};
 pub use blr_training::{BlrFitOptions, BlrFitReport};
+pub use ensemble::Ensemble;
 pub use fast_moments::{MomentMatcher, MomentWorkspace};
 pub use features::{FeatureMoments, FeatureSpec, Features};
 pub use gp::{Gp, GpData};

@@ -12,6 +12,8 @@
 //! directions u_j = ω_jᵀx + b_j.
 
 use crate::belief::Moments;
+use crate::linalg::vexp::{Arith, exp_approx};
+use crate::linalg::{SimdLevel, SimdTask, run_at};
 use crate::scalar::Scalar;
 use nalgebra::{DMatrix, DVector};
 
@@ -65,13 +67,16 @@ pub struct SineMoments<T: Scalar> {
 }
 
 /// The kernel shared by the sine transforms and random Fourier features: moments of
-/// e_k sin u_k for u ~ N(`mu`, `sig`) with amplitudes `amplitude`.
+/// e_k sin u_k for u ~ N(`mu`, `sig`) with amplitudes `amplitude`. The cosines of
+/// μ_j ∓ μ_l come from the sines and cosines of μ by angle addition (one sin and one cos
+/// per phase, none per pair).
 pub fn sine_moments<T: Scalar>(mu: &[T], sig: &DMatrix<T>, amplitude: &[f64]) -> SineMoments<T> {
     let k = mu.len();
     let half = T::cst(0.5);
     let damp: Vec<T> = (0..k).map(|j| (-sig[(j, j)] * half).exp()).collect();
-    let mean = DVector::from_fn(k, |j, _| damp[j] * mu[j].sin() * T::cst(amplitude[j]));
-    let slope = DVector::from_fn(k, |j, _| damp[j] * mu[j].cos() * T::cst(amplitude[j]));
+    let (sin, cos): (Vec<T>, Vec<T>) = mu.iter().map(|u| (u.sin(), u.cos())).unzip();
+    let mean = DVector::from_fn(k, |j, _| damp[j] * sin[j] * T::cst(amplitude[j]));
+    let slope = DVector::from_fn(k, |j, _| damp[j] * cos[j] * T::cst(amplitude[j]));
     let mut cov = DMatrix::zeros(k, k);
     for j in 0..k {
         for l in 0..=j {
@@ -81,14 +86,92 @@ pub fn sine_moments<T: Scalar>(mu: &[T], sig: &DMatrix<T>, amplitude: &[f64]) ->
             let h = (sig[(j, j)] + sig[(l, l)]) * half;
             let q = damp[j] * damp[l];
             let v = sig[(j, l)];
-            let c = (((v - h).exp() - q) * (mu[j] - mu[l]).cos()
-                - ((-v - h).exp() - q) * (mu[j] + mu[l]).cos())
+            let (cc, ss) = (cos[j] * cos[l], sin[j] * sin[l]);
+            let c = (((v - h).exp() - q) * (cc + ss) - ((-v - h).exp() - q) * (cc - ss))
                 * T::cst(0.5 * amplitude[j] * amplitude[l]);
             cov[(j, l)] = c;
             cov[(l, j)] = c;
         }
     }
     SineMoments { mean, cov, slope }
+}
+
+/// [`sine_moments`] in f64 with the pair loop vectorised at `simd` (the exponentials
+/// of [`exp_approx`]): the same formulas, for the many phases of random Fourier
+/// features. A test runs both at every level the processor has.
+pub fn sine_moments_fast(
+    mu: &[f64],
+    sig: &DMatrix<f64>,
+    amplitude: &[f64],
+    simd: SimdLevel,
+) -> SineMoments<f64> {
+    let k = mu.len();
+    let diag: Vec<f64> = (0..k).map(|j| sig[(j, j)]).collect();
+    let damp: Vec<f64> = diag.iter().map(|v| (-0.5 * v).exp()).collect();
+    let (sin, cos): (Vec<f64>, Vec<f64>) = mu.iter().map(|u| (u.sin(), u.cos())).unzip();
+    let mean = DVector::from_fn(k, |j, _| damp[j] * sin[j] * amplitude[j]);
+    let slope = DVector::from_fn(k, |j, _| damp[j] * cos[j] * amplitude[j]);
+    let mut cov = DMatrix::zeros(k, k);
+    run_at(
+        simd,
+        SineCov {
+            sig,
+            diag: &diag,
+            damp: &damp,
+            sin: &sin,
+            cos: &cos,
+            amplitude,
+            cov: &mut cov,
+        },
+    );
+    for j in 0..k {
+        for l in 0..j {
+            cov[(j, l)] = cov[(l, j)];
+        }
+    }
+    SineMoments { mean, cov, slope }
+}
+
+/// The upper triangle of the covariance of [`sine_moments_fast`], column by column.
+struct SineCov<'a> {
+    sig: &'a DMatrix<f64>,
+    diag: &'a [f64],
+    damp: &'a [f64],
+    sin: &'a [f64],
+    cos: &'a [f64],
+    amplitude: &'a [f64],
+    cov: &'a mut DMatrix<f64>,
+}
+
+impl SimdTask for SineCov<'_> {
+    type Output = ();
+    #[inline(always)]
+    fn run<A: Arith>(self) {
+        let k = self.diag.len();
+        for j in 0..k {
+            let n = j + 1;
+            let (dj, qj, sj, cj, aj) = (
+                self.diag[j],
+                self.damp[j],
+                self.sin[j],
+                self.cos[j],
+                0.5 * self.amplitude[j],
+            );
+            // column j of the column-major matrices, rows 0..=j
+            let v = &self.sig.as_slice()[j * k..j * k + n];
+            let out = &mut self.cov.as_mut_slice()[j * k..j * k + n];
+            let (diag, damp) = (&self.diag[..n], &self.damp[..n]);
+            let (sin, cos, amp) = (&self.sin[..n], &self.cos[..n], &self.amplitude[..n]);
+            for l in 0..n {
+                let h = 0.5 * (dj + diag[l]);
+                let q = qj * damp[l];
+                let (cc, ss) = (cj * cos[l], sj * sin[l]);
+                let e1 = exp_approx::<A>(v[l] - h) - q;
+                let e2 = exp_approx::<A>(-v[l] - h) - q;
+                out[l] = (e1 * (cc + ss) - e2 * (cc - ss)) * (aj * amp[l]);
+            }
+        }
+    }
 }
 
 /// The values (e_k sin u_k)_k at a point x.
@@ -104,6 +187,28 @@ mod tests {
     use super::*;
     use crate::node::ExactMoments;
     use crate::transforms::Trig;
+
+    /// The vectorised kernel against the generic one at every level this processor
+    /// has, over phases with small and huge variances and strong correlations.
+    #[test]
+    fn the_fast_sine_kernel_equals_the_generic_one() {
+        let k = 37;
+        let omega = DMatrix::from_fn(k, 3, |j, c| ((j * 7 + c * 3) % 11) as f64 / 3.0 - 1.5);
+        let s = DMatrix::from_row_slice(3, 3, &[0.5, 0.2, 0.0, 0.2, 0.3, 0.1, 0.0, 0.1, 0.4]);
+        for scale in [1e-3, 1.0, 30.0, 900.0] {
+            let sig = &omega * (&s * scale) * omega.transpose();
+            let mu: Vec<f64> = (0..k).map(|j| 0.37 * j as f64 - 2.0).collect();
+            let amp: Vec<f64> = (0..k).map(|j| 0.5 + (j % 3) as f64).collect();
+            let want = sine_moments(&mu, &sig, &amp);
+            for simd in SimdLevel::supported() {
+                let got = sine_moments_fast(&mu, &sig, &amp, simd);
+                let err = (&got.cov - &want.cov).amax() / want.cov.amax();
+                assert!(err < 1e-13, "{simd:?} scale {scale}: {err:e}");
+                assert_eq!(got.mean, want.mean);
+                assert_eq!(got.slope, want.slope);
+            }
+        }
+    }
 
     /// For a huge angle variance sin and cos become independent with variance ½; the
     /// factors e^{−σ} and e^{σ} of the covariance must not be formed separately.
