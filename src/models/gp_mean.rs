@@ -1,9 +1,11 @@
 //! The posterior mean of a GP as a deterministic function (pilco-matlab's gp2): the
 //! core of the RBF-network policy.
 
+use super::fast_moments::MomentMatcher;
 use super::moment_adjoint::MeanGpAdjoint;
 use super::moment_matching::{GpSummary, gp_moments, predict_summary};
 use super::posterior::mean_posterior;
+use super::workspace_pool::WorkspacePool;
 use crate::belief::{Gaussian, Moments};
 use crate::derivatives::MomentAdjoint;
 use crate::error::{Error, Result};
@@ -28,8 +30,8 @@ pub const MEAN_ONLY_JITTER: f64 = 1e-6;
 /// optimised like any parameter.
 ///
 /// At its own parameters (a plan that does not optimise them, as Zero-Var's dynamics)
-/// the moments and their input adjoint reuse the weights β, computed once on first
-/// use; at parameters handed in (an RBF policy being optimised) every evaluation
+/// the f64 moments and their input adjoint run on the full GP's fast path
+/// ([`MomentMatcher`]) over the weights β, computed once on first use; at parameters handed in (an RBF policy being optimised) every evaluation
 /// solves with the Gram matrix at those parameters.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(try_from = "GpMeanData", into = "GpMeanData")]
@@ -37,8 +39,11 @@ pub struct GpMean {
     log_hyp: DMatrix<f64>,
     inputs: DMatrix<f64>,
     targets: DMatrix<f64>,
-    /// The posterior at the node's own parameters, once computed.
-    posterior: OnceLock<GpSummary<f64>>,
+    /// The posterior at the node's own parameters and its fast moment matcher, once
+    /// computed.
+    own: OnceLock<(GpSummary<f64>, MomentMatcher)>,
+    /// Scratch for the fast path, reused across calls through `&self`.
+    pool: WorkspacePool,
 }
 
 /// A [`GpMean`]'s stored form.
@@ -95,7 +100,8 @@ impl GpMean {
             log_hyp,
             inputs,
             targets,
-            posterior: OnceLock::new(),
+            own: OnceLock::new(),
+            pool: WorkspacePool::default(),
         })
     }
 
@@ -114,13 +120,20 @@ impl GpMean {
         &self.targets
     }
 
-    /// The posterior at the node's own parameters (computed on first use).
-    fn posterior(&self) -> Result<&GpSummary<f64>> {
-        if let Some(p) = self.posterior.get() {
+    /// The posterior at the node's own parameters and its moment matcher (computed on
+    /// first use).
+    fn own(&self) -> Result<&(GpSummary<f64>, MomentMatcher)> {
+        if let Some(p) = self.own.get() {
             return Ok(p);
         }
         let p = mean_posterior(&self.inputs, &self.targets, &self.log_hyp, MEAN_ONLY_JITTER)?;
-        Ok(self.posterior.get_or_init(|| p))
+        let matcher = MomentMatcher::new(&p);
+        Ok(self.own.get_or_init(|| (p, matcher)))
+    }
+
+    /// The posterior at the node's own parameters.
+    fn posterior(&self) -> Result<&GpSummary<f64>> {
+        Ok(&self.own()?.0)
     }
 }
 
@@ -194,15 +207,25 @@ impl ExactMoments for GpMean {
         if params.is_some() {
             return Some(mean_gp_adjoint(self, params, input, |_| {}, Vec::new()));
         }
-        let adjoint = || -> Result<Box<dyn MomentAdjoint>> {
-            check_input(self, None, input.mean(), input.cov())?;
-            Ok(Box::new(MeanGpAdjoint::at_posterior(
-                self.posterior()?,
-                input.mean(),
-                input.cov(),
-            )?))
+        // At its own parameters: the fast path's hand-derived input Jacobian, as the
+        // full GP's.
+        let matcher = match self.own() {
+            Ok(own) => &own.1,
+            Err(e) => return Some(Err(e)),
         };
-        Some(adjoint())
+        if let Err(e) = check_input(self, None, input.mean(), input.cov()) {
+            return Some(Err(e));
+        }
+        self.pool
+            .input_adjoint(None, |ws| matcher.jacobian(input.mean(), input.cov(), ws))
+    }
+
+    /// At its own parameters by the fast path ([`MomentMatcher`]).
+    fn propagate(&self, input: &Gaussian) -> Result<Moments<f64>> {
+        check_input(self, None, input.mean(), input.cov())?;
+        let matcher = &self.own()?.1;
+        self.pool
+            .with(|ws| matcher.moments(input.mean(), input.cov(), ws))
     }
 }
 
