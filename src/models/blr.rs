@@ -2,14 +2,14 @@
 //! weight posterior w_a ~ N(μ_a, Σ_a) per output (independent across outputs), and
 //! observations y_a = f_a(x) + ε, ε ~ N(0, σ²_n,a).
 //!
-//! Exact moments for x ~ N(m, s), from the feature moments E[φ], Cov[φ] and
-//! s⁻¹Cov[x, φ] ([`Features::moments`]):
+//! Exact moments for x ~ N(m, s), from the feature moments E\[φ\], Cov\[φ\] and
+//! s⁻¹Cov\[x, φ\] ([`Features::moments`]):
 //!
-//! * M_a = μ_aᵀE[φ];
-//! * S_ab = μ_aᵀCov[φ]μ_b + [a = b] tr(Σ_a E[φφᵀ]), with tr(Σ_a E[φφᵀ]) =
-//!   tr(Σ_a Cov[φ]) + E[φ]ᵀΣ_a E[φ] (the weight uncertainty; no observation noise, as
+//! * M_a = μ_aᵀE\[φ\];
+//! * S_ab = μ_aᵀCov\[φ\]μ_b + [a = b] tr(Σ_a E\[φφᵀ\]), with tr(Σ_a E\[φφᵀ\]) =
+//!   tr(Σ_a Cov\[φ\]) + E\[φ\]ᵀΣ_a E\[φ\] (the weight uncertainty; no observation noise, as
 //!   the GP's moments);
-//! * s⁻¹Cov[x, f_a] = s⁻¹Cov[x, φ] μ_a.
+//! * s⁻¹Cov\[x, f_a\] = s⁻¹Cov\[x, φ\] μ_a.
 //!
 //! Written over any scalar: dual numbers give every derivative. With linear features
 //! on linear-Gaussian data the moments are the Kalman prediction. In f64
@@ -210,13 +210,11 @@ impl Blr {
         let mu = self.data.weight_mean.map(T::cst);
         let mean = mu.tr_mul(&fm.mean);
         let mut cov = mu.tr_mul(&(&fm.cov * &mu));
+        // tr(Σ_a E[φφᵀ]) with E[φφᵀ] = Cov[φ] + E[φ]E[φ]ᵀ, both symmetric: one pass
+        // over each Σ_a.
+        let second = &fm.cov + &fm.mean * fm.mean.transpose();
         for (a, sigma) in self.data.weight_cov.iter().enumerate() {
-            // tr(Σ_a Cov[φ]) + E[φ]ᵀΣ_a E[φ], both symmetric
-            let tr = T::dot_real(fm.cov.as_slice(), sigma.as_slice());
-            let quad = (0..sigma.ncols()).fold(T::zero(), |acc, j| {
-                acc + fm.mean[j] * T::dot_real(fm.mean.as_slice(), sigma.column(j).as_slice())
-            });
-            let v = cov[(a, a)] + tr + quad;
+            let v = cov[(a, a)] + T::dot_real(second.as_slice(), sigma.as_slice());
             // A variance is never negative; rounding of the quadratic forms may be.
             cov[(a, a)] = if v.re() < 0.0 { T::zero() } else { v };
         }
@@ -262,8 +260,8 @@ mod tests {
     }
 
     /// With linear features and known weights, y = Aᵀx + b: the moments are the
-    /// Kalman prediction (AᵀmA + b, AᵀsA, s⁻¹Cov[x, y] = A), and the weight uncertainty
-    /// adds tr(Σ_a E[φφᵀ]) to each output's variance.
+    /// Kalman prediction (AᵀmA + b, AᵀsA, s⁻¹Cov\[x, y\] = A), and the weight uncertainty
+    /// adds tr(Σ_a E\[φφᵀ\]) to each output's variance.
     #[test]
     fn linear_features_give_the_kalman_prediction() {
         let a = dmatrix![1.0, -0.5; 0.3, 2.0];

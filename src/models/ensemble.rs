@@ -5,7 +5,7 @@
 //!
 //! * M = (1/K) Σ_k M_k;
 //! * S = (1/K) Σ_k (S_k + M_k M_kᵀ) − M Mᵀ (within-member plus between-member spread);
-//! * s⁻¹Cov[x, y] = (1/K) Σ_k s⁻¹Cov[x, y_k], since E[x − m] = 0 under every member.
+//! * s⁻¹Cov\[x, y\] = (1/K) Σ_k s⁻¹Cov\[x, y_k\], since E\[x − m\] = 0 under every member.
 //!
 //! Members are trained on bootstrap resamples of the data, in parallel
 //! ([`Ensemble::fit_bootstrap`]). Written over any scalar, as the members are.

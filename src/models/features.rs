@@ -10,10 +10,10 @@
 //!   the length-scales stay hyper-parameters; with ε ~ N(0, I) and b ~ U(0, 2π),
 //!   φ(x)ᵀφ(x') approximates the unit SE kernel (Rahimi & Recht 2007). Their
 //!   expectations are those of sines of Gaussian phases
-//!   ([`sine_moments`](crate::transforms::sine_moments), shared with the sine
+//!   ([`sine_moments`], shared with the sine
 //!   transforms).
 //!
-//! For x ~ N(m, s), [`Features::moments`] gives E[φ], Cov[φ] and s⁻¹Cov[x, φ].
+//! For x ~ N(m, s), [`Features::moments`] gives E\[φ\], Cov\[φ\] and s⁻¹Cov\[x, φ\].
 //!
 //! ```
 //! use nalgebra::{dmatrix, dvector};
@@ -23,7 +23,7 @@
 //! let fm = phi.moments(&dvector![1.0, 2.0], &dmatrix![0.5, 0.1; 0.1, 0.2]).unwrap();
 //! assert_eq!(fm.mean, dvector![1.0, 2.0, 1.0]);
 //! assert_eq!(fm.cov[(0, 1)], 0.1);
-//! assert_eq!(fm.io[(1, 1)], 1.0); // s⁻¹Cov[x, x] = I
+//! assert_eq!(fm.io[(1, 1)], 1.0); // s⁻¹Cov\[x, x\] = I
 //! ```
 
 use super::se_expectations::{se_first, se_second};
@@ -75,11 +75,11 @@ pub struct Features {
 /// Moments of φ(x) for x ~ N(m, s).
 #[derive(Debug, Clone, PartialEq)]
 pub struct FeatureMoments<T: Scalar> {
-    /// E[φ] (F).
+    /// E\[φ\] (F).
     pub mean: DVector<T>,
-    /// Cov[φ] (F×F).
+    /// Cov\[φ\] (F×F).
     pub cov: DMatrix<T>,
-    /// s⁻¹Cov[x, φ] (D×F).
+    /// s⁻¹Cov\[x, φ\] (D×F).
     pub io: DMatrix<T>,
 }
 
@@ -341,7 +341,7 @@ impl Features {
         }
     }
 
-    /// E[φ], Cov[φ] and s⁻¹Cov[x, φ] for x ~ N(m, s), over any scalar.
+    /// E\[φ\], Cov\[φ\] and s⁻¹Cov\[x, φ\] for x ~ N(m, s), over any scalar.
     pub fn moments<T: Scalar>(&self, m: &DVector<T>, s: &DMatrix<T>) -> Result<FeatureMoments<T>> {
         self.moments_by(m, s, sine_moments)
     }

@@ -6,10 +6,10 @@
 //! SE kernel's Gaussian expectations ([`se_expectations`]) serve both the GP and the
 //! RBF features.
 
-mod blr;
+pub mod blr;
 pub mod blr_training;
 pub mod conditioning;
-mod ensemble;
+pub mod ensemble;
 pub mod fantasy;
 pub mod fast_moments;
 pub mod features;

@@ -5,10 +5,10 @@
 //! For x ~ N(m, s), a kernel k(x, c) = σ_f² exp(−½ (x − c)ᵀΛ⁻¹(x − c)) with
 //! Λ = diag(ℓ²), centres c_i and ν_i = c_i − m:
 //!
-//! * q_i = E[k(x, c_i)] = σ_f² |sΛ⁻¹ + I|^{-½} exp(−½ ν_iᵀ(s + Λ)⁻¹ν_i);
-//! * Cov[x, k(x, c_i)] = q_i s (s + Λ)⁻¹ ν_i, so s⁻¹Cov[x, k(x, c_i)] = q_i d_i with the
+//! * q_i = E\[k(x, c_i)\] = σ_f² |sΛ⁻¹ + I|^{-½} exp(−½ ν_iᵀ(s + Λ)⁻¹ν_i);
+//! * Cov\[x, k(x, c_i)\] = q_i s (s + Λ)⁻¹ ν_i, so s⁻¹Cov\[x, k(x, c_i)\] = q_i d_i with the
 //!   direction d_i = (s + Λ)⁻¹ν_i (no inverse of s is formed);
-//! * Q_ij = E[k_a(x, c_i) k_b(x, c'_j)] for two kernels a, b =
+//! * Q_ij = E\[k_a(x, c_i) k_b(x, c'_j)\] for two kernels a, b =
 //!   k_a(c_i, m) k_b(c'_j, m) |R|^{-½} exp(½ zᵀ R⁻¹ s z), R = s(Λ_a⁻¹ + Λ_b⁻¹) + I,
 //!   z = Λ_a⁻¹ν_i + Λ_b⁻¹ν'_j, evaluated as an exponent that is bounded above by
 //!   log σ_fa² + log σ_fb² (Q/(σ_fa² σ_fb²) is the expectation of a product of two
@@ -22,9 +22,9 @@ use nalgebra::{DMatrix, DVector, Dyn, LU};
 /// of them.
 #[derive(Debug, Clone)]
 pub struct SeFirst<T: Scalar> {
-    /// q_i = E[k(x, c_i)].
+    /// q_i = E\[k(x, c_i)\].
     pub q: DVector<T>,
-    /// D×n: column i is d_i = (s + Λ)⁻¹(c_i − m), so s⁻¹Cov[x, k(x, c_i)] = q_i d_i.
+    /// D×n: column i is d_i = (s + Λ)⁻¹(c_i − m), so s⁻¹Cov\[x, k(x, c_i)\] = q_i d_i.
     pub dir: DMatrix<T>,
     /// n×D: row i is Λ⁻¹(c_i − m).
     scaled: DMatrix<T>,
@@ -88,7 +88,7 @@ pub fn se_first<T: Scalar>(
     })
 }
 
-/// Visits Q_ij = E[k_a(x, c_i) k_b(x, c'_j)] for every pair of centres of two kernels
+/// Visits Q_ij = E\[k_a(x, c_i) k_b(x, c'_j)\] for every pair of centres of two kernels
 /// (`a`, `b` from [`se_first`] at the same x ~ N(m, s)), in column order (j outer).
 pub fn se_second<T: Scalar>(
     a: &SeFirst<T>,

@@ -2,10 +2,10 @@
 //!
 //! For u_k = a_k x_{i_k} + b_k (a Gaussian vector when x is) and y_k = e_k sin u_k:
 //!
-//! * E[y_k] = e_k exp(−σ_kk/2) sin μ_k
-//! * Cov[y_j, y_k] = e_j e_k/2 · [q(e^{σ_jk} − 1) cos(μ_j − μ_k) − q(e^{−σ_jk} − 1) cos(μ_j + μ_k)],
+//! * E\[y_k\] = e_k exp(−σ_kk/2) sin μ_k
+//! * Cov\[y_j, y_k\] = e_j e_k/2 · [q(e^{σ_jk} − 1) cos(μ_j − μ_k) − q(e^{−σ_jk} − 1) cos(μ_j + μ_k)],
 //!   q = exp(−(σ_jj + σ_kk)/2)
-//! * Σx⁻¹Cov[x, y_k] = a_k e_k exp(−σ_kk/2) cos μ_k · unit(i_k)   (Stein's lemma)
+//! * Σx⁻¹Cov\[x, y_k\] = a_k e_k exp(−σ_kk/2) cos μ_k · unit(i_k)   (Stein's lemma)
 //!
 //! [`sine_moments`] is the kernel for any Gaussian phase vector: the sine transforms
 //! use it with one input variable per phase, random Fourier features with dense
@@ -57,12 +57,12 @@ pub fn phase_moments<T: Scalar>(phases: &[Phase], m: &DVector<T>, s: &DMatrix<T>
 /// Moments of y_k = e_k sin u_k for a Gaussian phase vector u ~ N(μ, Σ_u).
 #[derive(Debug, Clone)]
 pub struct SineMoments<T: Scalar> {
-    /// E[y].
+    /// E\[y\].
     pub mean: DVector<T>,
-    /// Cov[y].
+    /// Cov\[y\].
     pub cov: DMatrix<T>,
-    /// g_k = e_k E[cos u_k] = e_k exp(−σ_kk/2) cos μ_k: by Stein's lemma
-    /// Cov[x, y_k] = s ω_k g_k when u_k = ω_kᵀx + b_k.
+    /// g_k = e_k E\[cos u_k\] = e_k exp(−σ_kk/2) cos μ_k: by Stein's lemma
+    /// Cov\[x, y_k\] = s ω_k g_k when u_k = ω_kᵀx + b_k.
     pub slope: DVector<T>,
 }
 
