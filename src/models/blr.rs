@@ -16,12 +16,14 @@
 //! ([`ExactMoments::propagate`]) the F×F pair loop of random Fourier features runs
 //! vectorised; the combination below is the same code for both paths.
 
-use super::features::{FeatureMoments, Features};
+use super::features::{FeatureMoments, Features, RffPhases};
 use crate::belief::{Gaussian, Moments};
 use crate::error::{Error, Result};
+use crate::linalg::vexp::{Arith, dot};
 use crate::linalg::{SimdLevel, check_finite, check_psd};
 use crate::node::{Evaluate, ExactMoments, Node, Prediction, check_input, check_point};
 use crate::scalar::Scalar;
+use crate::transforms::{SineColumns, sine_cov_columns};
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 
@@ -191,15 +193,85 @@ impl ExactMoments for Blr {
         Ok(self.combine(self.data.features.moments(m, s)?))
     }
 
-    /// The f64 path: the feature moments' pair loop vectorised
-    /// ([`Features::moments_fast`]), the same combination as the generic path.
+    /// The f64 path. For random Fourier features the F×F pair loop runs vectorised
+    /// and is contracted with the weights as it goes ([`sine_cov_columns`]), without
+    /// storing Cov\[φ\]; the other kinds take the generic path. A test runs both.
     fn propagate(&self, input: &Gaussian) -> Result<Moments<f64>> {
-        check_input::<_, f64>(self, None, input.mean(), input.cov())?;
-        let fm =
-            self.data
-                .features
-                .moments_fast(input.mean(), input.cov(), SimdLevel::detected())?;
-        Ok(self.combine(fm))
+        let (m, s) = (input.mean(), input.cov());
+        check_input::<_, f64>(self, None, m, s)?;
+        match self.data.features.rff_phases(m, s) {
+            Some(ph) => Ok(self.rff_fast(&ph, SimdLevel::detected())),
+            None => Ok(self.combine(self.data.features.moments(m, s)?)),
+        }
+    }
+}
+
+impl Blr {
+    /// The moments of a BLR over random Fourier features with phases `ph`: the same
+    /// formulas as [`Blr::combine`], with μ_aᵀCov\[φ\]μ_b and tr(Σ_a E\[φφᵀ\])
+    /// accumulated column by column over the upper triangle of Cov\[φ\].
+    fn rff_fast(&self, ph: &RffPhases<f64>, simd: SimdLevel) -> Moments<f64> {
+        let (w, e) = (&self.data.weight_mean, self.output_dim());
+        let f = w.nrows();
+        let mut acc = RffContraction {
+            w,
+            covs: &self.data.weight_cov,
+            cross: DMatrix::zeros(e, e),
+            trace: vec![0.0; e],
+            t: vec![0.0; e],
+            second: vec![0.0; f],
+        };
+        let (mean_phi, slope) = sine_cov_columns(&ph.mu, &ph.sig, &ph.amplitude, simd, &mut acc);
+        let mean = w.tr_mul(&mean_phi);
+        let mut cov = DMatrix::zeros(e, e);
+        for a in 0..e {
+            for b in 0..=a {
+                cov[(a, b)] = acc.cross[(a, b)];
+                cov[(b, a)] = acc.cross[(a, b)];
+            }
+            let v = cov[(a, a)] + acc.trace[a];
+            cov[(a, a)] = if v < 0.0 { 0.0 } else { v };
+        }
+        let io = ph.omega.transpose() * DMatrix::from_fn(f, e, |j, a| slope[j] * w[(j, a)]);
+        Moments { mean, cov, io }
+    }
+}
+
+/// Contracts the columns of Cov\[φ\] with the weight posterior as the kernel makes
+/// them: μ_aᵀCov\[φ\]μ_b (lower triangle of `cross`) and tr(Σ_a E\[φφᵀ\]).
+struct RffContraction<'a> {
+    w: &'a DMatrix<f64>,
+    covs: &'a [DMatrix<f64>],
+    cross: DMatrix<f64>,
+    trace: Vec<f64>,
+    t: Vec<f64>,
+    second: Vec<f64>,
+}
+
+impl SineColumns for RffContraction<'_> {
+    #[inline(always)]
+    fn column<A: Arith>(&mut self, j: usize, c: &[f64], mean: &[f64]) {
+        let (f, e) = self.w.shape();
+        let ws = self.w.as_slice();
+        // Σ_{l<j} C_lj μ_lb, then the symmetric pairs (l, j), (j, l) and the diagonal.
+        for b in 0..e {
+            self.t[b] = dot::<A>(&c[..j], &ws[b * f..b * f + j]);
+        }
+        for a in 0..e {
+            let wja = ws[a * f + j];
+            for b in 0..=a {
+                let wjb = ws[b * f + j];
+                self.cross[(a, b)] += wja * self.t[b] + wjb * self.t[a] + c[j] * wja * wjb;
+            }
+        }
+        // E[φ_l φ_j] = C_lj + E[φ_l]E[φ_j], against column j of each Σ_a.
+        for l in 0..=j {
+            self.second[l] = c[l] + mean[j] * mean[l];
+        }
+        for (a, sigma) in self.covs.iter().enumerate() {
+            let col = &sigma.as_slice()[j * f..j * f + j + 1];
+            self.trace[a] += 2.0 * dot::<A>(&self.second[..j], &col[..j]) + self.second[j] * col[j];
+        }
     }
 }
 
@@ -330,17 +402,26 @@ mod tests {
                 .collect();
             let blr = Blr::new(phi, w, cov, DVector::from_element(3, 0.1)).expect("blr");
             let g = input();
-            let fast = blr.propagate(&g).expect("fast");
             let generic = blr.moments(g.mean(), g.cov()).expect("generic");
-            for (x, y) in [
-                (&fast.cov, &generic.cov),
-                (&fast.io, &generic.io),
-                (
-                    &DMatrix::from_column_slice(3, 1, fast.mean.as_slice()),
-                    &DMatrix::from_column_slice(3, 1, generic.mean.as_slice()),
-                ),
-            ] {
-                assert!((x - y).amax() <= 1e-13 * y.amax().max(1e-300), "{x} vs {y}");
+            let mut paths = vec![blr.propagate(&g).expect("fast")];
+            if let Some(ph) = blr.features().rff_phases(g.mean(), g.cov()) {
+                paths.extend(
+                    SimdLevel::supported()
+                        .into_iter()
+                        .map(|l| blr.rff_fast(&ph, l)),
+                );
+            }
+            for fast in &paths {
+                for (x, y) in [
+                    (&fast.cov, &generic.cov),
+                    (&fast.io, &generic.io),
+                    (
+                        &DMatrix::from_column_slice(3, 1, fast.mean.as_slice()),
+                        &DMatrix::from_column_slice(3, 1, generic.mean.as_slice()),
+                    ),
+                ] {
+                    assert!((x - y).amax() <= 1e-13 * y.amax().max(1e-300), "{x} vs {y}");
+                }
             }
         }
     }

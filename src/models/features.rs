@@ -28,10 +28,9 @@
 
 use super::se_expectations::{se_first, se_second};
 use crate::error::{Error, Result};
-use crate::linalg::SimdLevel;
 use crate::linalg::check_finite;
 use crate::scalar::Scalar;
-use crate::transforms::{SineMoments, sine_moments, sine_moments_fast};
+use crate::transforms::sine_moments;
 use nalgebra::{DMatrix, DVector};
 use rand::Rng;
 use rand::RngExt;
@@ -122,6 +121,19 @@ impl From<Features> for FeatureSpec {
     fn from(f: Features) -> FeatureSpec {
         f.spec
     }
+}
+
+/// The Gaussian phases of random Fourier features ([`Features::rff_phases`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct RffPhases<T: Scalar> {
+    /// F×D frequencies Ω (rows ω_j).
+    pub omega: DMatrix<T>,
+    /// E[u] (F).
+    pub mu: Vec<T>,
+    /// Cov[u] = ΩsΩᵀ (F×F).
+    pub sig: DMatrix<T>,
+    /// √(2/F) per feature.
+    pub amplitude: Vec<f64>,
 }
 
 /// a·diag(w): column j of `a` times w_j.
@@ -343,28 +355,6 @@ impl Features {
 
     /// E\[φ\], Cov\[φ\] and s⁻¹Cov\[x, φ\] for x ~ N(m, s), over any scalar.
     pub fn moments<T: Scalar>(&self, m: &DVector<T>, s: &DMatrix<T>) -> Result<FeatureMoments<T>> {
-        self.moments_by(m, s, sine_moments)
-    }
-
-    /// [`Features::moments`] in f64, with the F×F pair loop of random Fourier features
-    /// vectorised at `simd` ([`sine_moments_fast`]); the same as the generic path
-    /// otherwise. A test runs both.
-    pub fn moments_fast(
-        &self,
-        m: &DVector<f64>,
-        s: &DMatrix<f64>,
-        simd: SimdLevel,
-    ) -> Result<FeatureMoments<f64>> {
-        self.moments_by(m, s, |mu, sig, amp| sine_moments_fast(mu, sig, amp, simd))
-    }
-
-    /// The moments with `sines` as the kernel of random Fourier features.
-    fn moments_by<T: Scalar>(
-        &self,
-        m: &DVector<T>,
-        s: &DMatrix<T>,
-        sines: impl FnOnce(&[T], &DMatrix<T>, &[f64]) -> SineMoments<T>,
-    ) -> Result<FeatureMoments<T>> {
         let d = self.input_dim();
         if m.len() != d || s.nrows() != d || s.ncols() != d {
             return Err(Error::dims("feature input", d, m.len()));
@@ -398,21 +388,12 @@ impl Features {
                     io,
                 })
             }
-            FeatureSpec::Rff {
-                draws,
-                log_lengthscales,
-                phase,
-            } => {
-                let f = draws.nrows();
-                let omega = self.omega(draws, log_lengthscales).map(T::cst);
-                // cos u = sin(u + π/2)
-                let shift = std::f64::consts::FRAC_PI_2;
-                let om = &omega * m;
-                let mu: Vec<T> = (0..f).map(|j| om[j] + T::cst(phase[j] + shift)).collect();
-                let sig = &omega * s * omega.transpose();
-                let amp = vec![(2.0 / f as f64).sqrt(); f];
-                let sines = sines(&mu, &sig, &amp);
-                let io = scale_columns(omega.transpose(), &sines.slope);
+            FeatureSpec::Rff { .. } => {
+                let ph = self
+                    .rff_phases(m, s)
+                    .ok_or_else(|| Error::invalid("features", "not random Fourier features"))?;
+                let sines = sine_moments(&ph.mu, &ph.sig, &ph.amplitude);
+                let io = scale_columns(ph.omega.transpose(), &sines.slope);
                 Ok(FeatureMoments {
                     mean: sines.mean,
                     cov: sines.cov,
@@ -420,6 +401,32 @@ impl Features {
                 })
             }
         }
+    }
+
+    /// For random Fourier features, the Gaussian phase vector u_j = ω_jᵀx + b_j + π/2
+    /// (cos u = sin(u + π/2)) for x ~ N(m, s): its mean, its covariance ΩsΩᵀ, the
+    /// frequencies Ω and the amplitudes √(2/F). `None` for the other kinds.
+    pub fn rff_phases<T: Scalar>(&self, m: &DVector<T>, s: &DMatrix<T>) -> Option<RffPhases<T>> {
+        let FeatureSpec::Rff {
+            draws,
+            log_lengthscales,
+            phase,
+        } = &self.spec
+        else {
+            return None;
+        };
+        let f = draws.nrows();
+        let omega = self.omega(draws, log_lengthscales).map(T::cst);
+        let shift = std::f64::consts::FRAC_PI_2;
+        let om = &omega * m;
+        let mu = (0..f).map(|j| om[j] + T::cst(phase[j] + shift)).collect();
+        let sig = &omega * s * omega.transpose();
+        Some(RffPhases {
+            omega,
+            mu,
+            sig,
+            amplitude: vec![(2.0 / f as f64).sqrt(); f],
+        })
     }
 
     fn omega(&self, draws: &DMatrix<f64>, log_ell: &DVector<f64>) -> DMatrix<f64> {

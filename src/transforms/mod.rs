@@ -25,7 +25,9 @@ mod trig;
 
 pub use affine::Affine;
 pub(crate) use affine::affine_moments;
-pub use phases::{Phase, SineMoments, sine_moments, sine_moments_fast};
+pub use phases::{
+    Phase, SineColumns, SineMoments, sine_cov_columns, sine_moments, sine_moments_fast,
+};
 pub use sin::Sin;
 pub use sin_sat::SinSat;
 pub use trig::Trig;

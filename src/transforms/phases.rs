@@ -106,12 +106,51 @@ pub fn sine_moments_fast(
     simd: SimdLevel,
 ) -> SineMoments<f64> {
     let k = mu.len();
+    let mut cov = DMatrix::zeros(k, k);
+    let (mean, slope) = sine_cov_columns(mu, sig, amplitude, simd, &mut WriteColumns(&mut cov));
+    for j in 0..k {
+        for l in 0..j {
+            cov[(j, l)] = cov[(l, j)];
+        }
+    }
+    SineMoments { mean, cov, slope }
+}
+
+/// What receives the covariance of [`sine_cov_columns`] column by column: `column`
+/// gets j, Cov[y_l, y_j] for l = 0..=j and the whole of E[y], compiled with the
+/// kernel's arithmetic `A`.
+pub trait SineColumns {
+    /// Column j of the upper triangle (rows 0..=j), and E[y].
+    fn column<A: Arith>(&mut self, j: usize, cov: &[f64], mean: &[f64]);
+}
+
+/// Writes the columns into a matrix.
+struct WriteColumns<'a>(&'a mut DMatrix<f64>);
+
+impl SineColumns for WriteColumns<'_> {
+    #[inline(always)]
+    fn column<A: Arith>(&mut self, j: usize, cov: &[f64], _mean: &[f64]) {
+        self.0.view_mut((0, j), (j + 1, 1)).copy_from_slice(cov);
+    }
+}
+
+/// The kernel of [`sine_moments_fast`] without the covariance matrix: E[y] and the
+/// slopes are returned, and the upper triangle of Cov[y] goes column by column to
+/// `out`, so that a caller can contract it without storing it (Bayesian linear
+/// regression with random Fourier features).
+pub fn sine_cov_columns<C: SineColumns>(
+    mu: &[f64],
+    sig: &DMatrix<f64>,
+    amplitude: &[f64],
+    simd: SimdLevel,
+    out: &mut C,
+) -> (DVector<f64>, DVector<f64>) {
+    let k = mu.len();
     let diag: Vec<f64> = (0..k).map(|j| sig[(j, j)]).collect();
     let damp: Vec<f64> = diag.iter().map(|v| (-0.5 * v).exp()).collect();
     let (sin, cos): (Vec<f64>, Vec<f64>) = mu.iter().map(|u| (u.sin(), u.cos())).unzip();
     let mean = DVector::from_fn(k, |j, _| damp[j] * sin[j] * amplitude[j]);
     let slope = DVector::from_fn(k, |j, _| damp[j] * cos[j] * amplitude[j]);
-    let mut cov = DMatrix::zeros(k, k);
     run_at(
         simd,
         SineCov {
@@ -121,33 +160,31 @@ pub fn sine_moments_fast(
             sin: &sin,
             cos: &cos,
             amplitude,
-            cov: &mut cov,
+            mean: mean.as_slice(),
+            out,
         },
     );
-    for j in 0..k {
-        for l in 0..j {
-            cov[(j, l)] = cov[(l, j)];
-        }
-    }
-    SineMoments { mean, cov, slope }
+    (mean, slope)
 }
 
-/// The upper triangle of the covariance of [`sine_moments_fast`], column by column.
-struct SineCov<'a> {
+/// The upper triangle of the covariance, column by column.
+struct SineCov<'a, C> {
     sig: &'a DMatrix<f64>,
     diag: &'a [f64],
     damp: &'a [f64],
     sin: &'a [f64],
     cos: &'a [f64],
     amplitude: &'a [f64],
-    cov: &'a mut DMatrix<f64>,
+    mean: &'a [f64],
+    out: &'a mut C,
 }
 
-impl SimdTask for SineCov<'_> {
+impl<C: SineColumns> SimdTask for SineCov<'_, C> {
     type Output = ();
     #[inline(always)]
     fn run<A: Arith>(self) {
         let k = self.diag.len();
+        let mut col = vec![0.0; k];
         for j in 0..k {
             let n = j + 1;
             let (dj, qj, sj, cj, aj) = (
@@ -157,19 +194,20 @@ impl SimdTask for SineCov<'_> {
                 self.cos[j],
                 0.5 * self.amplitude[j],
             );
-            // column j of the column-major matrices, rows 0..=j
+            // column j of the column-major matrix, rows 0..=j
             let v = &self.sig.as_slice()[j * k..j * k + n];
-            let out = &mut self.cov.as_mut_slice()[j * k..j * k + n];
             let (diag, damp) = (&self.diag[..n], &self.damp[..n]);
             let (sin, cos, amp) = (&self.sin[..n], &self.cos[..n], &self.amplitude[..n]);
+            let c = &mut col[..n];
             for l in 0..n {
                 let h = 0.5 * (dj + diag[l]);
                 let q = qj * damp[l];
                 let (cc, ss) = (cj * cos[l], sj * sin[l]);
                 let e1 = exp_approx::<A>(v[l] - h) - q;
                 let e2 = exp_approx::<A>(-v[l] - h) - q;
-                out[l] = (e1 * (cc + ss) - e2 * (cc - ss)) * (aj * amp[l]);
+                c[l] = (e1 * (cc + ss) - e2 * (cc - ss)) * (aj * amp[l]);
             }
+            self.out.column::<A>(j, c, self.mean);
         }
     }
 }
