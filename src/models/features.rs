@@ -128,9 +128,9 @@ impl From<Features> for FeatureSpec {
 pub struct RffPhases<T: Scalar> {
     /// F×D frequencies Ω (rows ω_j).
     pub omega: DMatrix<T>,
-    /// E[u] (F).
+    /// E\[u\] (F).
     pub mu: Vec<T>,
-    /// Cov[u] = ΩsΩᵀ (F×F).
+    /// Cov\[u\] = ΩsΩᵀ (F×F).
     pub sig: DMatrix<T>,
     /// √(2/F) per feature.
     pub amplitude: Vec<f64>,

@@ -117,10 +117,10 @@ pub fn sine_moments_fast(
 }
 
 /// What receives the covariance of [`sine_cov_columns`] column by column: `column`
-/// gets j, Cov[y_l, y_j] for l = 0..=j and the whole of E[y], compiled with the
+/// gets j, Cov\[y_l, y_j\] for l = 0..=j and the whole of E\[y\], compiled with the
 /// kernel's arithmetic `A`.
 pub trait SineColumns {
-    /// Column j of the upper triangle (rows 0..=j), and E[y].
+    /// Column j of the upper triangle (rows 0..=j), and E\[y\].
     fn column<A: Arith>(&mut self, j: usize, cov: &[f64], mean: &[f64]);
 }
 
@@ -134,8 +134,8 @@ impl SineColumns for WriteColumns<'_> {
     }
 }
 
-/// The kernel of [`sine_moments_fast`] without the covariance matrix: E[y] and the
-/// slopes are returned, and the upper triangle of Cov[y] goes column by column to
+/// The kernel of [`sine_moments_fast`] without the covariance matrix: E\[y\] and the
+/// slopes are returned, and the upper triangle of Cov\[y\] goes column by column to
 /// `out`, so that a caller can contract it without storing it (Bayesian linear
 /// regression with random Fourier features).
 pub fn sine_cov_columns<C: SineColumns>(
