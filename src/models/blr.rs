@@ -194,7 +194,7 @@ impl ExactMoments for Blr {
     }
 
     /// The f64 path. For random Fourier features the F×F pair loop runs vectorised
-    /// and is contracted with the weights as it goes ([`sine_cov_columns`]), without
+    /// and is contracted with the weights as it goes (`sine_cov_columns`), without
     /// storing Cov\[φ\]; the other kinds take the generic path. A test runs both.
     fn propagate(&self, input: &Gaussian) -> Result<Moments<f64>> {
         let (m, s) = (input.mean(), input.cov());

@@ -14,7 +14,7 @@
 //! numbers through [`log_evidence_generic`]):
 //!
 //! * ∂L/∂Φ = Σ_a β_a(r_a μ_aᵀ − ΦΣ_a), chained to log ℓ by
-//!   [`Features::design_adjoint`];
+//!   the feature map's design adjoint (`Features::design_adjoint`);
 //! * ∂L_a/∂log σ_p,a = ‖μ_a‖²/σ²_p,a − F + tr(Σ_a)/σ²_p,a;
 //! * ∂L_a/∂log σ_n,a = β_a‖r_a‖² − n + F − tr(Σ_a)/σ²_p,a.
 

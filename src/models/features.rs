@@ -10,8 +10,7 @@
 //!   the length-scales stay hyper-parameters; with ε ~ N(0, I) and b ~ U(0, 2π),
 //!   φ(x)ᵀφ(x') approximates the unit SE kernel (Rahimi & Recht 2007). Their
 //!   expectations are those of sines of Gaussian phases
-//!   ([`sine_moments`], shared with the sine
-//!   transforms).
+//!   (one kernel shared with the sine transforms).
 //!
 //! For x ~ N(m, s), [`Features::moments`] gives E\[φ\], Cov\[φ\] and s⁻¹Cov\[x, φ\].
 //!
@@ -123,17 +122,17 @@ impl From<Features> for FeatureSpec {
     }
 }
 
-/// The Gaussian phases of random Fourier features ([`Features::rff_phases`]).
+/// The Gaussian phases of random Fourier features (`Features::rff_phases`).
 #[derive(Debug, Clone, PartialEq)]
-pub struct RffPhases<T: Scalar> {
+pub(crate) struct RffPhases<T: Scalar> {
     /// F×D frequencies Ω (rows ω_j).
-    pub omega: DMatrix<T>,
+    pub(crate) omega: DMatrix<T>,
     /// E\[u\] (F).
-    pub mu: Vec<T>,
+    pub(crate) mu: Vec<T>,
     /// Cov\[u\] = ΩsΩᵀ (F×F).
-    pub sig: DMatrix<T>,
+    pub(crate) sig: DMatrix<T>,
     /// √(2/F) per feature.
-    pub amplitude: Vec<f64>,
+    pub(crate) amplitude: Vec<f64>,
 }
 
 /// a·diag(w): column j of `a` times w_j.
@@ -275,7 +274,7 @@ impl Features {
     }
 
     /// φ(x) at a point, over any scalar.
-    pub fn values<T: Scalar>(&self, x: &DVector<T>) -> DVector<T> {
+    pub(crate) fn values<T: Scalar>(&self, x: &DVector<T>) -> DVector<T> {
         let log_ell = self.own_log_ell::<T>();
         let mut out = DVector::zeros(self.len());
         self.eval_into(&log_ell, x.as_slice(), out.as_mut_slice());
@@ -285,7 +284,7 @@ impl Features {
     /// The n×F design matrix Φ (row i = φ(x_i)) of the rows of `x` (n×D) at the log
     /// length-scales `log_ell` (any scalar, so that dual numbers differentiate the
     /// evidence; empty for linear features).
-    pub fn design<T: Scalar>(&self, log_ell: &[T], x: &DMatrix<f64>) -> DMatrix<T> {
+    pub(crate) fn design<T: Scalar>(&self, log_ell: &[T], x: &DMatrix<f64>) -> DMatrix<T> {
         let (n, f) = (x.nrows(), self.len());
         let mut phi = DMatrix::zeros(f, n);
         let mut row = vec![T::zero(); x.ncols()];
@@ -301,7 +300,7 @@ impl Features {
     /// Σ_ij G_ij ∂Φ_ij/∂log ℓ_k for every k: the adjoint of [`Features::design`] with
     /// respect to the log length-scales (empty for linear features), for a seed G
     /// (n×F) of the design matrix of `x`.
-    pub fn design_adjoint(&self, x: &DMatrix<f64>, g: &DMatrix<f64>) -> Vec<f64> {
+    pub(crate) fn design_adjoint(&self, x: &DMatrix<f64>, g: &DMatrix<f64>) -> Vec<f64> {
         let d = x.ncols();
         match &self.spec {
             FeatureSpec::Linear { .. } => Vec::new(),
@@ -406,7 +405,11 @@ impl Features {
     /// For random Fourier features, the Gaussian phase vector u_j = ω_jᵀx + b_j + π/2
     /// (cos u = sin(u + π/2)) for x ~ N(m, s): its mean, its covariance ΩsΩᵀ, the
     /// frequencies Ω and the amplitudes √(2/F). `None` for the other kinds.
-    pub fn rff_phases<T: Scalar>(&self, m: &DVector<T>, s: &DMatrix<T>) -> Option<RffPhases<T>> {
+    pub(crate) fn rff_phases<T: Scalar>(
+        &self,
+        m: &DVector<T>,
+        s: &DMatrix<T>,
+    ) -> Option<RffPhases<T>> {
         let FeatureSpec::Rff {
             draws,
             log_lengthscales,

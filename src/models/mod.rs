@@ -30,7 +30,7 @@ pub use blr::{Blr, BlrData};
 pub use blr_training::{BlrFitOptions, BlrFitReport};
 pub use ensemble::Ensemble;
 pub use fast_moments::{MomentMatcher, MomentWorkspace};
-pub use features::{FeatureMoments, FeatureSpec, Features, RffPhases};
+pub use features::{FeatureMoments, FeatureSpec, Features};
 pub use gp::{Gp, GpData};
 pub use gp_mean::{GpMean, MEAN_ONLY_JITTER};
 pub use sparse_gp::{SparseGp, SparseGpData};

@@ -4,7 +4,7 @@
 //!
 //! All three are sums of amplitude-weighted sines of affine "phases" a·x_i + b, so
 //! they share one kernel (`phase_moments`, over [`Phase`]s), whose core
-//! [`sine_moments`] also serves the random Fourier features of
+//! (`sine_moments`) also serves the random Fourier features of
 //! [`Features`](crate::models::Features).
 //!
 //! ```
@@ -25,9 +25,8 @@ mod trig;
 
 pub use affine::Affine;
 pub(crate) use affine::affine_moments;
-pub use phases::{
-    Phase, SineColumns, SineMoments, sine_cov_columns, sine_moments, sine_moments_fast,
-};
+pub use phases::Phase;
+pub(crate) use phases::{SineColumns, sine_cov_columns, sine_moments};
 pub use sin::Sin;
 pub use sin_sat::SinSat;
 pub use trig::Trig;

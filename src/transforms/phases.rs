@@ -56,21 +56,25 @@ pub fn phase_moments<T: Scalar>(phases: &[Phase], m: &DVector<T>, s: &DMatrix<T>
 
 /// Moments of y_k = e_k sin u_k for a Gaussian phase vector u ~ N(μ, Σ_u).
 #[derive(Debug, Clone)]
-pub struct SineMoments<T: Scalar> {
+pub(crate) struct SineMoments<T: Scalar> {
     /// E\[y\].
-    pub mean: DVector<T>,
+    pub(crate) mean: DVector<T>,
     /// Cov\[y\].
-    pub cov: DMatrix<T>,
+    pub(crate) cov: DMatrix<T>,
     /// g_k = e_k E\[cos u_k\] = e_k exp(−σ_kk/2) cos μ_k: by Stein's lemma
     /// Cov\[x, y_k\] = s ω_k g_k when u_k = ω_kᵀx + b_k.
-    pub slope: DVector<T>,
+    pub(crate) slope: DVector<T>,
 }
 
 /// The kernel shared by the sine transforms and random Fourier features: moments of
 /// e_k sin u_k for u ~ N(`mu`, `sig`) with amplitudes `amplitude`. The cosines of
 /// μ_j ∓ μ_l come from the sines and cosines of μ by angle addition (one sin and one cos
 /// per phase, none per pair).
-pub fn sine_moments<T: Scalar>(mu: &[T], sig: &DMatrix<T>, amplitude: &[f64]) -> SineMoments<T> {
+pub(crate) fn sine_moments<T: Scalar>(
+    mu: &[T],
+    sig: &DMatrix<T>,
+    amplitude: &[f64],
+) -> SineMoments<T> {
     let k = mu.len();
     let half = T::cst(0.5);
     let damp: Vec<T> = (0..k).map(|j| (-sig[(j, j)] * half).exp()).collect();
@@ -96,49 +100,20 @@ pub fn sine_moments<T: Scalar>(mu: &[T], sig: &DMatrix<T>, amplitude: &[f64]) ->
     SineMoments { mean, cov, slope }
 }
 
-/// [`sine_moments`] in f64 with the pair loop vectorised at `simd` (the exponentials
-/// of [`exp_approx`]): the same formulas, for the many phases of random Fourier
-/// features. A test runs both at every level the processor has.
-pub fn sine_moments_fast(
-    mu: &[f64],
-    sig: &DMatrix<f64>,
-    amplitude: &[f64],
-    simd: SimdLevel,
-) -> SineMoments<f64> {
-    let k = mu.len();
-    let mut cov = DMatrix::zeros(k, k);
-    let (mean, slope) = sine_cov_columns(mu, sig, amplitude, simd, &mut WriteColumns(&mut cov));
-    for j in 0..k {
-        for l in 0..j {
-            cov[(j, l)] = cov[(l, j)];
-        }
-    }
-    SineMoments { mean, cov, slope }
-}
-
 /// What receives the covariance of [`sine_cov_columns`] column by column: `column`
 /// gets j, Cov\[y_l, y_j\] for l = 0..=j and the whole of E\[y\], compiled with the
 /// kernel's arithmetic `A`.
-pub trait SineColumns {
+pub(crate) trait SineColumns {
     /// Column j of the upper triangle (rows 0..=j), and E\[y\].
     fn column<A: Arith>(&mut self, j: usize, cov: &[f64], mean: &[f64]);
 }
 
-/// Writes the columns into a matrix.
-struct WriteColumns<'a>(&'a mut DMatrix<f64>);
-
-impl SineColumns for WriteColumns<'_> {
-    #[inline(always)]
-    fn column<A: Arith>(&mut self, j: usize, cov: &[f64], _mean: &[f64]) {
-        self.0.view_mut((0, j), (j + 1, 1)).copy_from_slice(cov);
-    }
-}
-
-/// The kernel of [`sine_moments_fast`] without the covariance matrix: E\[y\] and the
-/// slopes are returned, and the upper triangle of Cov\[y\] goes column by column to
+/// [`sine_moments`] in f64 with the pair loop vectorised at `simd` (the exponentials
+/// of [`exp_approx`]), without the covariance matrix: E\[y\] and the slopes are
+/// returned, and the upper triangle of Cov\[y\] goes column by column to
 /// `out`, so that a caller can contract it without storing it (Bayesian linear
 /// regression with random Fourier features).
-pub fn sine_cov_columns<C: SineColumns>(
+pub(crate) fn sine_cov_columns<C: SineColumns>(
     mu: &[f64],
     sig: &DMatrix<f64>,
     amplitude: &[f64],
@@ -223,6 +198,28 @@ pub fn phase_values<T: Scalar>(phases: &[Phase], x: &DVector<T>) -> DVector<T> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The vectorised kernel's columns collected into a matrix.
+    struct WriteColumns<'a>(&'a mut DMatrix<f64>);
+
+    impl SineColumns for WriteColumns<'_> {
+        fn column<A: Arith>(&mut self, j: usize, cov: &[f64], _mean: &[f64]) {
+            self.0.view_mut((0, j), (j + 1, 1)).copy_from_slice(cov);
+        }
+    }
+
+    fn sine_moments_fast(
+        mu: &[f64],
+        sig: &DMatrix<f64>,
+        amplitude: &[f64],
+        simd: SimdLevel,
+    ) -> SineMoments<f64> {
+        let k = mu.len();
+        let mut cov = DMatrix::zeros(k, k);
+        let (mean, slope) = sine_cov_columns(mu, sig, amplitude, simd, &mut WriteColumns(&mut cov));
+        cov.fill_lower_triangle_with_upper_triangle();
+        SineMoments { mean, cov, slope }
+    }
     use crate::node::ExactMoments;
     use crate::transforms::Trig;
 
