@@ -144,12 +144,14 @@ pub trait Evaluate: Node {
 
     /// For stochastic nodes that can draw function-consistent samples (a GP with
     /// fantasy data): a sampler for `particles` particles at the node's own
-    /// parameters. `None`: draws at different points are independent given the
+    /// parameters, its own random choices (an ensemble's member per particle) fixed by
+    /// `seed`. `None`: draws at different points are independent given the
     /// predictive mean and variance. Over any scalar, so that draws carry
     /// derivatives with respect to their inputs.
     fn function_sampler<T: Scalar>(
         &self,
         _particles: usize,
+        _seed: u64,
     ) -> Option<Result<Box<dyn FunctionSampler<T>>>> {
         None
     }

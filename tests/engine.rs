@@ -842,3 +842,146 @@ fn a_node_is_replaced_without_rebuilding_the_graph() {
     );
     assert_eq!(plan.rollout(&c.x0, 4).expect("rollout").value, after);
 }
+
+/// An ensemble of K one-dimensional linear members x' = a_k x (no weight
+/// uncertainty), whose particle moments under TS∞ and TS1 have closed forms: with
+/// x₀ ~ N(m, s), TS∞ gives E[x_H] = m (1/K) Σ a_kᴴ and E[x_H²] = (s + m²) (1/K) Σ a_k²ᴴ;
+/// TS1 gives E[x_H] = m āᴴ and E[x_H²] = (s + m²) (mean of a_k²)ᴴ.
+#[test]
+fn ensemble_particles_follow_ts1_and_ts_infinity() {
+    use propel::models::{Blr, Ensemble, Features, TrajectorySampling};
+    let slopes = [0.6, 0.9, 1.2];
+    let members: Vec<Blr> = slopes
+        .iter()
+        .map(|&a| {
+            Blr::new(
+                Features::linear(1).expect("features"),
+                DMatrix::from_column_slice(2, 1, &[a, 0.0]),
+                vec![DMatrix::zeros(2, 2)],
+                DVector::from_element(1, 0.01),
+            )
+            .expect("member")
+        })
+        .collect();
+    let (m0, s0, horizon, n) = (1.0, 0.04, 4, 200_000);
+    let x0 = Gaussian::new(
+        DVector::from_element(1, m0),
+        DMatrix::from_element(1, 1, s0),
+    )
+    .expect("x0");
+    let mean_of = |f: &dyn Fn(f64) -> f64| slopes.iter().map(|&a| f(a)).sum::<f64>() / 3.0;
+    let h = horizon as i32;
+    for (mode, mean, second) in [
+        (
+            TrajectorySampling::TsInf,
+            m0 * mean_of(&|a| a.powi(h)),
+            (s0 + m0 * m0) * mean_of(&|a| a.powi(2 * h)),
+        ),
+        (
+            TrajectorySampling::Ts1,
+            m0 * mean_of(&|a| a).powi(h),
+            (s0 + m0 * m0) * mean_of(&|a| a * a).powi(h),
+        ),
+    ] {
+        let ens = Ensemble::new(members.clone())
+            .expect("ensemble")
+            .with_sampling(mode);
+        let mut g = GraphBuilder::new(1);
+        let x = g.state();
+        let y = g.node("ensemble", ens, &x).expect("node");
+        g.set_next_state(&y).expect("next");
+        g.cost(
+            "cost",
+            QuadraticCost::new(DVector::zeros(1), DMatrix::identity(1, 1)).expect("cost"),
+            &y,
+        )
+        .expect("cost");
+        let plan = g.compile(&[Strategy::Exact]).expect("compile");
+        let r = plan
+            .rollout_particles(&x0, horizon, n, 11)
+            .expect("particles");
+        let got = &r.beliefs[horizon];
+        let var = second - mean * mean;
+        let se = (var / n as f64).sqrt();
+        assert!(
+            (got.mean()[0] - mean).abs() < 5.0 * se,
+            "{mode:?}: mean {} vs {mean}",
+            got.mean()[0]
+        );
+        assert!(
+            (got.cov()[(0, 0)] - var).abs() < 0.03 * var,
+            "{mode:?}: variance {} vs {var}",
+            got.cov()[(0, 0)]
+        );
+    }
+}
+
+/// A controlled system whose dynamics are an ensemble of RBF-feature BLRs, on the
+/// Particles strategy: TS1 and TS∞ gradients by reparameterisation (members per
+/// particle fixed by the seed) against finite differences of J at the same seed.
+fn ensemble_gradient_case(seed: u64) -> Result<(), TestCaseError> {
+    use propel::models::{Blr, Ensemble, Features, TrajectorySampling};
+    let mut rng = StdRng::seed_from_u64(seed);
+    let (d, c) = (2, 6);
+    let members: Vec<Blr> = (0..3)
+        .map(|_| {
+            let centres = random(&mut rng, c, d + 1, 1.0);
+            let ell = DVector::from_fn(d + 1, |_, _| uniform(&mut rng, 0.0, 0.4));
+            let cov = (0..d).map(|_| spd(&mut rng, c, 0.01)).collect();
+            Blr::new(
+                Features::rbf(centres, ell).expect("features"),
+                random(&mut rng, c, d, 0.5),
+                cov,
+                DVector::from_element(d, 0.01),
+            )
+            .expect("member")
+        })
+        .collect();
+    let k = random(&mut rng, 1, d, 0.5);
+    let offset = DVector::from_element(1, uniform(&mut rng, -0.3, 0.3));
+    let x0 = gaussian(&mut rng, d, 0.1);
+    for mode in [TrajectorySampling::Ts1, TrajectorySampling::TsInf] {
+        let ens = Ensemble::new(members.clone())
+            .expect("ensemble")
+            .with_sampling(mode);
+        let mut g = GraphBuilder::new(d);
+        let x = g.state();
+        // Squashed, so that the belief over (x, u) is not singular (the particles
+        // enter through its Cholesky factor).
+        let policy = Squashed::new(
+            LinearPolicy::new(k.clone(), offset.clone()).expect("policy"),
+            vec![1.0],
+        )
+        .expect("squash");
+        let u = g.node("policy", policy, &x).expect("policy");
+        let xu = g.concat(&[&x, &u]);
+        let next = g.node("ensemble", ens, &xu).expect("node");
+        g.set_next_state(&next).expect("next");
+        g.cost(
+            "cost",
+            QuadraticCost::new(DVector::from_element(d, 0.5), DMatrix::identity(d, d))
+                .expect("cost"),
+            &next,
+        )
+        .expect("cost");
+        g.mark("policy").expect("mark");
+        g.prefer("policy", &[Strategy::Exact]);
+        g.prefer("cost", &[Strategy::Exact]);
+        let plan = g
+            .compile(&[Strategy::particles(60, seed)])
+            .expect("compile");
+        let (_, grad) = plan.rollout_with_gradient(&x0, 4).expect("gradient");
+        let fd = fd_gradient(&plan, &x0, 4);
+        close(&format!("ensemble dJ/dθ ({mode:?})"), &grad, &fd, 1e-5)?;
+    }
+    Ok(())
+}
+
+proptest! {
+    #![proptest_config(config(6))]
+
+    #[test]
+    fn ensemble_particle_gradients_match_finite_differences(seed in any::<u64>()) {
+        ensemble_gradient_case(seed)?;
+    }
+}

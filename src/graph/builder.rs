@@ -435,7 +435,7 @@ fn particle_check(n: &BuiltNode, s: Strategy, marked: bool) -> std::result::Resu
             p.count
         ));
     }
-    if marked && n.node.sampler(2).is_some() {
+    if marked && n.node.sampler(2, 0).is_some() {
         return Err("function-consistent samples at marked (changing) parameters".into());
     }
     Ok(())

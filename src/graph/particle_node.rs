@@ -37,6 +37,7 @@ pub(crate) trait ParticleScalar: Scalar {
     fn sampler(
         node: &dyn StepNode,
         particles: usize,
+        seed: u64,
     ) -> Option<Result<Box<dyn FunctionSampler<Self>>>>;
 }
 
@@ -51,8 +52,9 @@ impl ParticleScalar for f64 {
     fn sampler(
         node: &dyn StepNode,
         particles: usize,
+        seed: u64,
     ) -> Option<Result<Box<dyn FunctionSampler<f64>>>> {
-        node.sampler(particles)
+        node.sampler(particles, seed)
     }
 }
 
@@ -67,8 +69,9 @@ impl ParticleScalar for Chunk {
     fn sampler(
         node: &dyn StepNode,
         particles: usize,
+        seed: u64,
     ) -> Option<Result<Box<dyn FunctionSampler<Chunk>>>> {
-        node.sampler_dual(particles)
+        node.sampler_dual(particles, seed)
     }
 }
 
@@ -84,8 +87,14 @@ impl<T: ParticleScalar> ParticleStates<T> {
         let samplers = plan
             .nodes
             .iter()
-            .map(|n| match n.strategy {
-                super::Strategy::Particles(p) => T::sampler(n.node.as_ref(), p.count).transpose(),
+            .enumerate()
+            .map(|(index, n)| match n.strategy {
+                super::Strategy::Particles(p) => T::sampler(
+                    n.node.as_ref(),
+                    p.count,
+                    stream_key(p.seed, index, u64::MAX),
+                )
+                .transpose(),
                 _ => Ok(None),
             })
             .collect::<Result<_>>()?;
@@ -96,6 +105,13 @@ impl<T: ParticleScalar> ParticleStates<T> {
     pub fn sampler(&mut self, index: usize) -> Option<&mut Box<dyn FunctionSampler<T>>> {
         self.samplers.get_mut(index).and_then(Option::as_mut)
     }
+}
+
+/// The seed of the random stream of node `node` at step `step` of a plan seeded with
+/// `seed` (`u64::MAX` for the node's sampler, fixed over the rollout).
+fn stream_key(seed: u64, node: usize, step: u64) -> u64 {
+    seed.wrapping_add((node as u64 + 1).wrapping_mul(0x9E37_79B9_7F4A_7C15))
+        .wrapping_add(step.wrapping_mul(0xBF58_476D_1CE4_E5B9))
 }
 
 /// The common random numbers of one particle node in one step.
@@ -118,11 +134,7 @@ impl ParticleNoise {
                 ),
             ));
         }
-        let key = p
-            .seed
-            .wrapping_add((node as u64 + 1).wrapping_mul(0x9E37_79B9_7F4A_7C15))
-            .wrapping_add((step as u64).wrapping_mul(0xBF58_476D_1CE4_E5B9));
-        let mut rng = StdRng::seed_from_u64(key);
+        let mut rng = StdRng::seed_from_u64(stream_key(p.seed, node, step as u64));
         let mut z = DMatrix::from_fn(n, d, |_, _| rng.sample::<f64, _>(StandardNormal));
         let output = DMatrix::from_fn(n, e, |_, _| rng.sample::<f64, _>(StandardNormal));
         // Whiten: centre, then z ← z L_z⁻ᵀ with L_z L_zᵀ the sample covariance.

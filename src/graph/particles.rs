@@ -139,7 +139,7 @@ impl Plan {
         let mut samplers: Vec<Option<Box<dyn FunctionSampler<f64>>>> =
             Vec::with_capacity(self.nodes.len());
         for n in &self.nodes {
-            let s = match n.node.sampler(b) {
+            let s = match n.node.sampler(b, rng.random()) {
                 Some(Ok(s)) if n.binding.is_marked() => {
                     drop(s);
                     return Err(Error::UnsupportedStrategy {

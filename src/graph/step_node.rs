@@ -66,10 +66,16 @@ pub trait StepNode: Send + Sync + std::fmt::Debug {
         xs: &DMatrix<Chunk>,
     ) -> Result<Batch<Chunk>>;
     /// A function-consistent sampler for `particles` particles, for stochastic nodes
-    /// that have one (at the node's own parameters).
-    fn sampler(&self, particles: usize) -> Option<Result<Box<dyn FunctionSampler<f64>>>>;
+    /// that have one (at the node's own parameters); `seed` fixes any random choices
+    /// the sampler makes itself (an ensemble's members per particle).
+    fn sampler(&self, particles: usize, seed: u64)
+    -> Option<Result<Box<dyn FunctionSampler<f64>>>>;
     /// [`sampler`](Self::sampler) on dual numbers.
-    fn sampler_dual(&self, particles: usize) -> Option<Result<Box<dyn FunctionSampler<Chunk>>>>;
+    fn sampler_dual(
+        &self,
+        particles: usize,
+        seed: u64,
+    ) -> Option<Result<Box<dyn FunctionSampler<Chunk>>>>;
 }
 
 /// Means (N×E) and, for stochastic nodes, variances (N×E) of a batch of predictions.
@@ -207,14 +213,19 @@ macro_rules! point_methods {
         ) -> Result<Batch<Chunk>> {
             batch(&self.0, params, xs)
         }
-        fn sampler(&self, particles: usize) -> Option<Result<Box<dyn FunctionSampler<f64>>>> {
-            self.0.function_sampler(particles)
+        fn sampler(
+            &self,
+            particles: usize,
+            seed: u64,
+        ) -> Option<Result<Box<dyn FunctionSampler<f64>>>> {
+            self.0.function_sampler(particles, seed)
         }
         fn sampler_dual(
             &self,
             particles: usize,
+            seed: u64,
         ) -> Option<Result<Box<dyn FunctionSampler<Chunk>>>> {
-            self.0.function_sampler(particles)
+            self.0.function_sampler(particles, seed)
         }
     };
 }
@@ -280,10 +291,18 @@ impl<N: ExactMoments + Send + Sync + std::fmt::Debug> StepNode for ExactNode<N> 
             NO_POINT,
         ))
     }
-    fn sampler(&self, _particles: usize) -> Option<Result<Box<dyn FunctionSampler<f64>>>> {
+    fn sampler(
+        &self,
+        _particles: usize,
+        _seed: u64,
+    ) -> Option<Result<Box<dyn FunctionSampler<f64>>>> {
         None
     }
-    fn sampler_dual(&self, _particles: usize) -> Option<Result<Box<dyn FunctionSampler<Chunk>>>> {
+    fn sampler_dual(
+        &self,
+        _particles: usize,
+        _seed: u64,
+    ) -> Option<Result<Box<dyn FunctionSampler<Chunk>>>> {
         None
     }
 }

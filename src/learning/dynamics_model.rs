@@ -196,7 +196,8 @@ impl Evaluate for DynamicsModel {
     fn function_sampler<T: Scalar>(
         &self,
         particles: usize,
+        seed: u64,
     ) -> Option<Result<Box<dyn FunctionSampler<T>>>> {
-        delegate!(self, gp => gp.function_sampler(particles))
+        delegate!(self, gp => gp.function_sampler(particles, seed))
     }
 }

@@ -7,6 +7,9 @@
 //! * S = (1/K) Σ_k (S_k + M_k M_kᵀ) − M Mᵀ (within-member plus between-member spread);
 //! * s⁻¹Cov\[x, y\] = (1/K) Σ_k s⁻¹Cov\[x, y_k\], since E\[x − m\] = 0 under every member.
 //!
+//! On particles, each particle is propagated by one member at a time, TS1 or TS∞
+//! ([`TrajectorySampling`], [`Ensemble::with_sampling`]).
+//!
 //! Members are trained on bootstrap resamples of the data, in parallel
 //! ([`Ensemble::fit_bootstrap`]). Written over any scalar, as the members are.
 //!
@@ -24,6 +27,8 @@
 //! assert!((mo.cov[(0, 0)] - 1.0).abs() < 1e-12); // the members disagree by ±1
 //! ```
 
+use super::fantasy::FunctionSampler;
+use super::trajectory_sampling::{EnsembleSampler, TrajectorySampling};
 use crate::belief::Moments;
 use crate::error::{Error, Result};
 use crate::node::{Evaluate, ExactMoments, Node, Prediction, check_input, check_params};
@@ -33,30 +38,46 @@ use rand::rngs::StdRng;
 use rand::{Rng, RngExt, SeedableRng};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
+use std::sync::Arc;
 
 /// An equal-weight mixture of K ≥ 1 models of one type (see the [module docs](self)).
 ///
 /// Parameters ([`Node::params`]): none; the members are fixed once built.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(try_from = "Vec<M>", into = "Vec<M>")]
+#[serde(try_from = "EnsembleData<M>", into = "EnsembleData<M>")]
 #[serde(bound(
     serialize = "M: Serialize + Clone",
     deserialize = "M: Deserialize<'de> + Node"
 ))]
 pub struct Ensemble<M> {
-    members: Vec<M>,
+    /// Shared with the particle samplers of running rollouts.
+    members: Arc<[M]>,
+    sampling: TrajectorySampling,
 }
 
-impl<M: Node> TryFrom<Vec<M>> for Ensemble<M> {
+/// The stored form of an [`Ensemble`], validated on loading.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EnsembleData<M> {
+    /// The members.
+    pub members: Vec<M>,
+    /// How particles choose members (TS∞ when absent).
+    #[serde(default)]
+    pub sampling: TrajectorySampling,
+}
+
+impl<M: Node> TryFrom<EnsembleData<M>> for Ensemble<M> {
     type Error = Error;
-    fn try_from(members: Vec<M>) -> Result<Self> {
-        Ensemble::new(members)
+    fn try_from(data: EnsembleData<M>) -> Result<Self> {
+        Ok(Ensemble::new(data.members)?.with_sampling(data.sampling))
     }
 }
 
-impl<M> From<Ensemble<M>> for Vec<M> {
-    fn from(e: Ensemble<M>) -> Vec<M> {
-        e.members
+impl<M: Clone> From<Ensemble<M>> for EnsembleData<M> {
+    fn from(e: Ensemble<M>) -> EnsembleData<M> {
+        EnsembleData {
+            members: e.members.to_vec(),
+            sampling: e.sampling,
+        }
     }
 }
 
@@ -84,7 +105,22 @@ impl<M: Node> Ensemble<M> {
                 ));
             }
         }
-        Ok(Ensemble { members })
+        Ok(Ensemble {
+            members: members.into(),
+            sampling: TrajectorySampling::default(),
+        })
+    }
+
+    /// The same ensemble with its particles choosing members by `sampling` (TS∞ by
+    /// default).
+    pub fn with_sampling(mut self, sampling: TrajectorySampling) -> Self {
+        self.sampling = sampling;
+        self
+    }
+
+    /// How particles choose members.
+    pub fn sampling(&self) -> TrajectorySampling {
+        self.sampling
     }
 
     /// The members.
@@ -186,7 +222,7 @@ impl<M: Node> Ensemble<M> {
         let mut mean = DVector::zeros(e);
         let mut second = DMatrix::zeros(e, e);
         let mut io = DMatrix::zeros(d, e);
-        for member in &self.members {
+        for member in self.members.iter() {
             let mo = each(member)?;
             second += (&mo.cov + &mo.mean * mo.mean.transpose()) * w;
             mean += &mo.mean * w;
@@ -203,7 +239,7 @@ impl<M: Node> Ensemble<M> {
     }
 }
 
-impl<M: Evaluate> Evaluate for Ensemble<M> {
+impl<M: Evaluate + Send + Sync + 'static> Evaluate for Ensemble<M> {
     fn evaluate_with<T: Scalar>(&self, params: &[T], x: &DVector<T>) -> Result<Prediction<T>> {
         check_params(self, params)?;
         self.evaluate(x)
@@ -217,7 +253,7 @@ impl<M: Evaluate> Evaluate for Ensemble<M> {
         let e = self.output_dim();
         let mut mean = DVector::zeros(e);
         let mut second = DVector::zeros(e);
-        for member in &self.members {
+        for member in self.members.iter() {
             let p = member.evaluate(x)?;
             let var = p.variance.unwrap_or_else(|| DVector::zeros(e));
             second += (var + p.mean.component_mul(&p.mean)) * w;
@@ -231,6 +267,20 @@ impl<M: Evaluate> Evaluate for Ensemble<M> {
             mean,
             variance: Some(variance),
         })
+    }
+
+    /// Trajectory sampling: each particle draws from one member, TS1 or TS∞ (the
+    /// [`trajectory_sampling`](super::trajectory_sampling) docs), members per particle
+    /// fixed by `seed`.
+    fn function_sampler<T: Scalar>(
+        &self,
+        particles: usize,
+        seed: u64,
+    ) -> Option<Result<Box<dyn FunctionSampler<T>>>> {
+        Some(
+            EnsembleSampler::<M, T>::new(self.members.clone(), self.sampling, particles, seed)
+                .map(|s| Box::new(s) as Box<dyn FunctionSampler<T>>),
+        )
     }
 }
 
@@ -321,6 +371,6 @@ mod tests {
             serde_json::from_str::<Ensemble<Blr>>(&text).expect("load"),
             ens
         );
-        assert!(serde_json::from_str::<Ensemble<Blr>>("[]").is_err());
+        assert!(serde_json::from_str::<Ensemble<Blr>>(r#"{"members": []}"#).is_err());
     }
 }

@@ -331,6 +331,7 @@ impl Evaluate for Gp {
     fn function_sampler<T: Scalar>(
         &self,
         particles: usize,
+        _seed: u64,
     ) -> Option<Result<Box<dyn super::fantasy::FunctionSampler<T>>>> {
         Some(
             super::fantasy::GpFantasySampler::<T>::new(self.summary.clone(), particles)

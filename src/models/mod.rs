@@ -2,7 +2,8 @@
 //! [`GpMean`], all with the SE-ARD [`kernel`] and exact moment matching
 //! ([`moment_matching`]); Bayesian linear regression [`Blr`] over linear, RBF and
 //! random Fourier [`Features`] (trained by evidence maximisation, [`blr_training`]);
-//! and [`Ensemble`]s of any of them (exact mixture moments, bootstrap training). The
+//! and [`Ensemble`]s of any of them (exact mixture moments, TS1/TS∞ particles,
+//! bootstrap training). The
 //! SE kernel's Gaussian expectations ([`se_expectations`]) serve both the GP and the
 //! RBF features.
 
@@ -20,6 +21,7 @@ pub mod moment_matching;
 pub mod posterior;
 pub mod se_expectations;
 pub mod training;
+pub mod trajectory_sampling;
 
 mod gp;
 pub(crate) mod gp_mean;
@@ -28,10 +30,11 @@ mod workspace_pool;
 
 pub use blr::{Blr, BlrData};
 pub use blr_training::{BlrFitOptions, BlrFitReport};
-pub use ensemble::Ensemble;
+pub use ensemble::{Ensemble, EnsembleData};
 pub use fast_moments::{MomentMatcher, MomentWorkspace};
 pub use features::{FeatureMoments, FeatureSpec, Features};
 pub use gp::{Gp, GpData};
 pub use gp_mean::{GpMean, MEAN_ONLY_JITTER};
 pub use sparse_gp::{SparseGp, SparseGpData};
 pub use training::{Curb, FitReport, OutputFit, TrainingOptions};
+pub use trajectory_sampling::TrajectorySampling;

@@ -307,6 +307,7 @@ impl Evaluate for SparseGp {
     fn function_sampler<T: Scalar>(
         &self,
         particles: usize,
+        _seed: u64,
     ) -> Option<Result<Box<dyn super::fantasy::FunctionSampler<T>>>> {
         Some(
             super::fantasy::GpFantasySampler::<T>::new(self.summary.clone(), particles)
