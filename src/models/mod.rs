@@ -2,7 +2,8 @@
 //! [`GpMean`], all with the SE-ARD [`kernel`] and exact moment matching
 //! ([`moment_matching`]); Bayesian linear regression [`Blr`] over linear, RBF and
 //! random Fourier [`Features`] (trained by evidence maximisation, [`blr_training`]);
-//! and [`Ensemble`]s of any of them (exact mixture moments, TS1/TS∞ particles,
+//! probabilistic neural networks [`Pnn`] (a Gaussian head, trained with Adam,
+//! [`pnn_training`]); and [`Ensemble`]s of any of them (exact mixture moments, TS1/TS∞ particles,
 //! bootstrap training). The
 //! SE kernel's Gaussian expectations ([`se_expectations`]) serve both the GP and the
 //! RBF features.
@@ -18,6 +19,8 @@ pub mod fitc_training;
 pub mod kernel;
 pub mod moment_adjoint;
 pub mod moment_matching;
+pub mod pnn;
+pub mod pnn_training;
 pub mod posterior;
 pub mod se_expectations;
 pub mod training;
@@ -35,6 +38,8 @@ pub use fast_moments::{MomentMatcher, MomentWorkspace};
 pub use features::{FeatureMoments, FeatureSpec, Features};
 pub use gp::{Gp, GpData};
 pub use gp_mean::{GpMean, MEAN_ONLY_JITTER};
+pub use pnn::{Dense, Pnn, PnnData};
+pub use pnn_training::{PnnFitReport, PnnOptions};
 pub use sparse_gp::{SparseGp, SparseGpData};
 pub use training::{Curb, FitReport, OutputFit, TrainingOptions};
 pub use trajectory_sampling::TrajectorySampling;

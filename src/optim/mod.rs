@@ -8,7 +8,11 @@
 //!   does the same), and it is counted in [`Minimum::termination`];
 //! * a line-search failure (which argmin reports as `Ok` with a `SolverExit`
 //!   termination) is reported in [`Minimum::termination`] with the best point seen.
+//!
+//! For stochastic (minibatch) gradients, [`Adam`].
 
+mod adam;
 mod lbfgs;
 
+pub use adam::{Adam, AdamOptions};
 pub use lbfgs::{MinimizeOptions, Minimum, Objective, minimize};
