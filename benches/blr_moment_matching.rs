@@ -4,13 +4,15 @@
 //!
 //! * `forward/<F>`: mean, covariance and input-output covariance;
 //! * `forward_with_derivatives/<F>`: the same plus their derivatives with respect to
-//!   the input mean and covariance (dual numbers).
+//!   the input mean and covariance (the dense Jacobian, dual numbers);
+//! * `forward_with_adjoint/<F>`: the forward pass and the hand-derived
+//!   vector–Jacobian product that the engine's reverse pass applies.
 //!
 //! Compare with `gp_moment_matching/forward/250` in the same sitting.
 
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use nalgebra::{DMatrix, DVector};
-use propel::belief::Gaussian;
+use propel::belief::{Gaussian, Moments};
 use propel::derivatives::moment_jacobian;
 use propel::models::{Blr, Features};
 use propel::node::ExactMoments;
@@ -51,6 +53,20 @@ fn bench(c: &mut Criterion) {
                 })
             },
         );
+        let bar = Moments {
+            mean: DVector::from_element(E, 1.0),
+            cov: DMatrix::from_fn(E, E, |a, b| 1.0 / (1 + a + b) as f64),
+            io: DMatrix::from_element(D, E, 0.5),
+        };
+        group.bench_with_input(BenchmarkId::new("forward_with_adjoint", f), &f, |b, _| {
+            b.iter(|| {
+                let adjoint = blr
+                    .moments_with_adjoint(None, black_box(&input))
+                    .expect("has an adjoint")
+                    .expect("adjoint");
+                black_box(adjoint.vjp(black_box(&bar)).expect("vjp"))
+            })
+        });
     }
     group.finish();
 }

@@ -1,10 +1,10 @@
 //! What the PILCO examples share: command-line options, the screen (a per-trial
 //! table and a progress bar while the policy is optimised), plots and the report.
 
-use clap::Parser;
+use clap::{Parser, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
 use plotters::prelude::*;
-use propel::learning::{Algorithm, Observer, PilcoConfig, RunReport, Runner, Trial};
+use propel::learning::{Algorithm, ModelFamily, Observer, PilcoConfig, RunReport, Runner, Trial};
 use std::error::Error;
 use std::path::{Path, PathBuf};
 
@@ -29,6 +29,26 @@ pub struct Args {
     /// A small budget for CI: the whole pipeline, checked for degenerate results.
     #[arg(long)]
     pub smoke: bool,
+    /// The dynamics model.
+    #[arg(long, value_enum, default_value = "gp")]
+    pub model: Model,
+    /// Random Fourier features per BLR (`--model blr|blr-ensemble`).
+    #[arg(long, default_value_t = 200)]
+    pub features: usize,
+    /// BLRs in the ensemble (`--model blr-ensemble`).
+    #[arg(long, default_value_t = 5)]
+    pub members: usize,
+}
+
+/// The dynamics models the examples offer.
+#[derive(Clone, Copy, Debug, ValueEnum)]
+pub enum Model {
+    /// A full GP (FITC past 700 transitions).
+    Gp,
+    /// Bayesian linear regression on random Fourier features.
+    Blr,
+    /// A bootstrap ensemble of them, planned on by mixture moments.
+    BlrEnsemble,
 }
 
 impl Args {
@@ -88,11 +108,22 @@ pub fn state_labels(name: &str) -> Vec<&'static str> {
 /// PILCO's settings: the defaults ([`PilcoConfig::default`] says why each), or the
 /// smoke budget under `--smoke`.
 pub fn config(args: &Args) -> PilcoConfig {
-    if args.smoke {
+    let mut config = if args.smoke {
         smoke_config(PilcoConfig::default())
     } else {
         PilcoConfig::default()
-    }
+    };
+    config.model = match args.model {
+        Model::Gp => ModelFamily::Gp,
+        Model::Blr => ModelFamily::BlrRff {
+            features: args.features,
+        },
+        Model::BlrEnsemble => ModelFamily::BlrEnsemble {
+            members: args.members,
+            features: args.features,
+        },
+    };
+    config
 }
 
 /// The smoke budget: a small policy and few iterations, two learning trials.

@@ -18,7 +18,7 @@ use crate::belief::Gaussian;
 use crate::env::Dynamics;
 use crate::error::{Error, Result};
 use crate::graph::{BeliefObjective, Plan, Strategy, pilco_graph};
-use crate::models::{GpMean, TrainingOptions};
+use crate::models::TrainingOptions;
 use crate::node::{Evaluate, ExactMoments, Node};
 use crate::optim::MinimizeOptions;
 use crate::policies::{OpenLoop, Squashed};
@@ -37,7 +37,7 @@ pub enum MpcVariant {
     /// only.
     Mean,
     /// Zero-Var: no uncertainty at all — the GP's posterior mean as a deterministic
-    /// model ([`GpMean`] on all transitions with the fitted hyper-parameters, also
+    /// model ([`GpMean`](crate::models::GpMean) on all transitions with the fitted hyper-parameters, also
     /// past `sparse_above`) from the observed state taken as exact, the bound on the
     /// states. Its adjoint refactorises the n×n Gram matrices at every step (O(n³)).
     ZeroVar,
@@ -119,6 +119,7 @@ impl GpMpcConfig {
 
     fn model_choice(&self) -> ModelChoice<'_> {
         ModelChoice {
+            family: super::ModelFamily::Gp,
             sparse_above: self.sparse_above,
             inducing: self.inducing,
             training: &self.model_training,
@@ -184,8 +185,7 @@ where
                 pilco_graph(layout, self.actions()?, model, cost)?
             }
             MpcVariant::ZeroVar => {
-                let (inputs, targets) = model.training_data();
-                let mean = GpMean::new(model.log_hyp().clone(), inputs.clone(), targets.clone())?;
+                let mean = model.posterior_mean()?;
                 pilco_graph(layout, self.actions()?, mean, cost)?
             }
         };

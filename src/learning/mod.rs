@@ -34,7 +34,7 @@ mod state_bound;
 mod transitions;
 
 pub use algorithm::Algorithm;
-pub use dynamics_model::{DynamicsModel, ModelChoice};
+pub use dynamics_model::{DynamicsModel, ModelChoice, ModelFamily};
 pub use episode::Episode;
 pub use gp_mpc::{GpMpc, GpMpcConfig, GpMpcState, MpcVariant};
 pub use observer::{Observer, Silent};

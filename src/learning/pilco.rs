@@ -7,13 +7,13 @@
 //! user would write it.
 
 use super::{
-    Algorithm, DynamicsModel, ModelChoice, Observer, PolicySearch, RbfPolicySpace, Scenario,
-    SearchOutcome, StateBound, StateConstraints, Transitions, Trial,
+    Algorithm, DynamicsModel, ModelChoice, ModelFamily, Observer, PolicySearch, RbfPolicySpace,
+    Scenario, SearchOutcome, StateBound, StateConstraints, Transitions, Trial,
 };
 use crate::env::{Dynamics, System};
 use crate::error::{Error, Result};
 use crate::graph::{PilcoLayout, Strategy, pilco_graph};
-use crate::models::{GpMean, TrainingOptions};
+use crate::models::TrainingOptions;
 use crate::node::{Evaluate, ExactMoments};
 use crate::optim::MinimizeOptions;
 use nalgebra::DMatrix;
@@ -61,12 +61,16 @@ pub struct PilcoConfig {
     #[serde(default = "default_violation_cost")]
     pub violation_cost: f64,
     /// The deterministic-model ablation: plan on the GP's posterior mean alone
-    /// ([`GpMean`] on all transitions with the fitted hyper-parameters), so that the
+    /// ([`GpMean`](crate::models::GpMean) on all transitions with the fitted hyper-parameters), so that the
     /// input distribution is still propagated through the mean function but the model's
     /// uncertainty is discarded (default false). With FITC past `sparse_above` it is
     /// the full GP's mean on the same data and hyper-parameters.
     #[serde(default)]
     pub mean_only_dynamics: bool,
+    /// The dynamics model's family (default the GP: full, then FITC past
+    /// `sparse_above`).
+    #[serde(default)]
+    pub model: ModelFamily,
 }
 
 impl Default for PilcoConfig {
@@ -116,6 +120,7 @@ impl Default for PilcoConfig {
             bound: None,
             violation_cost: default_violation_cost(),
             mean_only_dynamics: false,
+            model: ModelFamily::Gp,
         }
     }
 }
@@ -173,6 +178,7 @@ impl PilcoConfig {
     /// The model choice of these settings.
     pub fn model_choice(&self) -> ModelChoice<'_> {
         ModelChoice {
+            family: self.model,
             sparse_above: self.sparse_above,
             inducing: self.inducing,
             training: &self.model_training,
@@ -302,9 +308,7 @@ where
             self.scenario.cost.clone(),
         );
         let graph = if self.config.mean_only_dynamics {
-            let (inputs, targets) = model.training_data();
-            let mean = GpMean::new(model.log_hyp().clone(), inputs.clone(), targets.clone())?;
-            pilco_graph(layout, policy, mean, cost)?
+            pilco_graph(layout, policy, model.posterior_mean()?, cost)?
         } else {
             pilco_graph(layout, policy, model, cost)?
         };

@@ -16,8 +16,10 @@
 //! ([`ExactMoments::propagate`]) the F×F pair loop of random Fourier features runs
 //! vectorised; the combination below is the same code for both paths.
 
+use super::blr_adjoint::BlrRffAdjoint;
 use super::features::{FeatureMoments, Features, RffPhases};
 use crate::belief::{Gaussian, Moments};
+use crate::derivatives::MomentAdjoint;
 use crate::error::{Error, Result};
 use crate::linalg::vexp::{Arith, dot};
 use crate::linalg::{SimdLevel, check_finite, check_psd};
@@ -26,6 +28,7 @@ use crate::scalar::Scalar;
 use crate::transforms::{SineColumns, sine_cov_columns};
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
+use std::sync::Arc;
 
 /// Everything a [`Blr`] is rebuilt from.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -113,20 +116,23 @@ impl BlrData {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(try_from = "BlrData", into = "BlrData")]
 pub struct Blr {
-    data: BlrData,
+    /// Shared with the adjoints a rollout keeps (the weight covariances are F×F each).
+    data: Arc<BlrData>,
 }
 
 impl TryFrom<BlrData> for Blr {
     type Error = Error;
     fn try_from(data: BlrData) -> Result<Self> {
         data.validate()?;
-        Ok(Blr { data })
+        Ok(Blr {
+            data: Arc::new(data),
+        })
     }
 }
 
 impl From<Blr> for BlrData {
     fn from(b: Blr) -> BlrData {
-        b.data
+        Arc::unwrap_or_clone(b.data)
     }
 }
 
@@ -204,9 +210,42 @@ impl ExactMoments for Blr {
             None => Ok(self.combine(self.data.features.moments(m, s)?)),
         }
     }
+
+    /// For random Fourier features, the hand-derived adjoint
+    /// ([`blr_adjoint`](super::blr_adjoint)); the dense dual-number Jacobian for the
+    /// other kinds.
+    fn moments_with_adjoint(
+        &self,
+        params: Option<&[f64]>,
+        input: &Gaussian,
+    ) -> Option<Result<Box<dyn MomentAdjoint>>> {
+        if params.is_some_and(|p| !p.is_empty()) {
+            return None;
+        }
+        Some(
+            self.rff_adjoint(input, SimdLevel::detected())?
+                .map(|a| Box::new(a) as Box<dyn MomentAdjoint>),
+        )
+    }
 }
 
 impl Blr {
+    /// The forward pass and the hand-derived adjoint for random Fourier features, its
+    /// loops at `simd`; `None` for the other feature kinds.
+    pub(crate) fn rff_adjoint(
+        &self,
+        input: &Gaussian,
+        simd: SimdLevel,
+    ) -> Option<Result<BlrRffAdjoint>> {
+        let (m, s) = (input.mean(), input.cov());
+        if let Err(e) = check_input::<_, f64>(self, None, m, s) {
+            return Some(Err(e));
+        }
+        let ph = self.data.features.rff_phases(m, s)?;
+        let moments = self.rff_fast(&ph, simd);
+        Some(Ok(BlrRffAdjoint::new(moments, ph, self.data.clone(), simd)))
+    }
+
     /// The moments of a BLR over random Fourier features with phases `ph`: the same
     /// formulas as [`Blr::combine`], with μ_aᵀCov\[φ\]μ_b and tr(Σ_a E\[φφᵀ\])
     /// accumulated column by column over the upper triangle of Cov\[φ\].

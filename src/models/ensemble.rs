@@ -30,6 +30,7 @@
 use super::fantasy::FunctionSampler;
 use super::trajectory_sampling::{EnsembleSampler, TrajectorySampling};
 use crate::belief::Moments;
+use crate::derivatives::{InputAdjoint, MomentAdjoint, check_adjoint_shape};
 use crate::error::{Error, Result};
 use crate::node::{Evaluate, ExactMoments, Node, Prediction, check_input, check_params};
 use crate::scalar::Scalar;
@@ -199,31 +200,103 @@ impl<M: ExactMoments> ExactMoments for Ensemble<M> {
         s: &DMatrix<T>,
     ) -> Result<Moments<T>> {
         check_input(self, Some(params), m, s)?;
-        self.mixture(|member| member.moments(m, s))
+        self.mixture(|_, member| member.moments(m, s))
     }
 
     fn moments<T: Scalar>(&self, m: &DVector<T>, s: &DMatrix<T>) -> Result<Moments<T>> {
         check_input::<_, T>(self, None, m, s)?;
-        self.mixture(|member| member.moments(m, s))
+        self.mixture(|_, member| member.moments(m, s))
     }
 
     /// The members' own f64 paths (their fast moment matching), mixed.
     fn propagate(&self, input: &crate::belief::Gaussian) -> Result<Moments<f64>> {
         check_input::<_, f64>(self, None, input.mean(), input.cov())?;
-        self.mixture(|member| member.propagate(input))
+        self.mixture(|_, member| member.propagate(input))
+    }
+
+    /// The members' hand-derived adjoints, mixed ([`MixtureAdjoint`]), when every
+    /// member has one; the dense Jacobian otherwise.
+    fn moments_with_adjoint(
+        &self,
+        params: Option<&[f64]>,
+        input: &crate::belief::Gaussian,
+    ) -> Option<Result<Box<dyn MomentAdjoint>>> {
+        if params.is_some_and(|p| !p.is_empty()) {
+            return None;
+        }
+        if let Err(e) = check_input::<_, f64>(self, None, input.mean(), input.cov()) {
+            return Some(Err(e));
+        }
+        let members = self
+            .members
+            .iter()
+            .map(|m| m.moments_with_adjoint(None, input))
+            .collect::<Option<Result<Vec<_>>>>()?;
+        Some(members.and_then(|members| {
+            let moments = self.mixture(|k, _| {
+                members
+                    .get(k)
+                    .map(|a| a.moments().clone())
+                    .ok_or_else(|| Error::invalid("ensemble adjoint", "member missing"))
+            })?;
+            Ok(Box::new(MixtureAdjoint { moments, members }) as Box<dyn MomentAdjoint>)
+        }))
+    }
+}
+
+/// The reverse pass through the mixture moments: with L = M̄ᵀM + Σ S̄_ab S_ab + ⟨C̄, C⟩,
+/// member k sees M̄_k = (M̄ + 2 S̄(M_k − M))/K (S̄ symmetrised), S̄_k = S̄/K and
+/// C̄_k = C̄/K, and the input adjoint is the sum of the members'.
+#[derive(Debug)]
+struct MixtureAdjoint {
+    moments: Moments<f64>,
+    members: Vec<Box<dyn MomentAdjoint>>,
+}
+
+impl MomentAdjoint for MixtureAdjoint {
+    fn moments(&self) -> &Moments<f64> {
+        &self.moments
+    }
+
+    fn vjp(&self, bar: &Moments<f64>) -> Result<InputAdjoint> {
+        check_adjoint_shape(&self.moments, bar)?;
+        let w = 1.0 / self.members.len() as f64;
+        let sbar = (&bar.cov + bar.cov.transpose()) * 0.5;
+        let mut total: Option<InputAdjoint> = None;
+        for member in &self.members {
+            let mk = member.moments();
+            let member_bar = Moments {
+                mean: (&bar.mean + &sbar * (&mk.mean - &self.moments.mean) * 2.0) * w,
+                cov: &sbar * w,
+                io: &bar.io * w,
+            };
+            let a = member.vjp(&member_bar)?;
+            total = Some(match total {
+                None => a,
+                Some(t) => InputAdjoint {
+                    mean: t.mean + a.mean,
+                    cov: t.cov + a.cov,
+                    params: t.params,
+                },
+            });
+        }
+        total.ok_or_else(|| Error::invalid("ensemble adjoint", "no members"))
     }
 }
 
 impl<M: Node> Ensemble<M> {
     /// The mixture of the members' moments (the [module docs](self)).
-    fn mixture<T: Scalar>(&self, each: impl Fn(&M) -> Result<Moments<T>>) -> Result<Moments<T>> {
+    fn mixture<T: Scalar>(
+        &self,
+        each: impl Fn(usize, &M) -> Result<Moments<T>>,
+    ) -> Result<Moments<T>> {
         let w = T::cst(1.0 / self.members.len() as f64);
         let (d, e) = (self.input_dim(), self.output_dim());
         let mut mean = DVector::zeros(e);
         let mut second = DMatrix::zeros(e, e);
         let mut io = DMatrix::zeros(d, e);
-        for member in self.members.iter() {
-            let mo = each(member)?;
+        for (k, member) in self.members.iter().enumerate() {
+            let mo = each(k, member)?;
             second += (&mo.cov + &mo.mean * mo.mean.transpose()) * w;
             mean += &mo.mean * w;
             io += &mo.io * w;
@@ -372,5 +445,50 @@ mod tests {
             ens
         );
         assert!(serde_json::from_str::<Ensemble<Blr>>(r#"{"members": []}"#).is_err());
+    }
+
+    /// The mixture's reverse pass over the members' hand adjoints against the dense
+    /// dual-number Jacobian of the mixture moments.
+    #[test]
+    fn mixture_adjoint_matches_dual_numbers() {
+        use crate::derivatives::{adjoint_rel_diff, moment_jacobian};
+        let mut rng = StdRng::seed_from_u64(4);
+        let (d, f, e) = (3, 10, 2);
+        let members: Vec<Blr> = (0..3)
+            .map(|_| {
+                let ell = DVector::from_fn(d, |_, _| rng.random_range(-0.3..0.3));
+                let phi = Features::rff_sampled(f, ell, &mut rng).expect("features");
+                let mean = DMatrix::from_fn(f, e, |_, _| rng.random_range(-1.0..1.0));
+                let cov = (0..e)
+                    .map(|_| {
+                        let a = DMatrix::from_fn(f, f, |_, _| rng.random_range(-0.3..0.3));
+                        &a * a.transpose()
+                    })
+                    .collect();
+                Blr::new(phi, mean, cov, DVector::from_element(e, 0.1)).expect("blr")
+            })
+            .collect();
+        let ens = Ensemble::new(members).expect("ensemble");
+        let input = crate::belief::Gaussian::new(
+            DVector::from_vec(vec![0.2, -0.4, 0.1]),
+            DMatrix::from_fn(3, 3, |i, j| if i == j { 0.2 } else { 0.05 }),
+        )
+        .expect("input");
+        let hand = ens
+            .moments_with_adjoint(None, &input)
+            .expect("members have adjoints")
+            .expect("adjoint");
+        let dense = moment_jacobian(&ens, &input, false).expect("jacobian");
+        assert!((&hand.moments().cov - &dense.moments.cov).amax() < 1e-12);
+        let bar = Moments {
+            mean: DVector::from_vec(vec![0.7, -1.2]),
+            cov: dmatrix![0.3, -0.5; 0.2, 1.1],
+            io: DMatrix::from_fn(d, e, |i, a| (i + 2 * a) as f64 * 0.3 - 0.4),
+        };
+        let diff = adjoint_rel_diff(
+            &hand.vjp(&bar).expect("hand"),
+            &dense.vjp(&bar).expect("dense"),
+        );
+        assert!(diff < 1e-10, "{diff:e}");
     }
 }

@@ -9,6 +9,7 @@
 //! RBF features.
 
 pub mod blr;
+pub mod blr_adjoint;
 pub mod blr_training;
 pub mod conditioning;
 pub mod ensemble;

@@ -1,0 +1,232 @@
+//! The hand-derived reverse-mode derivative of a BLR's moments over random Fourier
+//! features: the vector–Jacobian product the engine's reverse pass applies, in
+//! O(F²(E + D)) instead of the dual-number Jacobian's 2–3 passes of the generic
+//! O(F²D) moments per eight directions.
+//!
+//! With phases u = Ωx + b + π/2 ~ N(μ, Σ), μ = Ωm + b + π/2, Σ = ΩsΩᵀ, the features
+//! are φ_j = A_j sin u_j, and with e_j = exp(−Σ_jj/2):
+//!
+//! * E\[φ_j\] = A_j e_j sin μ_j, s⁻¹Cov\[x, φ_j\] = A_j e_j cos μ_j ω_j;
+//! * P_jl = E\[φ_jφ_l\] = ½A_jA_l (E⁻_jl cos(μ_j − μ_l) − E⁺_jl cos(μ_j + μ_l)), with
+//!   E∓_jl = e_j e_l exp(±Σ_jl).
+//!
+//! For the output adjoint (M̄, S̄, V̄), with S̄ symmetrised, the covariance terms
+//! contract into L = Σ_jl W_jl P_jl − M ᵀS̄M, W = μ_w S̄ μ_wᵀ + Σ_a S̄_aa Σ_a (μ_w the
+//! F×E weight means, Σ_a the weight covariances). With α_jl = ½W_jlA_jA_l E⁻cos⁻ and
+//! β_jl = ½W_jlA_jA_l E⁺cos⁺:
+//!
+//! * μ̄_k = Σ_l W_kl A_kA_l (E⁺_kl sin(μ_k + μ_l) − E⁻_kl sin(μ_k − μ_l));
+//! * Σ̄ = α + β + diag(Σ_l (β − α)_kl);
+//!
+//! plus the terms of the mean (adjoint M̄ − 2S̄M through E\[φ\]) and of V; then
+//! m̄ = Ωᵀμ̄ and s̄ = ΩᵀΣ̄Ω. A test checks it against the dual-number Jacobian.
+
+use super::blr::BlrData;
+use super::features::RffPhases;
+use crate::belief::Moments;
+use crate::derivatives::{InputAdjoint, MomentAdjoint, check_adjoint_shape};
+use crate::error::Result;
+use crate::linalg::vexp::{Arith, exp_approx, sum};
+use crate::linalg::{SimdLevel, SimdTask, run_at};
+use nalgebra::{DMatrix, DVector};
+use std::sync::Arc;
+
+/// What the reverse pass needs of one BLR-RFF forward pass.
+#[derive(Debug)]
+pub(crate) struct BlrRffAdjoint {
+    moments: Moments<f64>,
+    phases: RffPhases<f64>,
+    data: Arc<BlrData>,
+    simd: SimdLevel,
+}
+
+impl BlrRffAdjoint {
+    /// The adjoint of `moments`, computed with `phases` from `data`; its pair loop
+    /// runs at `simd`.
+    pub fn new(
+        moments: Moments<f64>,
+        phases: RffPhases<f64>,
+        data: Arc<BlrData>,
+        simd: SimdLevel,
+    ) -> Self {
+        BlrRffAdjoint {
+            moments,
+            phases,
+            data,
+            simd,
+        }
+    }
+}
+
+impl MomentAdjoint for BlrRffAdjoint {
+    fn moments(&self) -> &Moments<f64> {
+        &self.moments
+    }
+
+    fn vjp(&self, bar: &Moments<f64>) -> Result<InputAdjoint> {
+        check_adjoint_shape(&self.moments, bar)?;
+        let ph = &self.phases;
+        let weights = &self.data.weight_mean;
+        let f = ph.mu.len();
+        let sbar = (&bar.cov + bar.cov.transpose()) * 0.5;
+        let mbar = &bar.mean - (&sbar * &self.moments.mean) * 2.0;
+        let mut w = weights * &sbar * weights.transpose();
+        for (a, sigma) in self.data.weight_cov.iter().enumerate() {
+            w += sigma * sbar[(a, a)];
+        }
+        let amp = &ph.amplitude;
+        let damp: Vec<f64> = (0..f).map(|j| (-0.5 * ph.sig[(j, j)]).exp()).collect();
+        let (sin, cos): (Vec<f64>, Vec<f64>) = ph.mu.iter().map(|u| u.sin_cos()).unzip();
+        let mut pairs = PairAdjoint {
+            f,
+            sig: ph.sig.as_slice(),
+            w: w.as_slice(),
+            amp,
+            damp: &damp,
+            sin: &sin,
+            cos: &cos,
+            sig_bar: vec![0.0; f * f],
+            mu_bar: vec![0.0; f],
+            diag: vec![0.0; f],
+        };
+        pairs = run_at(self.simd, pairs);
+        let PairAdjoint {
+            sig_bar,
+            mut mu_bar,
+            diag,
+            ..
+        } = pairs;
+        let mut sig_bar = DMatrix::from_vec(f, f, sig_bar);
+        // The mean, through E[φ], and V, through s⁻¹Cov[x, φ].
+        let ubar = weights * &mbar;
+        let ov = &ph.omega * &bar.io;
+        for j in 0..f {
+            let g = amp[j] * damp[j] * sin[j];
+            let h = amp[j] * damp[j] * cos[j];
+            let r = ov.row(j).dot(&weights.row(j));
+            mu_bar[j] += ubar[j] * h - r * g;
+            sig_bar[(j, j)] += diag[j] - 0.5 * (ubar[j] * g + r * h);
+        }
+        let mean = ph.omega.tr_mul(&DVector::from_vec(mu_bar));
+        let cov = ph.omega.tr_mul(&(&sig_bar * &ph.omega));
+        Ok(InputAdjoint {
+            mean,
+            cov,
+            params: DVector::zeros(0),
+        })
+    }
+}
+
+/// The F×F pair terms of the adjoint: Σ̄'s α + β (the upper triangle, column by
+/// column), the row sums of β − α and μ̄'s pair sums, each pair once, vectorised
+/// along the columns.
+struct PairAdjoint<'a> {
+    f: usize,
+    sig: &'a [f64],
+    w: &'a [f64],
+    amp: &'a [f64],
+    damp: &'a [f64],
+    sin: &'a [f64],
+    cos: &'a [f64],
+    sig_bar: Vec<f64>,
+    mu_bar: Vec<f64>,
+    diag: Vec<f64>,
+}
+
+impl SimdTask for PairAdjoint<'_> {
+    type Output = Self;
+
+    #[inline(always)]
+    fn run<A: Arith>(mut self) -> Self {
+        let f = self.f;
+        let (mut row_diag, mut row_mu) = (vec![0.0; f], vec![0.0; f]);
+        for l in 0..f {
+            let col = l * f;
+            let (al, dl, sl, cl) = (self.amp[l], self.damp[l], self.sin[l], self.cos[l]);
+            let (sig, w) = (&self.sig[col..col + l + 1], &self.w[col..col + l + 1]);
+            let out = &mut self.sig_bar[col..col + l + 1];
+            for j in 0..=l {
+                let half = 0.5 * w[j] * self.amp[j] * al;
+                let x = exp_approx::<A>(sig[j]);
+                let base = self.damp[j] * dl;
+                let (em, ep) = (base * x, base / x);
+                let (cc, ss) = (self.cos[j] * cl, self.sin[j] * sl);
+                let (sc, cs) = (self.sin[j] * cl, self.cos[j] * sl);
+                let alpha = half * em * (cc + ss);
+                let beta = half * ep * (cc - ss);
+                out[j] = alpha + beta;
+                let (p, q) = (ep * (sc + cs), em * (sc - cs));
+                // Row j of the pair (j, l), and row l of its mirror (l, j).
+                row_diag[j] = beta - alpha;
+                row_mu[j] = 2.0 * half * (p + q);
+                self.diag[j] += beta - alpha;
+                self.mu_bar[j] += 2.0 * half * (p - q);
+            }
+            // The mirror images (l, j), j < l; the diagonal pair counts once.
+            self.diag[l] += sum(&row_diag[..l]);
+            self.mu_bar[l] += sum(&row_mu[..l]);
+        }
+        // Σ̄'s upper triangle to the lower.
+        for l in 0..f {
+            for j in 0..l {
+                self.sig_bar[j * f + l] = self.sig_bar[l * f + j];
+            }
+        }
+        self
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::belief::{Gaussian, Moments};
+    use crate::derivatives::{MomentAdjoint, adjoint_rel_diff, moment_jacobian};
+    use crate::linalg::SimdLevel;
+    use crate::models::{Blr, Features};
+    use crate::node::ExactMoments;
+    use nalgebra::{DMatrix, DVector};
+    use rand::rngs::StdRng;
+    use rand::{RngExt, SeedableRng};
+
+    #[test]
+    fn hand_adjoint_matches_dual_numbers() {
+        let mut rng = StdRng::seed_from_u64(9);
+        for (d, f, e) in [(1, 3, 1), (3, 12, 2), (5, 30, 4)] {
+            let ell = DVector::from_fn(d, |_, _| rng.random_range(-0.5..0.5));
+            let features = Features::rff_sampled(f, ell, &mut rng).expect("features");
+            let mean = DMatrix::from_fn(f, e, |_, _| rng.random_range(-1.0..1.0));
+            let cov = (0..e)
+                .map(|_| {
+                    let a = DMatrix::from_fn(f, f, |_, _| rng.random_range(-0.3..0.3));
+                    &a * a.transpose()
+                })
+                .collect();
+            let blr = Blr::new(features, mean, cov, DVector::from_element(e, 0.1)).expect("blr");
+            let a = DMatrix::from_fn(d, d, |_, _| rng.random_range(-0.5..0.5));
+            let s = &a * a.transpose() + DMatrix::identity(d, d) * 0.05;
+            let m = DVector::from_fn(d, |_, _| rng.random_range(-1.0..1.0));
+            let input = Gaussian::new(m, s).expect("input");
+            let dense = moment_jacobian(&blr, &input, false).expect("jacobian");
+            assert!(blr.moments_with_adjoint(None, &input).is_some());
+            let bars: Vec<Moments<f64>> = (0..3)
+                .map(|_| Moments {
+                    mean: DVector::from_fn(e, |_, _| rng.random_range(-1.0..1.0)),
+                    cov: DMatrix::from_fn(e, e, |_, _| rng.random_range(-1.0..1.0)),
+                    io: DMatrix::from_fn(d, e, |_, _| rng.random_range(-1.0..1.0)),
+                })
+                .collect();
+            for simd in SimdLevel::supported() {
+                let hand = blr
+                    .rff_adjoint(&input, simd)
+                    .expect("an RFF BLR has an adjoint")
+                    .expect("adjoint");
+                assert!((&hand.moments().cov - &dense.moments.cov).amax() < 1e-12);
+                for bar in &bars {
+                    let got = hand.vjp(bar).expect("hand");
+                    let want = dense.vjp(bar).expect("dense");
+                    let diff = adjoint_rel_diff(&got, &want);
+                    assert!(diff < 1e-10, "{simd:?}, D {d}, F {f}, E {e}: {diff:e}");
+                }
+            }
+        }
+    }
+}
