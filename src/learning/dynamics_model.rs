@@ -5,7 +5,7 @@
 
 use super::Transitions;
 use crate::belief::{Gaussian, Moments};
-use crate::derivatives::MomentJacobian;
+use crate::derivatives::{MomentAdjoint, MomentJacobian};
 use crate::error::Result;
 use crate::graph::PilcoLayout;
 use crate::models::fantasy::FunctionSampler;
@@ -273,6 +273,13 @@ impl ExactMoments for DynamicsModel {
     }
     fn input_jacobian(&self, input: &Gaussian) -> Option<Result<MomentJacobian>> {
         delegate!(self, gp => gp.input_jacobian(input))
+    }
+    fn moments_with_adjoint(
+        &self,
+        params: Option<&[f64]>,
+        input: &Gaussian,
+    ) -> Option<Result<Box<dyn MomentAdjoint>>> {
+        delegate!(self, gp => gp.moments_with_adjoint(params, input))
     }
 }
 
