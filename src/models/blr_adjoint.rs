@@ -75,14 +75,15 @@ impl MomentAdjoint for BlrRffAdjoint {
             w += sigma * sbar[(a, a)];
         }
         let amp = &ph.amplitude;
-        let damp: Vec<f64> = (0..f).map(|j| (-0.5 * ph.sig[(j, j)]).exp()).collect();
+        let half_var: Vec<f64> = (0..f).map(|j| -0.5 * ph.sig[(j, j)]).collect();
+        let damp: Vec<f64> = half_var.iter().map(|h| h.exp()).collect();
         let (sin, cos): (Vec<f64>, Vec<f64>) = ph.mu.iter().map(|u| u.sin_cos()).unzip();
         let mut pairs = PairAdjoint {
             f,
             sig: ph.sig.as_slice(),
             w: w.as_slice(),
             amp,
-            damp: &damp,
+            half_var: &half_var,
             sin: &sin,
             cos: &cos,
             sig_bar: vec![0.0; f * f],
@@ -125,7 +126,8 @@ struct PairAdjoint<'a> {
     sig: &'a [f64],
     w: &'a [f64],
     amp: &'a [f64],
-    damp: &'a [f64],
+    /// −Σ_jj/2.
+    half_var: &'a [f64],
     sin: &'a [f64],
     cos: &'a [f64],
     sig_bar: Vec<f64>,
@@ -142,14 +144,16 @@ impl SimdTask for PairAdjoint<'_> {
         let (mut row_diag, mut row_mu) = (vec![0.0; f], vec![0.0; f]);
         for l in 0..f {
             let col = l * f;
-            let (al, dl, sl, cl) = (self.amp[l], self.damp[l], self.sin[l], self.cos[l]);
+            let (al, hl, sl, cl) = (self.amp[l], self.half_var[l], self.sin[l], self.cos[l]);
             let (sig, w) = (&self.sig[col..col + l + 1], &self.w[col..col + l + 1]);
             let out = &mut self.sig_bar[col..col + l + 1];
             for j in 0..=l {
                 let half = 0.5 * w[j] * self.amp[j] * al;
-                let x = exp_approx::<A>(sig[j]);
-                let base = self.damp[j] * dl;
-                let (em, ep) = (base * x, base / x);
+                // Each exponent whole: e_j e_l exp(±Σ_jl) as a product would be
+                // 0 · ∞ for wide phases.
+                let base = self.half_var[j] + hl;
+                let em = exp_approx::<A>(base + sig[j]);
+                let ep = exp_approx::<A>(base - sig[j]);
                 let (cc, ss) = (self.cos[j] * cl, self.sin[j] * sl);
                 let (sc, cs) = (self.sin[j] * cl, self.cos[j] * sl);
                 let alpha = half * em * (cc + ss);
@@ -228,5 +232,45 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// Phases far wider than 2π (an input far wider than the length-scales): every
+    /// pair term underflows to 0 cleanly, never 0 · ∞.
+    #[test]
+    fn wide_phases_give_a_finite_adjoint() {
+        let mut rng = StdRng::seed_from_u64(3);
+        let features =
+            Features::rff_sampled(20, DVector::from_element(2, -3.0), &mut rng).expect("rff");
+        let mean = DMatrix::from_element(20, 1, 0.3);
+        let blr = Blr::new(
+            features,
+            mean,
+            vec![DMatrix::identity(20, 20) * 0.01],
+            DVector::from_element(1, 0.1),
+        )
+        .expect("blr");
+        let input =
+            Gaussian::new(DVector::zeros(2), DMatrix::identity(2, 2) * 100.0).expect("input");
+        let hand = blr
+            .rff_adjoint(&input, SimdLevel::detected())
+            .expect("RFF")
+            .expect("adjoint");
+        let bar = Moments {
+            mean: DVector::from_element(1, 1.0),
+            cov: DMatrix::from_element(1, 1, 1.0),
+            io: DMatrix::from_element(2, 1, 1.0),
+        };
+        let got = hand.vjp(&bar).expect("vjp");
+        assert!(
+            got.mean.iter().chain(got.cov.iter()).all(|v| v.is_finite()),
+            "{got:?}"
+        );
+        let want = moment_jacobian(&blr, &input, false)
+            .expect("jacobian")
+            .vjp(&bar)
+            .expect("dense");
+        // Both are zero up to rounding here (the features average out).
+        assert!((&got.mean - &want.mean).amax() < 1e-12, "{got:?}\n{want:?}");
+        assert!((&got.cov - &want.cov).amax() < 1e-12, "{got:?}\n{want:?}");
     }
 }
