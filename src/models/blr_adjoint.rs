@@ -181,7 +181,7 @@ impl SimdTask for PairAdjoint<'_> {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use crate::belief::{Gaussian, Moments};
     use crate::derivatives::{MomentAdjoint, adjoint_rel_diff, moment_jacobian};
     use crate::linalg::SimdLevel;
@@ -191,20 +191,26 @@ mod tests {
     use rand::rngs::StdRng;
     use rand::{RngExt, SeedableRng};
 
+    /// A BLR on `f` random Fourier features of a `d`-dimensional input with `e`
+    /// outputs, random weight means and covariances (for the adjoint tests).
+    pub(crate) fn random_rff_blr(rng: &mut StdRng, d: usize, f: usize, e: usize) -> Blr {
+        let ell = DVector::from_fn(d, |_, _| rng.random_range(-0.5..0.5));
+        let features = Features::rff_sampled(f, ell, rng).expect("features");
+        let mean = DMatrix::from_fn(f, e, |_, _| rng.random_range(-1.0..1.0));
+        let cov = (0..e)
+            .map(|_| {
+                let a = DMatrix::from_fn(f, f, |_, _| rng.random_range(-0.3..0.3));
+                &a * a.transpose()
+            })
+            .collect();
+        Blr::new(features, mean, cov, DVector::from_element(e, 0.1)).expect("blr")
+    }
+
     #[test]
     fn hand_adjoint_matches_dual_numbers() {
         let mut rng = StdRng::seed_from_u64(9);
         for (d, f, e) in [(1, 3, 1), (3, 12, 2), (5, 30, 4)] {
-            let ell = DVector::from_fn(d, |_, _| rng.random_range(-0.5..0.5));
-            let features = Features::rff_sampled(f, ell, &mut rng).expect("features");
-            let mean = DMatrix::from_fn(f, e, |_, _| rng.random_range(-1.0..1.0));
-            let cov = (0..e)
-                .map(|_| {
-                    let a = DMatrix::from_fn(f, f, |_, _| rng.random_range(-0.3..0.3));
-                    &a * a.transpose()
-                })
-                .collect();
-            let blr = Blr::new(features, mean, cov, DVector::from_element(e, 0.1)).expect("blr");
+            let blr = random_rff_blr(&mut rng, d, f, e);
             let a = DMatrix::from_fn(d, d, |_, _| rng.random_range(-0.5..0.5));
             let s = &a * a.transpose() + DMatrix::identity(d, d) * 0.05;
             let m = DVector::from_fn(d, |_, _| rng.random_range(-1.0..1.0));

@@ -214,7 +214,7 @@ impl<M: ExactMoments> ExactMoments for Ensemble<M> {
         self.mixture(|_, member| member.propagate(input))
     }
 
-    /// The members' hand-derived adjoints, mixed ([`MixtureAdjoint`]), when every
+    /// The members' hand-derived adjoints, mixed (`MixtureAdjoint`), when every
     /// member has one; the dense Jacobian otherwise.
     fn moments_with_adjoint(
         &self,
@@ -455,18 +455,7 @@ mod tests {
         let mut rng = StdRng::seed_from_u64(4);
         let (d, f, e) = (3, 10, 2);
         let members: Vec<Blr> = (0..3)
-            .map(|_| {
-                let ell = DVector::from_fn(d, |_, _| rng.random_range(-0.3..0.3));
-                let phi = Features::rff_sampled(f, ell, &mut rng).expect("features");
-                let mean = DMatrix::from_fn(f, e, |_, _| rng.random_range(-1.0..1.0));
-                let cov = (0..e)
-                    .map(|_| {
-                        let a = DMatrix::from_fn(f, f, |_, _| rng.random_range(-0.3..0.3));
-                        &a * a.transpose()
-                    })
-                    .collect();
-                Blr::new(phi, mean, cov, DVector::from_element(e, 0.1)).expect("blr")
-            })
+            .map(|_| crate::models::blr_adjoint::tests::random_rff_blr(&mut rng, d, f, e))
             .collect();
         let ens = Ensemble::new(members).expect("ensemble");
         let input = crate::belief::Gaussian::new(
