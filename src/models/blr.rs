@@ -16,16 +16,16 @@
 //! ([`ExactMoments::propagate`]) the F×F pair loop of random Fourier features runs
 //! vectorised; the combination below is the same code for both paths.
 
-use super::blr_adjoint::BlrRffAdjoint;
+use super::blr_adjoint::{BlrRffAdjoint, PairExponentials};
 use super::features::{FeatureMoments, Features, RffPhases};
 use crate::belief::{Gaussian, Moments};
 use crate::derivatives::MomentAdjoint;
 use crate::error::{Error, Result};
-use crate::linalg::vexp::{Arith, dot};
+use crate::linalg::vexp::Arith;
 use crate::linalg::{SimdLevel, check_finite, check_psd};
 use crate::node::{Evaluate, ExactMoments, Node, Prediction, check_input, check_point};
 use crate::scalar::Scalar;
-use crate::transforms::{SineColumns, sine_cov_columns};
+use crate::transforms::{SineColumn, SineColumns, sine_cov_columns};
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 use std::sync::Arc;
@@ -118,16 +118,31 @@ impl BlrData {
 pub struct Blr {
     /// Shared with the adjoints a rollout keeps (the weight covariances are F×F each).
     data: Arc<BlrData>,
+    /// The upper triangles of the weight covariances, column by column (column l holds
+    /// rows 0..=l): what the fast paths read, half the memory of the full matrices.
+    packed_cov: Arc<[Vec<f64>]>,
 }
 
 impl TryFrom<BlrData> for Blr {
     type Error = Error;
     fn try_from(data: BlrData) -> Result<Self> {
         data.validate()?;
+        let packed_cov = data.weight_cov.iter().map(pack_upper).collect();
         Ok(Blr {
             data: Arc::new(data),
+            packed_cov,
         })
     }
+}
+
+/// The upper triangle of a square matrix, column by column.
+fn pack_upper(m: &DMatrix<f64>) -> Vec<f64> {
+    let f = m.nrows();
+    let mut out = Vec::with_capacity(f * (f + 1) / 2);
+    for l in 0..f {
+        out.extend_from_slice(&m.as_slice()[l * f..l * f + l + 1]);
+    }
+    out
 }
 
 impl From<Blr> for BlrData {
@@ -206,7 +221,7 @@ impl ExactMoments for Blr {
         let (m, s) = (input.mean(), input.cov());
         check_input::<_, f64>(self, None, m, s)?;
         match self.data.features.rff_phases(m, s) {
-            Some(ph) => Ok(self.rff_fast(&ph, SimdLevel::detected())),
+            Some(ph) => Ok(self.rff_fast(&ph, SimdLevel::detected(), None)),
             None => Ok(self.combine(self.data.features.moments(m, s)?)),
         }
     }
@@ -242,33 +257,48 @@ impl Blr {
             return Some(Err(e));
         }
         let ph = self.data.features.rff_phases(m, s)?;
-        let moments = self.rff_fast(&ph, simd);
-        Some(Ok(BlrRffAdjoint::new(moments, ph, self.data.clone(), simd)))
+        let mut pairs = PairExponentials::with_capacity(ph.mu.len());
+        let moments = self.rff_fast(&ph, simd, Some(&mut pairs));
+        Some(Ok(BlrRffAdjoint::new(
+            moments,
+            ph,
+            pairs,
+            self.data.clone(),
+            self.packed_cov.clone(),
+            simd,
+        )))
     }
 
     /// The moments of a BLR over random Fourier features with phases `ph`: the same
     /// formulas as [`Blr::combine`], with μ_aᵀCov\[φ\]μ_b and tr(Σ_a E\[φφᵀ\])
-    /// accumulated column by column over the upper triangle of Cov\[φ\].
-    fn rff_fast(&self, ph: &RffPhases<f64>, simd: SimdLevel) -> Moments<f64> {
+    /// accumulated column by column over the upper triangle of Cov\[φ\]; with the pair
+    /// exponentials kept in `keep` for the adjoint.
+    fn rff_fast(
+        &self,
+        ph: &RffPhases<f64>,
+        simd: SimdLevel,
+        keep: Option<&mut PairExponentials>,
+    ) -> Moments<f64> {
         let (w, e) = (&self.data.weight_mean, self.output_dim());
         let f = w.nrows();
-        let mut acc = RffContraction {
-            w,
-            covs: &self.data.weight_cov,
-            cross: DMatrix::zeros(e, e),
-            trace: vec![0.0; e],
-            t: vec![0.0; e],
-            second: vec![0.0; f],
-        };
-        let (mean_phi, slope) = sine_cov_columns(&ph.mu, &ph.sig, &ph.amplitude, simd, &mut acc);
+        let mut acc = RffContraction::new(w, &self.packed_cov, keep);
+        let (mean_phi, slope) = sine_cov_columns(
+            &ph.mu,
+            &ph.omega_s,
+            &ph.omega,
+            &ph.amplitude,
+            simd,
+            &mut acc,
+        );
         let mean = w.tr_mul(&mean_phi);
+        let (cross, trace) = acc.finish();
         let mut cov = DMatrix::zeros(e, e);
         for a in 0..e {
             for b in 0..=a {
-                cov[(a, b)] = acc.cross[(a, b)];
-                cov[(b, a)] = acc.cross[(a, b)];
+                cov[(a, b)] = cross[(a, b)];
+                cov[(b, a)] = cross[(a, b)];
             }
-            let v = cov[(a, a)] + acc.trace[a];
+            let v = cov[(a, a)] + trace[a];
             cov[(a, a)] = if v < 0.0 { 0.0 } else { v };
         }
         let io = ph.omega.transpose() * DMatrix::from_fn(f, e, |j, a| slope[j] * w[(j, a)]);
@@ -277,39 +307,103 @@ impl Blr {
 }
 
 /// Contracts the columns of Cov\[φ\] with the weight posterior as the kernel makes
-/// them: μ_aᵀCov\[φ\]μ_b (lower triangle of `cross`) and tr(Σ_a E\[φφᵀ\]).
+/// them, for μ_aᵀCov\[φ\]μ_b and tr(Σ_a E\[φφᵀ\]). Each column is added into
+/// vectors of F (no reductions in the pair loop, so that it vectorises):
+/// u_b = U μ_b for the strict upper triangle U of Cov\[φ\], and v_a, the running
+/// row sums of P ∘ Σ_a over the strict upper triangle of P = E\[φφᵀ\].
 struct RffContraction<'a> {
     w: &'a DMatrix<f64>,
-    covs: &'a [DMatrix<f64>],
-    cross: DMatrix<f64>,
-    trace: Vec<f64>,
-    t: Vec<f64>,
+    /// The weight covariances' upper triangles, packed by columns.
+    covs: &'a [Vec<f64>],
+    /// F×E, column b is u_b.
+    upper: DMatrix<f64>,
+    /// F×E, column a is v_a.
+    pairs: DMatrix<f64>,
+    /// Σ_j C_jj μ_ja μ_jb (lower triangle).
+    diag_cross: DMatrix<f64>,
+    /// Σ_j P_jj Σ_a,jj.
+    diag_trace: Vec<f64>,
+    /// Column j of P above the diagonal.
     second: Vec<f64>,
+    /// Where the pair exponentials are kept for the adjoint.
+    keep: Option<&'a mut PairExponentials>,
+}
+
+impl<'a> RffContraction<'a> {
+    /// The contraction with `w` and `covs`, keeping the pair exponentials in `keep`.
+    fn new(
+        w: &'a DMatrix<f64>,
+        covs: &'a [Vec<f64>],
+        keep: Option<&'a mut PairExponentials>,
+    ) -> Self {
+        let (f, e) = w.shape();
+        RffContraction {
+            w,
+            covs,
+            upper: DMatrix::zeros(f, e),
+            pairs: DMatrix::zeros(f, e),
+            diag_cross: DMatrix::zeros(e, e),
+            diag_trace: vec![0.0; e],
+            second: vec![0.0; f],
+            keep,
+        }
+    }
+
+    /// μ_aᵀCov\[φ\]μ_b = μ_aᵀu_b + μ_bᵀu_a + Σ_j C_jj μ_ja μ_jb (lower triangle), and
+    /// tr(Σ_a E\[φφᵀ\]) = 2 Σ v_a + Σ_j P_jj Σ_a,jj.
+    fn finish(&self) -> (DMatrix<f64>, Vec<f64>) {
+        let e = self.w.ncols();
+        let mut cross = DMatrix::zeros(e, e);
+        for a in 0..e {
+            for b in 0..=a {
+                cross[(a, b)] = self.w.column(a).dot(&self.upper.column(b))
+                    + self.w.column(b).dot(&self.upper.column(a))
+                    + self.diag_cross[(a, b)];
+            }
+        }
+        let trace = (0..e)
+            .map(|a| 2.0 * self.pairs.column(a).sum() + self.diag_trace[a])
+            .collect();
+        (cross, trace)
+    }
 }
 
 impl SineColumns for RffContraction<'_> {
     #[inline(always)]
-    fn column<A: Arith>(&mut self, j: usize, c: &[f64], mean: &[f64]) {
+    fn column<A: Arith>(&mut self, j: usize, col: SineColumn<'_>) {
+        if let Some(keep) = &mut self.keep {
+            keep.push(&col);
+        }
+        let (c, mean) = (col.cov, col.mean);
         let (f, e) = self.w.shape();
         let ws = self.w.as_slice();
-        // Σ_{l<j} C_lj μ_lb, then the symmetric pairs (l, j), (j, l) and the diagonal.
-        for b in 0..e {
-            self.t[b] = dot::<A>(&c[..j], &ws[b * f..b * f + j]);
+        let mj = mean[j];
+        for ((p, cl), ml) in self.second[..j].iter_mut().zip(&c[..j]).zip(&mean[..j]) {
+            *p = A::mul_add(mj, *ml, *cl);
         }
+        let (upper, pairs) = (self.upper.as_mut_slice(), self.pairs.as_mut_slice());
+        for b in 0..e {
+            let wjb = ws[b * f + j];
+            for (u, cl) in upper[b * f..b * f + j].iter_mut().zip(&c[..j]) {
+                *u = A::mul_add(*cl, wjb, *u);
+            }
+            let start = j * (j + 1) / 2;
+            let sigma = &self.covs[b][start..start + j];
+            for ((v, p), sl) in pairs[b * f..b * f + j]
+                .iter_mut()
+                .zip(&self.second[..j])
+                .zip(sigma)
+            {
+                *v = A::mul_add(*p, *sl, *v);
+            }
+        }
+        let (cjj, pjj) = (c[j], c[j] + mj * mj);
         for a in 0..e {
             let wja = ws[a * f + j];
             for b in 0..=a {
-                let wjb = ws[b * f + j];
-                self.cross[(a, b)] += wja * self.t[b] + wjb * self.t[a] + c[j] * wja * wjb;
+                self.diag_cross[(a, b)] += cjj * wja * ws[b * f + j];
             }
-        }
-        // E[φ_l φ_j] = C_lj + E[φ_l]E[φ_j], against column j of each Σ_a.
-        for l in 0..=j {
-            self.second[l] = c[l] + mean[j] * mean[l];
-        }
-        for (a, sigma) in self.covs.iter().enumerate() {
-            let col = &sigma.as_slice()[j * f..j * f + j + 1];
-            self.trace[a] += 2.0 * dot::<A>(&self.second[..j], &col[..j]) + self.second[j] * col[j];
+            self.diag_trace[a] += pjj * self.covs[a][j * (j + 1) / 2 + j];
         }
     }
 }
@@ -447,7 +541,7 @@ mod tests {
                 paths.extend(
                     SimdLevel::supported()
                         .into_iter()
-                        .map(|l| blr.rff_fast(&ph, l)),
+                        .map(|l| blr.rff_fast(&ph, l, None)),
                 );
             }
             for fast in &paths {

@@ -25,34 +25,77 @@ use super::blr::BlrData;
 use super::features::RffPhases;
 use crate::belief::Moments;
 use crate::derivatives::{InputAdjoint, MomentAdjoint, check_adjoint_shape};
-use crate::error::Result;
-use crate::linalg::vexp::{Arith, exp_approx, sum};
+use crate::error::{Error, Result};
+use crate::linalg::vexp::{Arith, sum};
 use crate::linalg::{SimdLevel, SimdTask, run_at};
+use crate::transforms::SineColumn;
 use nalgebra::{DMatrix, DVector};
 use std::sync::Arc;
+
+/// The pair exponentials exp(±Σ_jl − (Σ_jj + Σ_ll)/2) of one forward pass over the
+/// upper triangle, column by column (column l holds rows 0..=l), kept so that the
+/// reverse pass needs no exponentials of its own.
+#[derive(Debug, Clone)]
+pub(crate) struct PairExponentials {
+    /// exp(Σ_jl − (Σ_jj + Σ_ll)/2): E⁻_jl.
+    minus: Vec<f64>,
+    /// exp(−Σ_jl − (Σ_jj + Σ_ll)/2): E⁺_jl.
+    plus: Vec<f64>,
+}
+
+impl PairExponentials {
+    /// Room for the upper triangle of `f` features.
+    pub fn with_capacity(f: usize) -> Self {
+        let n = f * (f + 1) / 2;
+        PairExponentials {
+            minus: Vec::with_capacity(n),
+            plus: Vec::with_capacity(n),
+        }
+    }
+
+    /// Appends the next column of the forward pass.
+    pub fn push(&mut self, col: &SineColumn<'_>) {
+        self.minus.extend_from_slice(col.minus);
+        self.plus.extend_from_slice(col.plus);
+    }
+
+    /// Whether it holds the whole upper triangle of `f` features.
+    fn is_complete(&self, f: usize) -> bool {
+        let n = f * (f + 1) / 2;
+        self.minus.len() == n && self.plus.len() == n
+    }
+}
 
 /// What the reverse pass needs of one BLR-RFF forward pass.
 #[derive(Debug)]
 pub(crate) struct BlrRffAdjoint {
     moments: Moments<f64>,
     phases: RffPhases<f64>,
+    pairs: PairExponentials,
     data: Arc<BlrData>,
+    /// The weight covariances' upper triangles, packed by columns.
+    packed_cov: Arc<[Vec<f64>]>,
     simd: SimdLevel,
 }
 
 impl BlrRffAdjoint {
-    /// The adjoint of `moments`, computed with `phases` from `data`; its pair loop
-    /// runs at `simd`.
+    /// The adjoint of `moments`, computed with `phases` (whose pair exponentials are
+    /// `pairs`) from `data` (whose weight covariances, packed, are `packed_cov`); its
+    /// pair loop runs at `simd`.
     pub fn new(
         moments: Moments<f64>,
         phases: RffPhases<f64>,
+        pairs: PairExponentials,
         data: Arc<BlrData>,
+        packed_cov: Arc<[Vec<f64>]>,
         simd: SimdLevel,
     ) -> Self {
         BlrRffAdjoint {
             moments,
             phases,
+            pairs,
             data,
+            packed_cov,
             simd,
         }
     }
@@ -68,36 +111,58 @@ impl MomentAdjoint for BlrRffAdjoint {
         let ph = &self.phases;
         let weights = &self.data.weight_mean;
         let f = ph.mu.len();
+        if !self.pairs.is_complete(f) {
+            return Err(Error::dims(
+                "BLR adjoint pair exponentials",
+                f * (f + 1) / 2,
+                self.pairs.minus.len(),
+            ));
+        }
         let sbar = (&bar.cov + bar.cov.transpose()) * 0.5;
         let mbar = &bar.mean - (&sbar * &self.moments.mean) * 2.0;
-        let mut w = weights * &sbar * weights.transpose();
-        for (a, sigma) in self.data.weight_cov.iter().enumerate() {
-            w += sigma * sbar[(a, a)];
+        // W = μ_w S̄ μ_wᵀ + Σ_a S̄_aa Σ_a, of which the pair loop reads the upper
+        // triangle.
+        let mut w = (weights * &sbar) * weights.transpose();
+        for (a, sigma) in self.packed_cov.iter().enumerate() {
+            let scale = sbar[(a, a)];
+            let ws = w.as_mut_slice();
+            let mut start = 0;
+            for l in 0..f {
+                let col = &sigma[start..start + l + 1];
+                start += l + 1;
+                for (x, y) in ws[l * f..l * f + l + 1].iter_mut().zip(col) {
+                    *x += scale * y;
+                }
+            }
         }
         let amp = &ph.amplitude;
-        let half_var: Vec<f64> = (0..f).map(|j| -0.5 * ph.sig[(j, j)]).collect();
-        let damp: Vec<f64> = half_var.iter().map(|h| h.exp()).collect();
+        let damp: Vec<f64> = (0..f)
+            .map(|j| (-0.5 * ph.omega_s.row(j).dot(&ph.omega.row(j))).exp())
+            .collect();
         let (sin, cos): (Vec<f64>, Vec<f64>) = ph.mu.iter().map(|u| u.sin_cos()).unzip();
-        let mut pairs = PairAdjoint {
-            f,
-            sig: ph.sig.as_slice(),
-            w: w.as_slice(),
-            amp,
-            half_var: &half_var,
-            sin: &sin,
-            cos: &cos,
-            sig_bar: vec![0.0; f * f],
-            mu_bar: vec![0.0; f],
-            diag: vec![0.0; f],
-        };
-        pairs = run_at(self.simd, pairs);
+        let pairs = run_at(
+            self.simd,
+            PairAdjoint {
+                f,
+                w: w.as_slice(),
+                amp,
+                minus: &self.pairs.minus,
+                plus: &self.pairs.plus,
+                sin: &sin,
+                cos: &cos,
+                upper: vec![0.0; f * f],
+                mu_bar: vec![0.0; f],
+                diag: vec![0.0; f],
+            },
+        );
         let PairAdjoint {
-            sig_bar,
+            upper,
             mut mu_bar,
             diag,
             ..
         } = pairs;
-        let mut sig_bar = DMatrix::from_vec(f, f, sig_bar);
+        // Σ̄ = U + Uᵀ − diag(U) for the upper triangle U of Σ̄ (diagonal included).
+        let mut upper = DMatrix::from_vec(f, f, upper);
         // The mean, through E[φ], and V, through s⁻¹Cov[x, φ].
         let ubar = weights * &mbar;
         let ov = &ph.omega * &bar.io;
@@ -106,10 +171,13 @@ impl MomentAdjoint for BlrRffAdjoint {
             let h = amp[j] * damp[j] * cos[j];
             let r = ov.row(j).dot(&weights.row(j));
             mu_bar[j] += ubar[j] * h - r * g;
-            sig_bar[(j, j)] += diag[j] - 0.5 * (ubar[j] * g + r * h);
+            upper[(j, j)] += diag[j] - 0.5 * (ubar[j] * g + r * h);
         }
         let mean = ph.omega.tr_mul(&DVector::from_vec(mu_bar));
-        let cov = ph.omega.tr_mul(&(&sig_bar * &ph.omega));
+        let half = ph.omega.tr_mul(&(&upper * &ph.omega));
+        let on_diag =
+            DMatrix::from_fn(f, ph.omega.ncols(), |j, k| upper[(j, j)] * ph.omega[(j, k)]);
+        let cov = &half + half.transpose() - ph.omega.tr_mul(&on_diag);
         Ok(InputAdjoint {
             mean,
             cov,
@@ -120,17 +188,19 @@ impl MomentAdjoint for BlrRffAdjoint {
 
 /// The F×F pair terms of the adjoint: Σ̄'s α + β (the upper triangle, column by
 /// column), the row sums of β − α and μ̄'s pair sums, each pair once, vectorised
-/// along the columns.
+/// along the columns, from the forward pass's exponentials.
 struct PairAdjoint<'a> {
     f: usize,
-    sig: &'a [f64],
     w: &'a [f64],
     amp: &'a [f64],
-    /// −Σ_jj/2.
-    half_var: &'a [f64],
+    /// E⁻, packed by columns of the upper triangle.
+    minus: &'a [f64],
+    /// E⁺, packed likewise.
+    plus: &'a [f64],
     sin: &'a [f64],
     cos: &'a [f64],
-    sig_bar: Vec<f64>,
+    /// Σ̄'s upper triangle (column-major F×F, zero below the diagonal).
+    upper: Vec<f64>,
     mu_bar: Vec<f64>,
     diag: Vec<f64>,
 }
@@ -142,20 +212,23 @@ impl SimdTask for PairAdjoint<'_> {
     fn run<A: Arith>(mut self) -> Self {
         let f = self.f;
         let (mut row_diag, mut row_mu) = (vec![0.0; f], vec![0.0; f]);
+        let mut start = 0;
         for l in 0..f {
             let col = l * f;
-            let (al, hl, sl, cl) = (self.amp[l], self.half_var[l], self.sin[l], self.cos[l]);
-            let (sig, w) = (&self.sig[col..col + l + 1], &self.w[col..col + l + 1]);
-            let out = &mut self.sig_bar[col..col + l + 1];
-            for j in 0..=l {
-                let half = 0.5 * w[j] * self.amp[j] * al;
-                // Each exponent whole: e_j e_l exp(±Σ_jl) as a product would be
-                // 0 · ∞ for wide phases.
-                let base = self.half_var[j] + hl;
-                let em = exp_approx::<A>(base + sig[j]);
-                let ep = exp_approx::<A>(base - sig[j]);
-                let (cc, ss) = (self.cos[j] * cl, self.sin[j] * sl);
-                let (sc, cs) = (self.sin[j] * cl, self.cos[j] * sl);
+            let n = l + 1;
+            let (al, sl, cl) = (self.amp[l], self.sin[l], self.cos[l]);
+            let w = &self.w[col..col + n];
+            let (minus, plus) = (&self.minus[start..start + n], &self.plus[start..start + n]);
+            start += n;
+            let out = &mut self.upper[col..col + n];
+            let (amp, sin, cos) = (&self.amp[..n], &self.sin[..n], &self.cos[..n]);
+            let (diag, mu_bar) = (&mut self.diag[..n], &mut self.mu_bar[..n]);
+            let (row_diag, row_mu) = (&mut row_diag[..n], &mut row_mu[..n]);
+            for j in 0..n {
+                let half = 0.5 * w[j] * amp[j] * al;
+                let (em, ep) = (minus[j], plus[j]);
+                let (cc, ss) = (cos[j] * cl, sin[j] * sl);
+                let (sc, cs) = (sin[j] * cl, cos[j] * sl);
                 let alpha = half * em * (cc + ss);
                 let beta = half * ep * (cc - ss);
                 out[j] = alpha + beta;
@@ -163,18 +236,12 @@ impl SimdTask for PairAdjoint<'_> {
                 // Row j of the pair (j, l), and row l of its mirror (l, j).
                 row_diag[j] = beta - alpha;
                 row_mu[j] = 2.0 * half * (p + q);
-                self.diag[j] += beta - alpha;
-                self.mu_bar[j] += 2.0 * half * (p - q);
+                diag[j] += beta - alpha;
+                mu_bar[j] += 2.0 * half * (p - q);
             }
             // The mirror images (l, j), j < l; the diagonal pair counts once.
             self.diag[l] += sum(&row_diag[..l]);
             self.mu_bar[l] += sum(&row_mu[..l]);
-        }
-        // Σ̄'s upper triangle to the lower.
-        for l in 0..f {
-            for j in 0..l {
-                self.sig_bar[j * f + l] = self.sig_bar[l * f + j];
-            }
         }
         self
     }

@@ -129,8 +129,8 @@ pub(crate) struct RffPhases<T: Scalar> {
     pub(crate) omega: DMatrix<T>,
     /// E\[u\] (F).
     pub(crate) mu: Vec<T>,
-    /// Cov\[u\] = ΩsΩᵀ (F×F).
-    pub(crate) sig: DMatrix<T>,
+    /// Ωs (F×D), so that Cov\[u\] = ΩsΩᵀ = `omega_s`·`omega`ᵀ.
+    pub(crate) omega_s: DMatrix<T>,
     /// √(2/F) per feature.
     pub(crate) amplitude: Vec<f64>,
 }
@@ -391,7 +391,8 @@ impl Features {
                 let ph = self
                     .rff_phases(m, s)
                     .ok_or_else(|| Error::invalid("features", "not random Fourier features"))?;
-                let sines = sine_moments(&ph.mu, &ph.sig, &ph.amplitude);
+                let sig = &ph.omega_s * ph.omega.transpose();
+                let sines = sine_moments(&ph.mu, &sig, &ph.amplitude);
                 let io = scale_columns(ph.omega.transpose(), &sines.slope);
                 Ok(FeatureMoments {
                     mean: sines.mean,
@@ -403,8 +404,9 @@ impl Features {
     }
 
     /// For random Fourier features, the Gaussian phase vector u_j = ω_jᵀx + b_j + π/2
-    /// (cos u = sin(u + π/2)) for x ~ N(m, s): its mean, its covariance ΩsΩᵀ, the
-    /// frequencies Ω and the amplitudes √(2/F). `None` for the other kinds.
+    /// (cos u = sin(u + π/2)) for x ~ N(m, s): its mean, the factor Ωs of its
+    /// covariance ΩsΩᵀ, the frequencies Ω and the amplitudes √(2/F). `None` for the
+    /// other kinds.
     pub(crate) fn rff_phases<T: Scalar>(
         &self,
         m: &DVector<T>,
@@ -423,11 +425,11 @@ impl Features {
         let shift = std::f64::consts::FRAC_PI_2;
         let om = &omega * m;
         let mu = (0..f).map(|j| om[j] + T::cst(phase[j] + shift)).collect();
-        let sig = &omega * s * omega.transpose();
+        let omega_s = &omega * s;
         Some(RffPhases {
             omega,
             mu,
-            sig,
+            omega_s,
             amplitude: vec![(2.0 / f as f64).sqrt(); f],
         })
     }

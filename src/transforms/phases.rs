@@ -100,28 +100,42 @@ pub(crate) fn sine_moments<T: Scalar>(
     SineMoments { mean, cov, slope }
 }
 
-/// What receives the covariance of [`sine_cov_columns`] column by column: `column`
-/// gets j, Cov\[y_l, y_j\] for l = 0..=j and the whole of E\[y\], compiled with the
-/// kernel's arithmetic `A`.
+/// Column j of the upper triangle (rows l = 0..=j) as [`sine_cov_columns`] makes it.
+pub(crate) struct SineColumn<'a> {
+    /// Cov\[y_l, y_j\].
+    pub cov: &'a [f64],
+    /// The whole of E\[y\].
+    pub mean: &'a [f64],
+    /// exp(σ_jl − (σ_jj + σ_ll)/2), the factor of cos(u_j − u_l).
+    pub minus: &'a [f64],
+    /// exp(−σ_jl − (σ_jj + σ_ll)/2), the factor of cos(u_j + u_l).
+    pub plus: &'a [f64],
+}
+
+/// What receives the covariance of [`sine_cov_columns`] column by column, compiled
+/// with the kernel's arithmetic `A`.
 pub(crate) trait SineColumns {
-    /// Column j of the upper triangle (rows 0..=j), and E\[y\].
-    fn column<A: Arith>(&mut self, j: usize, cov: &[f64], mean: &[f64]);
+    /// Column j of the upper triangle.
+    fn column<A: Arith>(&mut self, j: usize, col: SineColumn<'_>);
 }
 
 /// [`sine_moments`] in f64 with the pair loop vectorised at `simd` (the exponentials
-/// of [`exp_approx`]), without the covariance matrix: E\[y\] and the slopes are
+/// of [`exp_approx`]), without the covariance matrices: E\[y\] and the slopes are
 /// returned, and the upper triangle of Cov\[y\] goes column by column to
 /// `out`, so that a caller can contract it without storing it (Bayesian linear
-/// regression with random Fourier features).
+/// regression with random Fourier features). The phases' covariance comes as factors,
+/// σ = `left`·`right`ᵀ (k×D each, D small: ΩsΩᵀ = (Ωs)Ωᵀ for phases u = Ωx + b), and
+/// its columns are formed in the pair loop, never stored.
 pub(crate) fn sine_cov_columns<C: SineColumns>(
     mu: &[f64],
-    sig: &DMatrix<f64>,
+    left: &DMatrix<f64>,
+    right: &DMatrix<f64>,
     amplitude: &[f64],
     simd: SimdLevel,
     out: &mut C,
 ) -> (DVector<f64>, DVector<f64>) {
     let k = mu.len();
-    let diag: Vec<f64> = (0..k).map(|j| sig[(j, j)]).collect();
+    let diag: Vec<f64> = (0..k).map(|j| left.row(j).dot(&right.row(j))).collect();
     let damp: Vec<f64> = diag.iter().map(|v| (-0.5 * v).exp()).collect();
     let (sin, cos): (Vec<f64>, Vec<f64>) = mu.iter().map(|u| (u.sin(), u.cos())).unzip();
     let mean = DVector::from_fn(k, |j, _| damp[j] * sin[j] * amplitude[j]);
@@ -129,7 +143,8 @@ pub(crate) fn sine_cov_columns<C: SineColumns>(
     run_at(
         simd,
         SineCov {
-            sig,
+            left,
+            right,
             diag: &diag,
             damp: &damp,
             sin: &sin,
@@ -144,7 +159,8 @@ pub(crate) fn sine_cov_columns<C: SineColumns>(
 
 /// The upper triangle of the covariance, column by column.
 struct SineCov<'a, C> {
-    sig: &'a DMatrix<f64>,
+    left: &'a DMatrix<f64>,
+    right: &'a DMatrix<f64>,
     diag: &'a [f64],
     damp: &'a [f64],
     sin: &'a [f64],
@@ -159,7 +175,9 @@ impl<C: SineColumns> SimdTask for SineCov<'_, C> {
     #[inline(always)]
     fn run<A: Arith>(self) {
         let k = self.diag.len();
-        let mut col = vec![0.0; k];
+        let (mut col, mut minus, mut plus) = (vec![0.0; k], vec![0.0; k], vec![0.0; k]);
+        let mut sig = vec![0.0; k];
+        let (left, right) = (self.left.as_slice(), self.right.as_slice());
         for j in 0..k {
             let n = j + 1;
             let (dj, qj, sj, cj, aj) = (
@@ -169,20 +187,36 @@ impl<C: SineColumns> SimdTask for SineCov<'_, C> {
                 self.cos[j],
                 0.5 * self.amplitude[j],
             );
-            // column j of the column-major matrix, rows 0..=j
-            let v = &self.sig.as_slice()[j * k..j * k + n];
+            // σ_lj = Σ_d left_jd right_ld for l = 0..=j
+            let v = &mut sig[..n];
+            v.fill(0.0);
+            for d in 0..self.left.ncols() {
+                let ljd = left[d * k + j];
+                for (x, r) in v.iter_mut().zip(&right[d * k..d * k + n]) {
+                    *x = A::mul_add(ljd, *r, *x);
+                }
+            }
+            // the diagonal as E[y] and the slopes have it
+            v[j] = dj;
+            let v = &sig[..n];
             let (diag, damp) = (&self.diag[..n], &self.damp[..n]);
             let (sin, cos, amp) = (&self.sin[..n], &self.cos[..n], &self.amplitude[..n]);
-            let c = &mut col[..n];
+            let (c, em, ep) = (&mut col[..n], &mut minus[..n], &mut plus[..n]);
             for l in 0..n {
                 let h = 0.5 * (dj + diag[l]);
                 let q = qj * damp[l];
                 let (cc, ss) = (cj * cos[l], sj * sin[l]);
-                let e1 = exp_approx::<A>(v[l] - h) - q;
-                let e2 = exp_approx::<A>(-v[l] - h) - q;
-                c[l] = (e1 * (cc + ss) - e2 * (cc - ss)) * (aj * amp[l]);
+                em[l] = exp_approx::<A>(v[l] - h);
+                ep[l] = exp_approx::<A>(-v[l] - h);
+                c[l] = ((em[l] - q) * (cc + ss) - (ep[l] - q) * (cc - ss)) * (aj * amp[l]);
             }
-            self.out.column::<A>(j, c, self.mean);
+            let col = SineColumn {
+                cov: c,
+                mean: self.mean,
+                minus: em,
+                plus: ep,
+            };
+            self.out.column::<A>(j, col);
         }
     }
 }
@@ -203,20 +237,22 @@ mod tests {
     struct WriteColumns<'a>(&'a mut DMatrix<f64>);
 
     impl SineColumns for WriteColumns<'_> {
-        fn column<A: Arith>(&mut self, j: usize, cov: &[f64], _mean: &[f64]) {
-            self.0.view_mut((0, j), (j + 1, 1)).copy_from_slice(cov);
+        fn column<A: Arith>(&mut self, j: usize, col: SineColumn<'_>) {
+            self.0.view_mut((0, j), (j + 1, 1)).copy_from_slice(col.cov);
         }
     }
 
     fn sine_moments_fast(
         mu: &[f64],
-        sig: &DMatrix<f64>,
+        left: &DMatrix<f64>,
+        right: &DMatrix<f64>,
         amplitude: &[f64],
         simd: SimdLevel,
     ) -> SineMoments<f64> {
         let k = mu.len();
         let mut cov = DMatrix::zeros(k, k);
-        let (mean, slope) = sine_cov_columns(mu, sig, amplitude, simd, &mut WriteColumns(&mut cov));
+        let mut out = WriteColumns(&mut cov);
+        let (mean, slope) = sine_cov_columns(mu, left, right, amplitude, simd, &mut out);
         cov.fill_lower_triangle_with_upper_triangle();
         SineMoments { mean, cov, slope }
     }
@@ -231,12 +267,13 @@ mod tests {
         let omega = DMatrix::from_fn(k, 3, |j, c| ((j * 7 + c * 3) % 11) as f64 / 3.0 - 1.5);
         let s = DMatrix::from_row_slice(3, 3, &[0.5, 0.2, 0.0, 0.2, 0.3, 0.1, 0.0, 0.1, 0.4]);
         for scale in [1e-3, 1.0, 30.0, 900.0] {
-            let sig = &omega * (&s * scale) * omega.transpose();
+            let left = &omega * (&s * scale);
+            let sig = &left * omega.transpose();
             let mu: Vec<f64> = (0..k).map(|j| 0.37 * j as f64 - 2.0).collect();
             let amp: Vec<f64> = (0..k).map(|j| 0.5 + (j % 3) as f64).collect();
             let want = sine_moments(&mu, &sig, &amp);
             for simd in SimdLevel::supported() {
-                let got = sine_moments_fast(&mu, &sig, &amp, simd);
+                let got = sine_moments_fast(&mu, &left, &omega, &amp, simd);
                 let err = (&got.cov - &want.cov).amax() / want.cov.amax();
                 assert!(err < 1e-13, "{simd:?} scale {scale}: {err:e}");
                 assert_eq!(got.mean, want.mean);
