@@ -164,33 +164,6 @@ pub fn dot<A: Arith>(xs: &[f64], ys: &[f64]) -> f64 {
     s
 }
 
-/// x·y for the short dots of a triangular loop (tens to hundreds of entries), where
-/// [`dot`]'s 32 accumulators cost more to reduce than they save: one vector of eight,
-/// so that independent dots issued back to back overlap in the processor instead.
-#[inline(always)]
-pub fn dot_short<A: Arith>(x: &[f64], y: &[f64]) -> f64 {
-    let n = x.len().min(y.len());
-    let (x, y) = (&x[..n], &y[..n]);
-    let split = n - n % 8;
-    let mut acc = [0.0; 8];
-    for (xs, ys) in x[..split].chunks_exact(8).zip(y[..split].chunks_exact(8)) {
-        let (xs, ys): (&[f64; 8], &[f64; 8]) = match (xs.try_into(), ys.try_into()) {
-            (Ok(xs), Ok(ys)) => (xs, ys),
-            _ => continue,
-        };
-        acc = std::array::from_fn(|k| A::mul_add(xs[k], ys[k], acc[k]));
-    }
-    let mut half = [0.0; 4];
-    for k in 0..4 {
-        half[k] = acc[k] + acc[k + 4];
-    }
-    let mut s = (half[0] + half[2]) + (half[1] + half[3]);
-    for (xv, yv) in x[split..].iter().zip(&y[split..]) {
-        s += xv * yv;
-    }
-    s
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -220,13 +193,6 @@ mod tests {
             assert_eq!(
                 dot::<Unfused>(&y, &y),
                 (0..n).map(|i| (i * i) as f64).sum::<f64>()
-            );
-        }
-        for n in [0, 5, 8, 29, 75] {
-            let y: Vec<f64> = (0..n).map(|i| (3 * i) as f64).collect();
-            assert_eq!(
-                dot_short::<Unfused>(&long[..n], &y),
-                dot::<Unfused>(&long[..n], &y)
             );
         }
     }
