@@ -25,7 +25,7 @@ use crate::linalg::vexp::Arith;
 use crate::linalg::{SimdLevel, check_finite, check_psd};
 use crate::node::{Evaluate, ExactMoments, Node, Prediction, check_input, check_point};
 use crate::scalar::Scalar;
-use crate::transforms::{SineColumn, SineColumns, sine_cov_columns};
+use crate::transforms::{SineColumn, SineColumns, SineKernel};
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 use std::sync::Arc;
@@ -221,7 +221,7 @@ impl ExactMoments for Blr {
         let (m, s) = (input.mean(), input.cov());
         check_input::<_, f64>(self, None, m, s)?;
         match self.data.features.rff_phases(m, s) {
-            Some(ph) => Ok(self.rff_fast(&ph, SimdLevel::detected(), None)),
+            Some(ph) => Ok(self.rff_fast(&ph, SimdLevel::detected(), false).0),
             None => Ok(self.combine(self.data.features.moments(m, s)?)),
         }
     }
@@ -257,8 +257,7 @@ impl Blr {
             return Some(Err(e));
         }
         let ph = self.data.features.rff_phases(m, s)?;
-        let mut pairs = PairExponentials::with_capacity(ph.mu.len());
-        let moments = self.rff_fast(&ph, simd, Some(&mut pairs));
+        let (moments, pairs) = self.rff_fast(&ph, simd, true);
         Some(Ok(BlrRffAdjoint::new(
             moments,
             ph,
@@ -272,25 +271,36 @@ impl Blr {
     /// The moments of a BLR over random Fourier features with phases `ph`: the same
     /// formulas as [`Blr::combine`], with μ_aᵀCov\[φ\]μ_b and tr(Σ_a E\[φφᵀ\])
     /// accumulated column by column over the upper triangle of Cov\[φ\]; with the pair
-    /// exponentials kept in `keep` for the adjoint.
+    /// exponentials for the adjoint if `keep` (else none).
+    ///
+    /// From `PAIR_SPLIT` features on, the columns are split in two halves of equal
+    /// pair counts, run by `rayon::join` and merged in a fixed order, so that the
+    /// result does not depend on the number of threads.
     fn rff_fast(
         &self,
         ph: &RffPhases<f64>,
         simd: SimdLevel,
-        keep: Option<&mut PairExponentials>,
-    ) -> Moments<f64> {
+        keep: bool,
+    ) -> (Moments<f64>, PairExponentials) {
         let (w, e) = (&self.data.weight_mean, self.output_dim());
         let f = w.nrows();
-        let mut acc = RffContraction::new(w, &self.packed_cov, keep);
-        let (mean_phi, slope) = sine_cov_columns(
-            &ph.mu,
-            &ph.omega_s,
-            &ph.omega,
-            &ph.amplitude,
-            simd,
-            &mut acc,
-        );
-        let mean = w.tr_mul(&mean_phi);
+        let kernel = SineKernel::new(&ph.mu, &ph.omega_s, &ph.omega, &ph.amplitude);
+        let contraction = || RffContraction::new(w, &self.packed_cov, keep);
+        let mut acc = contraction();
+        if f >= PAIR_SPLIT {
+            // columns 0..split hold split(split + 1)/2 of the f(f + 1)/2 pairs
+            let split = ((f as f64) / std::f64::consts::SQRT_2).round() as usize;
+            let mut rest = contraction();
+            rayon::join(
+                || kernel.columns(0..split, simd, &mut acc),
+                || kernel.columns(split..f, simd, &mut rest),
+            );
+            acc.merge(rest);
+        } else {
+            kernel.columns(0..f, simd, &mut acc);
+        }
+        let (mean_phi, slope) = (&kernel.mean, &kernel.slope);
+        let mean = w.tr_mul(mean_phi);
         let (cross, trace) = acc.finish();
         let mut cov = DMatrix::zeros(e, e);
         for a in 0..e {
@@ -302,9 +312,13 @@ impl Blr {
             cov[(a, a)] = if v < 0.0 { 0.0 } else { v };
         }
         let io = ph.omega.transpose() * DMatrix::from_fn(f, e, |j, a| slope[j] * w[(j, a)]);
-        Moments { mean, cov, io }
+        (Moments { mean, cov, io }, acc.keep)
     }
 }
+
+/// The feature count from which `Blr::rff_fast` splits its pair loop between two
+/// threads (below it, the join costs more than it saves).
+const PAIR_SPLIT: usize = 64;
 
 /// Contracts the columns of Cov\[φ\] with the weight posterior as the kernel makes
 /// them, for μ_aᵀCov\[φ\]μ_b and tr(Σ_a E\[φφᵀ\]). Each column is added into
@@ -325,17 +339,14 @@ struct RffContraction<'a> {
     diag_trace: Vec<f64>,
     /// Column j of P above the diagonal.
     second: Vec<f64>,
-    /// Where the pair exponentials are kept for the adjoint.
-    keep: Option<&'a mut PairExponentials>,
+    /// The pair exponentials of the columns seen, if kept for the adjoint.
+    keep: PairExponentials,
+    keeping: bool,
 }
 
 impl<'a> RffContraction<'a> {
-    /// The contraction with `w` and `covs`, keeping the pair exponentials in `keep`.
-    fn new(
-        w: &'a DMatrix<f64>,
-        covs: &'a [Vec<f64>],
-        keep: Option<&'a mut PairExponentials>,
-    ) -> Self {
+    /// The contraction with `w` and `covs`, keeping the pair exponentials if `keep`.
+    fn new(w: &'a DMatrix<f64>, covs: &'a [Vec<f64>], keep: bool) -> Self {
         let (f, e) = w.shape();
         RffContraction {
             w,
@@ -345,8 +356,20 @@ impl<'a> RffContraction<'a> {
             diag_cross: DMatrix::zeros(e, e),
             diag_trace: vec![0.0; e],
             second: vec![0.0; f],
-            keep,
+            keep: PairExponentials::with_capacity(if keep { f } else { 0 }),
+            keeping: keep,
         }
+    }
+
+    /// Adds the columns that `other` saw, which follow this one's.
+    fn merge(&mut self, other: RffContraction<'_>) {
+        self.upper += other.upper;
+        self.pairs += other.pairs;
+        self.diag_cross += other.diag_cross;
+        for (a, b) in self.diag_trace.iter_mut().zip(&other.diag_trace) {
+            *a += b;
+        }
+        self.keep.append(other.keep);
     }
 
     /// μ_aᵀCov\[φ\]μ_b = μ_aᵀu_b + μ_bᵀu_a + Σ_j C_jj μ_ja μ_jb (lower triangle), and
@@ -371,8 +394,8 @@ impl<'a> RffContraction<'a> {
 impl SineColumns for RffContraction<'_> {
     #[inline(always)]
     fn column<A: Arith>(&mut self, j: usize, col: SineColumn<'_>) {
-        if let Some(keep) = &mut self.keep {
-            keep.push(&col);
+        if self.keeping {
+            self.keep.push(&col);
         }
         let (c, mean) = (col.cov, col.mean);
         let (f, e) = self.w.shape();
@@ -526,7 +549,9 @@ mod tests {
         for phi in [
             Features::linear(2).expect("linear"),
             Features::rbf(centres, log_ell.clone()).expect("rbf"),
-            Features::rff_sampled(40, log_ell, &mut rng).expect("rff"),
+            Features::rff_sampled(40, log_ell.clone(), &mut rng).expect("rff"),
+            // past PAIR_SPLIT: the pair loop in two halves
+            Features::rff_sampled(PAIR_SPLIT + 26, log_ell, &mut rng).expect("rff"),
         ] {
             let f = phi.len();
             let w = DMatrix::from_fn(f, 3, |i, a| ((i + 2 * a) % 5) as f64 / 4.0 - 0.5);
@@ -541,7 +566,7 @@ mod tests {
                 paths.extend(
                     SimdLevel::supported()
                         .into_iter()
-                        .map(|l| blr.rff_fast(&ph, l, None)),
+                        .map(|l| blr.rff_fast(&ph, l, false).0),
                 );
             }
             for fast in &paths {

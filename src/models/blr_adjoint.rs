@@ -59,6 +59,12 @@ impl PairExponentials {
         self.plus.extend_from_slice(col.plus);
     }
 
+    /// Appends the columns of `other`, which follow these.
+    pub fn append(&mut self, mut other: PairExponentials) {
+        self.minus.append(&mut other.minus);
+        self.plus.append(&mut other.plus);
+    }
+
     /// Whether it holds the whole upper triangle of `f` features.
     fn is_complete(&self, f: usize) -> bool {
         let n = f * (f + 1) / 2;
@@ -276,7 +282,8 @@ pub(crate) mod tests {
     #[test]
     fn hand_adjoint_matches_dual_numbers() {
         let mut rng = StdRng::seed_from_u64(9);
-        for (d, f, e) in [(1, 3, 1), (3, 12, 2), (5, 30, 4)] {
+        // the last past the split of the pair loop between threads
+        for (d, f, e) in [(1, 3, 1), (3, 12, 2), (5, 30, 4), (4, 70, 3)] {
             let blr = random_rff_blr(&mut rng, d, f, e);
             let a = DMatrix::from_fn(d, d, |_, _| rng.random_range(-0.5..0.5));
             let s = &a * a.transpose() + DMatrix::identity(d, d) * 0.05;

@@ -16,6 +16,7 @@ use crate::linalg::vexp::{Arith, exp_approx};
 use crate::linalg::{SimdLevel, SimdTask, run_at};
 use crate::scalar::Scalar;
 use nalgebra::{DMatrix, DVector};
+use std::ops::Range;
 
 /// One phase u = scale·x\[index\] + shift with amplitude e: the term e·sin(u).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -100,7 +101,7 @@ pub(crate) fn sine_moments<T: Scalar>(
     SineMoments { mean, cov, slope }
 }
 
-/// Column j of the upper triangle (rows l = 0..=j) as [`sine_cov_columns`] makes it.
+/// Column j of the upper triangle (rows l = 0..=j) as [`SineKernel`] makes it.
 pub(crate) struct SineColumn<'a> {
     /// Cov\[y_l, y_j\].
     pub cov: &'a [f64],
@@ -112,85 +113,105 @@ pub(crate) struct SineColumn<'a> {
     pub plus: &'a [f64],
 }
 
-/// What receives the covariance of [`sine_cov_columns`] column by column, compiled
+/// What receives the covariance of a [`SineKernel`] column by column, compiled
 /// with the kernel's arithmetic `A`.
 pub(crate) trait SineColumns {
     /// Column j of the upper triangle.
     fn column<A: Arith>(&mut self, j: usize, col: SineColumn<'_>);
 }
 
-/// [`sine_moments`] in f64 with the pair loop vectorised at `simd` (the exponentials
-/// of [`exp_approx`]), without the covariance matrices: E\[y\] and the slopes are
-/// returned, and the upper triangle of Cov\[y\] goes column by column to
-/// `out`, so that a caller can contract it without storing it (Bayesian linear
-/// regression with random Fourier features). The phases' covariance comes as factors,
-/// σ = `left`·`right`ᵀ (k×D each, D small: ΩsΩᵀ = (Ωs)Ωᵀ for phases u = Ωx + b), and
-/// its columns are formed in the pair loop, never stored.
-pub(crate) fn sine_cov_columns<C: SineColumns>(
-    mu: &[f64],
-    left: &DMatrix<f64>,
-    right: &DMatrix<f64>,
-    amplitude: &[f64],
-    simd: SimdLevel,
-    out: &mut C,
-) -> (DVector<f64>, DVector<f64>) {
-    let k = mu.len();
-    let diag: Vec<f64> = (0..k).map(|j| left.row(j).dot(&right.row(j))).collect();
-    let damp: Vec<f64> = diag.iter().map(|v| (-0.5 * v).exp()).collect();
-    let (sin, cos): (Vec<f64>, Vec<f64>) = mu.iter().map(|u| (u.sin(), u.cos())).unzip();
-    let mean = DVector::from_fn(k, |j, _| damp[j] * sin[j] * amplitude[j]);
-    let slope = DVector::from_fn(k, |j, _| damp[j] * cos[j] * amplitude[j]);
-    run_at(
-        simd,
-        SineCov {
-            left,
-            right,
-            diag: &diag,
-            damp: &damp,
-            sin: &sin,
-            cos: &cos,
-            amplitude,
-            mean: mean.as_slice(),
-            out,
-        },
-    );
-    (mean, slope)
-}
-
-/// The upper triangle of the covariance, column by column.
-struct SineCov<'a, C> {
+/// [`sine_moments`] in f64 with the pair loop vectorised (the exponentials of
+/// [`exp_approx`]), without the covariance matrices: E\[y\] and the slopes are
+/// computed at once, and [`SineKernel::columns`] hands the upper triangle of Cov\[y\]
+/// column by column to a [`SineColumns`], so that a caller can contract it without
+/// storing it (Bayesian linear regression with random Fourier features), over any
+/// range of columns (to split the work between threads). The phases' covariance comes
+/// as factors, σ = `left`·`right`ᵀ (k×D each, D small: ΩsΩᵀ = (Ωs)Ωᵀ for phases
+/// u = Ωx + b), and its columns are formed in the pair loop, never stored.
+pub(crate) struct SineKernel<'a> {
     left: &'a DMatrix<f64>,
     right: &'a DMatrix<f64>,
-    diag: &'a [f64],
-    damp: &'a [f64],
-    sin: &'a [f64],
-    cos: &'a [f64],
     amplitude: &'a [f64],
-    mean: &'a [f64],
+    diag: Vec<f64>,
+    damp: Vec<f64>,
+    sin: Vec<f64>,
+    cos: Vec<f64>,
+    /// E\[y\].
+    pub mean: DVector<f64>,
+    /// The slopes g_k (see [`SineMoments::slope`]).
+    pub slope: DVector<f64>,
+}
+
+impl<'a> SineKernel<'a> {
+    /// The kernel for phases u ~ N(`mu`, `left`·`right`ᵀ) and amplitudes `amplitude`.
+    pub fn new(
+        mu: &[f64],
+        left: &'a DMatrix<f64>,
+        right: &'a DMatrix<f64>,
+        amplitude: &'a [f64],
+    ) -> Self {
+        let k = mu.len();
+        let diag: Vec<f64> = (0..k).map(|j| left.row(j).dot(&right.row(j))).collect();
+        let damp: Vec<f64> = diag.iter().map(|v| (-0.5 * v).exp()).collect();
+        let (sin, cos): (Vec<f64>, Vec<f64>) = mu.iter().map(|u| (u.sin(), u.cos())).unzip();
+        let mean = DVector::from_fn(k, |j, _| damp[j] * sin[j] * amplitude[j]);
+        let slope = DVector::from_fn(k, |j, _| damp[j] * cos[j] * amplitude[j]);
+        SineKernel {
+            left,
+            right,
+            amplitude,
+            diag,
+            damp,
+            sin,
+            cos,
+            mean,
+            slope,
+        }
+    }
+
+    /// Columns `cols` of the upper triangle of Cov\[y\], in order, to `out`, with the
+    /// pair loop at `simd`.
+    pub fn columns<C: SineColumns>(&self, cols: Range<usize>, simd: SimdLevel, out: &mut C) {
+        run_at(
+            simd,
+            SineCov {
+                kernel: self,
+                cols,
+                out,
+            },
+        );
+    }
+}
+
+/// Columns of the upper triangle of the covariance.
+struct SineCov<'a, 'k, C> {
+    kernel: &'a SineKernel<'k>,
+    cols: Range<usize>,
     out: &'a mut C,
 }
 
-impl<C: SineColumns> SimdTask for SineCov<'_, C> {
+impl<C: SineColumns> SimdTask for SineCov<'_, '_, C> {
     type Output = ();
     #[inline(always)]
     fn run<A: Arith>(self) {
-        let k = self.diag.len();
+        let kernel = self.kernel;
+        let k = kernel.diag.len();
         let (mut col, mut minus, mut plus) = (vec![0.0; k], vec![0.0; k], vec![0.0; k]);
         let mut sig = vec![0.0; k];
-        let (left, right) = (self.left.as_slice(), self.right.as_slice());
-        for j in 0..k {
+        let (left, right) = (kernel.left.as_slice(), kernel.right.as_slice());
+        for j in self.cols.start..self.cols.end.min(k) {
             let n = j + 1;
             let (dj, qj, sj, cj, aj) = (
-                self.diag[j],
-                self.damp[j],
-                self.sin[j],
-                self.cos[j],
-                0.5 * self.amplitude[j],
+                kernel.diag[j],
+                kernel.damp[j],
+                kernel.sin[j],
+                kernel.cos[j],
+                0.5 * kernel.amplitude[j],
             );
             // σ_lj = Σ_d left_jd right_ld for l = 0..=j
             let v = &mut sig[..n];
             v.fill(0.0);
-            for d in 0..self.left.ncols() {
+            for d in 0..kernel.left.ncols() {
                 let ljd = left[d * k + j];
                 for (x, r) in v.iter_mut().zip(&right[d * k..d * k + n]) {
                     *x = A::mul_add(ljd, *r, *x);
@@ -199,8 +220,8 @@ impl<C: SineColumns> SimdTask for SineCov<'_, C> {
             // the diagonal as E[y] and the slopes have it
             v[j] = dj;
             let v = &sig[..n];
-            let (diag, damp) = (&self.diag[..n], &self.damp[..n]);
-            let (sin, cos, amp) = (&self.sin[..n], &self.cos[..n], &self.amplitude[..n]);
+            let (diag, damp) = (&kernel.diag[..n], &kernel.damp[..n]);
+            let (sin, cos, amp) = (&kernel.sin[..n], &kernel.cos[..n], &kernel.amplitude[..n]);
             let (c, em, ep) = (&mut col[..n], &mut minus[..n], &mut plus[..n]);
             for l in 0..n {
                 let h = 0.5 * (dj + diag[l]);
@@ -212,7 +233,7 @@ impl<C: SineColumns> SimdTask for SineCov<'_, C> {
             }
             let col = SineColumn {
                 cov: c,
-                mean: self.mean,
+                mean: kernel.mean.as_slice(),
                 minus: em,
                 plus: ep,
             };
@@ -251,8 +272,9 @@ mod tests {
     ) -> SineMoments<f64> {
         let k = mu.len();
         let mut cov = DMatrix::zeros(k, k);
-        let mut out = WriteColumns(&mut cov);
-        let (mean, slope) = sine_cov_columns(mu, left, right, amplitude, simd, &mut out);
+        let kernel = SineKernel::new(mu, left, right, amplitude);
+        kernel.columns(0..k, simd, &mut WriteColumns(&mut cov));
+        let (mean, slope) = (kernel.mean, kernel.slope);
         cov.fill_lower_triangle_with_upper_triangle();
         SineMoments { mean, cov, slope }
     }
