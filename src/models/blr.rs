@@ -257,7 +257,12 @@ impl Blr {
             return Some(Err(e));
         }
         let ph = self.data.features.rff_phases(m, s)?;
-        let (moments, pairs) = self.rff_fast(&ph, simd, true);
+        let (moments, Some(pairs)) = self.rff_fast(&ph, simd, true) else {
+            return Some(Err(Error::invalid(
+                "BLR adjoint",
+                "the forward pass kept no pair exponentials",
+            )));
+        };
         Some(Ok(BlrRffAdjoint::new(
             moments,
             ph,
@@ -281,16 +286,23 @@ impl Blr {
         ph: &RffPhases<f64>,
         simd: SimdLevel,
         keep: bool,
-    ) -> (Moments<f64>, PairExponentials) {
+    ) -> (Moments<f64>, Option<PairExponentials>) {
         let (w, e) = (&self.data.weight_mean, self.output_dim());
         let f = w.nrows();
         let kernel = SineKernel::new(&ph.mu, &ph.omega_s, &ph.omega, &ph.amplitude);
-        let contraction = || RffContraction::new(w, &self.packed_cov, keep);
-        let mut acc = contraction();
+        let pairs = |cols: usize| cols * (cols + 1) / 2;
+        let contraction = |n| {
+            RffContraction::new(
+                w,
+                &self.packed_cov,
+                keep.then(|| PairExponentials::with_capacity(n)),
+            )
+        };
+        let mut acc = contraction(pairs(f));
         if f >= PAIR_SPLIT {
             // columns 0..split hold split(split + 1)/2 of the f(f + 1)/2 pairs
             let split = ((f as f64) / std::f64::consts::SQRT_2).round() as usize;
-            let mut rest = contraction();
+            let mut rest = contraction(pairs(f) - pairs(split));
             rayon::join(
                 || kernel.columns(0..split, simd, &mut acc),
                 || kernel.columns(split..f, simd, &mut rest),
@@ -340,13 +352,12 @@ struct RffContraction<'a> {
     /// Column j of P above the diagonal.
     second: Vec<f64>,
     /// The pair exponentials of the columns seen, if kept for the adjoint.
-    keep: PairExponentials,
-    keeping: bool,
+    keep: Option<PairExponentials>,
 }
 
 impl<'a> RffContraction<'a> {
-    /// The contraction with `w` and `covs`, keeping the pair exponentials if `keep`.
-    fn new(w: &'a DMatrix<f64>, covs: &'a [Vec<f64>], keep: bool) -> Self {
+    /// The contraction with `w` and `covs`, keeping the pair exponentials in `keep`.
+    fn new(w: &'a DMatrix<f64>, covs: &'a [Vec<f64>], keep: Option<PairExponentials>) -> Self {
         let (f, e) = w.shape();
         RffContraction {
             w,
@@ -356,8 +367,7 @@ impl<'a> RffContraction<'a> {
             diag_cross: DMatrix::zeros(e, e),
             diag_trace: vec![0.0; e],
             second: vec![0.0; f],
-            keep: PairExponentials::with_capacity(if keep { f } else { 0 }),
-            keeping: keep,
+            keep,
         }
     }
 
@@ -369,7 +379,9 @@ impl<'a> RffContraction<'a> {
         for (a, b) in self.diag_trace.iter_mut().zip(&other.diag_trace) {
             *a += b;
         }
-        self.keep.append(other.keep);
+        if let (Some(mine), Some(theirs)) = (&mut self.keep, other.keep) {
+            mine.append(theirs);
+        }
     }
 
     /// μ_aᵀCov\[φ\]μ_b = μ_aᵀu_b + μ_bᵀu_a + Σ_j C_jj μ_ja μ_jb (lower triangle), and
@@ -394,8 +406,8 @@ impl<'a> RffContraction<'a> {
 impl SineColumns for RffContraction<'_> {
     #[inline(always)]
     fn column<A: Arith>(&mut self, j: usize, col: SineColumn<'_>) {
-        if self.keeping {
-            self.keep.push(&col);
+        if let Some(keep) = &mut self.keep {
+            keep.push(&col);
         }
         let (c, mean) = (col.cov, col.mean);
         let (f, e) = self.w.shape();

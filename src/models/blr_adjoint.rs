@@ -44,9 +44,8 @@ pub(crate) struct PairExponentials {
 }
 
 impl PairExponentials {
-    /// Room for the upper triangle of `f` features.
-    pub fn with_capacity(f: usize) -> Self {
-        let n = f * (f + 1) / 2;
+    /// Room for `n` pairs.
+    pub fn with_capacity(n: usize) -> Self {
         PairExponentials {
             minus: Vec::with_capacity(n),
             plus: Vec::with_capacity(n),
