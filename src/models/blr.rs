@@ -25,7 +25,7 @@ use crate::linalg::vexp::Arith;
 use crate::linalg::{SimdLevel, check_finite, check_psd};
 use crate::node::{Evaluate, ExactMoments, Node, Prediction, check_input, check_point};
 use crate::scalar::Scalar;
-use crate::transforms::{SineColumn, SineColumns, SineKernel};
+use crate::transforms::{LANES, SineColumn, SineColumns, SineKernel, padded};
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 use std::sync::Arc;
@@ -135,13 +135,15 @@ impl TryFrom<BlrData> for Blr {
     }
 }
 
-/// The upper triangle of a square matrix, column by column.
+/// The upper triangle of a square matrix, column by column, then zeros for the
+/// padded loops of the pair contraction (which read up to a vector past a column).
 fn pack_upper(m: &DMatrix<f64>) -> Vec<f64> {
     let f = m.nrows();
-    let mut out = Vec::with_capacity(f * (f + 1) / 2);
+    let mut out = Vec::with_capacity(f * (f + 1) / 2 + LANES);
     for l in 0..f {
         out.extend_from_slice(&m.as_slice()[l * f..l * f + l + 1]);
     }
+    out.resize(f * (f + 1) / 2 + LANES, 0.0);
     out
 }
 
@@ -362,11 +364,11 @@ impl<'a> RffContraction<'a> {
         RffContraction {
             w,
             covs,
-            upper: DMatrix::zeros(f, e),
-            pairs: DMatrix::zeros(f, e),
+            upper: DMatrix::zeros(padded(f), e),
+            pairs: DMatrix::zeros(padded(f), e),
             diag_cross: DMatrix::zeros(e, e),
             diag_trace: vec![0.0; e],
-            second: vec![0.0; f],
+            second: vec![0.0; padded(f)],
             keep,
         }
     }
@@ -391,8 +393,9 @@ impl<'a> RffContraction<'a> {
         let mut cross = DMatrix::zeros(e, e);
         for a in 0..e {
             for b in 0..=a {
-                cross[(a, b)] = self.w.column(a).dot(&self.upper.column(b))
-                    + self.w.column(b).dot(&self.upper.column(a))
+                let f = self.w.nrows();
+                cross[(a, b)] = self.w.column(a).dot(&self.upper.view((0, b), (f, 1)))
+                    + self.w.column(b).dot(&self.upper.view((0, a), (f, 1)))
                     + self.diag_cross[(a, b)];
             }
         }
@@ -409,30 +412,34 @@ impl SineColumns for RffContraction<'_> {
         if let Some(keep) = &mut self.keep {
             keep.push(&col);
         }
-        let (c, mean) = (col.cov, col.mean);
+        // every loop runs over whole vectors: `col.upper` is zero from row j on, so
+        // the padded rows add nothing
+        let (c, mean, jp) = (col.upper, col.mean, col.upper.len());
         let (f, e) = self.w.shape();
+        let fp = padded(f);
         let ws = self.w.as_slice();
         let mj = mean[j];
-        for ((p, cl), ml) in self.second[..j].iter_mut().zip(&c[..j]).zip(&mean[..j]) {
+        for ((p, cl), ml) in self.second[..jp].iter_mut().zip(c).zip(&mean[..jp]) {
             *p = A::mul_add(mj, *ml, *cl);
         }
+        self.second[j..jp].fill(0.0);
         let (upper, pairs) = (self.upper.as_mut_slice(), self.pairs.as_mut_slice());
         for b in 0..e {
             let wjb = ws[b * f + j];
-            for (u, cl) in upper[b * f..b * f + j].iter_mut().zip(&c[..j]) {
+            for (u, cl) in upper[b * fp..b * fp + jp].iter_mut().zip(c) {
                 *u = A::mul_add(*cl, wjb, *u);
             }
             let start = j * (j + 1) / 2;
-            let sigma = &self.covs[b][start..start + j];
-            for ((v, p), sl) in pairs[b * f..b * f + j]
+            let sigma = &self.covs[b][start..start + jp];
+            for ((v, p), sl) in pairs[b * fp..b * fp + jp]
                 .iter_mut()
-                .zip(&self.second[..j])
+                .zip(&self.second[..jp])
                 .zip(sigma)
             {
                 *v = A::mul_add(*p, *sl, *v);
             }
         }
-        let (cjj, pjj) = (c[j], c[j] + mj * mj);
+        let (cjj, pjj) = (col.diag, col.diag + mj * mj);
         for a in 0..e {
             let wja = ws[a * f + j];
             for b in 0..=a {

@@ -26,7 +26,7 @@ mod trig;
 pub use affine::Affine;
 pub(crate) use affine::affine_moments;
 pub use phases::Phase;
-pub(crate) use phases::{SineColumn, SineColumns, SineKernel, sine_moments};
+pub(crate) use phases::{LANES, SineColumn, SineColumns, SineKernel, padded, sine_moments};
 pub use sin::Sin;
 pub use sin_sat::SinSat;
 pub use trig::Trig;

@@ -101,16 +101,28 @@ pub(crate) fn sine_moments<T: Scalar>(
     SineMoments { mean, cov, slope }
 }
 
-/// Column j of the upper triangle (rows l = 0..=j) as [`SineKernel`] makes it.
+/// Column j of the upper triangle as [`SineKernel`] makes it. The slices that
+/// consumers loop over are padded with zeros to whole vectors of [`LANES`] entries,
+/// so that those loops need no scalar remainders.
 pub(crate) struct SineColumn<'a> {
-    /// Cov\[y_l, y_j\].
-    pub cov: &'a [f64],
-    /// The whole of E\[y\].
+    /// Cov\[y_l, y_j\] for l < j, then zeros up to a multiple of [`LANES`].
+    pub upper: &'a [f64],
+    /// Var\[y_j\].
+    pub diag: f64,
+    /// The whole of E\[y\], then zeros up to a multiple of [`LANES`].
     pub mean: &'a [f64],
-    /// exp(σ_jl − (σ_jj + σ_ll)/2), the factor of cos(u_j − u_l).
+    /// exp(σ_jl − (σ_jj + σ_ll)/2) for l = 0..=j, the factor of cos(u_j − u_l).
     pub minus: &'a [f64],
-    /// exp(−σ_jl − (σ_jj + σ_ll)/2), the factor of cos(u_j + u_l).
+    /// exp(−σ_jl − (σ_jj + σ_ll)/2) for l = 0..=j, the factor of cos(u_j + u_l).
     pub plus: &'a [f64],
+}
+
+/// The vector width the kernel's loops are padded to (eight f64 lanes: AVX-512).
+pub(crate) const LANES: usize = 8;
+
+/// `n` rounded up to a multiple of [`LANES`].
+pub(crate) fn padded(n: usize) -> usize {
+    n.div_ceil(LANES) * LANES
 }
 
 /// What receives the covariance of a [`SineKernel`] column by column, compiled
@@ -130,12 +142,16 @@ pub(crate) trait SineColumns {
 /// u = Ωx + b), and its columns are formed in the pair loop, never stored.
 pub(crate) struct SineKernel<'a> {
     left: &'a DMatrix<f64>,
-    right: &'a DMatrix<f64>,
-    amplitude: &'a [f64],
+    /// `right` column by column, each padded with zeros to `padded(k)` rows.
+    right: Vec<f64>,
+    /// Per phase (each padded with zeros to `padded(k)`): the amplitudes, σ_kk,
+    /// exp(−σ_kk/2), sin μ_k, cos μ_k and E\[y_k\].
+    amplitude: Vec<f64>,
     diag: Vec<f64>,
     damp: Vec<f64>,
     sin: Vec<f64>,
     cos: Vec<f64>,
+    mean_padded: Vec<f64>,
     /// E\[y\].
     pub mean: DVector<f64>,
     /// The slopes g_k (see [`SineMoments::slope`]).
@@ -148,22 +164,32 @@ impl<'a> SineKernel<'a> {
         mu: &[f64],
         left: &'a DMatrix<f64>,
         right: &'a DMatrix<f64>,
-        amplitude: &'a [f64],
+        amplitude: &[f64],
     ) -> Self {
-        let k = mu.len();
+        let (k, kp) = (mu.len(), padded(mu.len()));
+        let pad = |v: Vec<f64>| {
+            let mut v = v;
+            v.resize(kp, 0.0);
+            v
+        };
         let diag: Vec<f64> = (0..k).map(|j| left.row(j).dot(&right.row(j))).collect();
         let damp: Vec<f64> = diag.iter().map(|v| (-0.5 * v).exp()).collect();
         let (sin, cos): (Vec<f64>, Vec<f64>) = mu.iter().map(|u| (u.sin(), u.cos())).unzip();
         let mean = DVector::from_fn(k, |j, _| damp[j] * sin[j] * amplitude[j]);
         let slope = DVector::from_fn(k, |j, _| damp[j] * cos[j] * amplitude[j]);
+        let mut right_padded = vec![0.0; kp * right.ncols()];
+        for (d, col) in right.column_iter().enumerate() {
+            right_padded[d * kp..d * kp + k].copy_from_slice(col.as_slice());
+        }
         SineKernel {
             left,
-            right,
-            amplitude,
-            diag,
-            damp,
-            sin,
-            cos,
+            right: right_padded,
+            amplitude: pad(amplitude.to_vec()),
+            diag: pad(diag),
+            damp: pad(damp),
+            sin: pad(sin),
+            cos: pad(cos),
+            mean_padded: pad(mean.as_slice().to_vec()),
             mean,
             slope,
         }
@@ -195,12 +221,14 @@ impl<C: SineColumns> SimdTask for SineCov<'_, '_, C> {
     #[inline(always)]
     fn run<A: Arith>(self) {
         let kernel = self.kernel;
-        let k = kernel.diag.len();
-        let (mut col, mut minus, mut plus) = (vec![0.0; k], vec![0.0; k], vec![0.0; k]);
-        let mut sig = vec![0.0; k];
+        let (k, kp) = (kernel.mean.len(), kernel.diag.len());
+        let (mut col, mut minus, mut plus) = (vec![0.0; kp], vec![0.0; kp], vec![0.0; kp]);
+        let mut sig = vec![0.0; kp];
         let (left, right) = (kernel.left.as_slice(), kernel.right.as_slice());
         for j in self.cols.start..self.cols.end.min(k) {
-            let n = j + 1;
+            // rows 0..=j, computed over whole vectors (the rows past j are other pairs
+            // or padding, finite either way, and dropped below)
+            let (n, np) = (j + 1, padded(j + 1));
             let (dj, qj, sj, cj, aj) = (
                 kernel.diag[j],
                 kernel.damp[j],
@@ -208,22 +236,26 @@ impl<C: SineColumns> SimdTask for SineCov<'_, '_, C> {
                 kernel.cos[j],
                 0.5 * kernel.amplitude[j],
             );
-            // σ_lj = Σ_d left_jd right_ld for l = 0..=j
-            let v = &mut sig[..n];
+            // σ_lj = Σ_d left_jd right_ld
+            let v = &mut sig[..np];
             v.fill(0.0);
             for d in 0..kernel.left.ncols() {
                 let ljd = left[d * k + j];
-                for (x, r) in v.iter_mut().zip(&right[d * k..d * k + n]) {
+                for (x, r) in v.iter_mut().zip(&right[d * kp..d * kp + np]) {
                     *x = A::mul_add(ljd, *r, *x);
                 }
             }
             // the diagonal as E[y] and the slopes have it
             v[j] = dj;
-            let v = &sig[..n];
-            let (diag, damp) = (&kernel.diag[..n], &kernel.damp[..n]);
-            let (sin, cos, amp) = (&kernel.sin[..n], &kernel.cos[..n], &kernel.amplitude[..n]);
-            let (c, em, ep) = (&mut col[..n], &mut minus[..n], &mut plus[..n]);
-            for l in 0..n {
+            let v = &sig[..np];
+            let (diag, damp) = (&kernel.diag[..np], &kernel.damp[..np]);
+            let (sin, cos, amp) = (
+                &kernel.sin[..np],
+                &kernel.cos[..np],
+                &kernel.amplitude[..np],
+            );
+            let (c, em, ep) = (&mut col[..np], &mut minus[..np], &mut plus[..np]);
+            for l in 0..np {
                 let h = 0.5 * (dj + diag[l]);
                 let q = qj * damp[l];
                 let (cc, ss) = (cj * cos[l], sj * sin[l]);
@@ -231,11 +263,14 @@ impl<C: SineColumns> SimdTask for SineCov<'_, '_, C> {
                 ep[l] = exp_approx::<A>(-v[l] - h);
                 c[l] = ((em[l] - q) * (cc + ss) - (ep[l] - q) * (cc - ss)) * (aj * amp[l]);
             }
+            let cjj = c[j];
+            c[j..].fill(0.0);
             let col = SineColumn {
-                cov: c,
-                mean: kernel.mean.as_slice(),
-                minus: em,
-                plus: ep,
+                upper: &c[..padded(j)],
+                diag: cjj,
+                mean: &kernel.mean_padded,
+                minus: &em[..n],
+                plus: &ep[..n],
             };
             self.out.column::<A>(j, col);
         }
@@ -259,7 +294,10 @@ mod tests {
 
     impl SineColumns for WriteColumns<'_> {
         fn column<A: Arith>(&mut self, j: usize, col: SineColumn<'_>) {
-            self.0.view_mut((0, j), (j + 1, 1)).copy_from_slice(col.cov);
+            self.0
+                .view_mut((0, j), (j, 1))
+                .copy_from_slice(&col.upper[..j]);
+            self.0[(j, j)] = col.diag;
         }
     }
 
