@@ -447,7 +447,14 @@ fn run_blr(case: &Value) -> Res<Outputs> {
         vector(case, "inputs.noise_var")?,
     )
     .map_err(err)?;
-    let j = moment_jacobian(&blr, &gaussian(case, "inputs.m", "inputs.s")?, false).map_err(err)?;
+    let g = gaussian(case, "inputs.m", "inputs.s")?;
+    // RBF features take the GP's hand-derived fast path (a unit test checks it
+    // against the duals); the other kinds the dual-number Jacobian.
+    let j = match blr.input_jacobian(&g) {
+        Some(fast) => fast,
+        None => moment_jacobian(&blr, &g, false),
+    }
+    .map_err(err)?;
     Ok(moment_outputs(&j, ["M", "S", "V"], ["m", "s"]))
 }
 

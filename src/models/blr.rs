@@ -14,12 +14,21 @@
 //! Written over any scalar: dual numbers give every derivative. With linear features
 //! on linear-Gaussian data the moments are the Kalman prediction. In f64
 //! ([`ExactMoments::propagate`]) the F×F pair loop of random Fourier features runs
-//! vectorised; the combination below is the same code for both paths.
+//! vectorised, with a hand-derived adjoint ([`blr_adjoint`](super::blr_adjoint)).
+//! RBF features are the GP's SE kernels at the centres, and a BLR over them has the
+//! GP's moment formulas with β_a = μ_a and the variance term tr(Σ_a Q_aa)
+//! ([`VarianceTerm::Weights`]): its f64 moments and their Jacobian are the GP's
+//! fast moment matching ([`MomentMatcher`]), its generic moments the kernel
+//! expectations the GP's generic path also uses, so both models share one
+//! implementation of each; tests check each fast path against the generic one.
 
 use super::blr_adjoint::{BlrRffAdjoint, PairExponentials};
-use super::features::{FeatureMoments, Features, RffPhases};
+use super::fast_moments::MomentMatcher;
+use super::features::{FeatureMoments, FeatureSpec, Features, RffPhases};
+use super::moment_matching::{GpSummary, VarianceTerm};
+use super::workspace_pool::WorkspacePool;
 use crate::belief::{Gaussian, Moments};
-use crate::derivatives::MomentAdjoint;
+use crate::derivatives::{MomentAdjoint, MomentJacobian};
 use crate::error::{Error, Result};
 use crate::linalg::vexp::Arith;
 use crate::linalg::{SimdLevel, check_finite, check_psd};
@@ -113,7 +122,7 @@ impl BlrData {
 /// assert!((mo.cov[(0, 0)] - (0.16 + 0.01 * 1.29)).abs() < 1e-12);
 /// assert!((mo.io[(0, 0)] - 2.0).abs() < 1e-12);
 /// ```
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(try_from = "BlrData", into = "BlrData")]
 pub struct Blr {
     /// Shared with the adjoints a rollout keeps (the weight covariances are F×F each).
@@ -121,6 +130,18 @@ pub struct Blr {
     /// The upper triangles of the weight covariances, column by column (column l holds
     /// rows 0..=l): what the fast paths read, half the memory of the full matrices.
     packed_cov: Arc<[Vec<f64>]>,
+    /// For RBF features, the GP's fast moment matching laid out for this posterior
+    /// (the kernels' expectations are the GP's: one implementation for both).
+    rbf: Option<Arc<MomentMatcher>>,
+    /// Scratch memory of the RBF path.
+    pool: WorkspacePool,
+}
+
+/// Two BLRs are equal when their stored forms are (the rest is derived from them).
+impl PartialEq for Blr {
+    fn eq(&self, other: &Blr) -> bool {
+        self.data == other.data
+    }
 }
 
 impl TryFrom<BlrData> for Blr {
@@ -128,11 +149,43 @@ impl TryFrom<BlrData> for Blr {
     fn try_from(data: BlrData) -> Result<Self> {
         data.validate()?;
         let packed_cov = data.weight_cov.iter().map(pack_upper).collect();
+        let rbf = rbf_summary(&data).map(|g| Arc::new(MomentMatcher::new(&g)));
         Ok(Blr {
             data: Arc::new(data),
             packed_cov,
+            rbf,
+            pool: WorkspacePool::default(),
         })
     }
+}
+
+/// For RBF features, the posterior as the GP's moment matching reads it: centres c_i
+/// and unit signal variance for every output, weights β_a = μ_a and the variance term
+/// tr(Σ_a Q_aa) ([`VarianceTerm::Weights`]); `None` for the other kinds.
+fn rbf_summary(data: &BlrData) -> Option<GpSummary<f64>> {
+    let FeatureSpec::Rbf {
+        centres,
+        log_lengthscales,
+    } = data.features.spec()
+    else {
+        return None;
+    };
+    let (d, e) = (centres.ncols(), data.weight_mean.ncols());
+    let mut log_hyp = DMatrix::zeros(d + 2, e);
+    for a in 0..e {
+        log_hyp.view_mut((0, a), (d, 1)).copy_from(log_lengthscales);
+        log_hyp[(d + 1, a)] = 0.5 * data.noise_var[a].ln();
+    }
+    Some(GpSummary {
+        centres: vec![centres.clone(); e],
+        beta: data
+            .weight_mean
+            .column_iter()
+            .map(|c| c.into_owned())
+            .collect(),
+        log_hyp,
+        variance: VarianceTerm::Weights(data.weight_cov.clone()),
+    })
 }
 
 /// The upper triangle of a square matrix, column by column, then zeros for the
@@ -217,20 +270,35 @@ impl ExactMoments for Blr {
     }
 
     /// The f64 path. For random Fourier features the F×F pair loop runs vectorised
-    /// and is contracted with the weights as it goes (`sine_cov_columns`), without
-    /// storing Cov\[φ\]; the other kinds take the generic path. A test runs both.
+    /// and is contracted with the weights as it goes (the sine kernel), without
+    /// storing Cov\[φ\]; RBF features take the GP's fast moment matching
+    /// ([`MomentMatcher`]); linear features the generic path. A test runs both.
     fn propagate(&self, input: &Gaussian) -> Result<Moments<f64>> {
         let (m, s) = (input.mean(), input.cov());
         check_input::<_, f64>(self, None, m, s)?;
+        if let Some(matcher) = &self.rbf {
+            return self.pool.with(|ws| matcher.moments(m, s, ws));
+        }
         match self.data.features.rff_phases(m, s) {
             Some(ph) => Ok(self.rff_fast(&ph, SimdLevel::detected(), false).0),
             None => Ok(self.combine(self.data.features.moments(m, s)?)),
         }
     }
 
+    /// For RBF features, the GP's hand-derived Jacobian; none for the other kinds
+    /// (dual numbers).
+    fn input_jacobian(&self, input: &Gaussian) -> Option<Result<MomentJacobian>> {
+        let matcher = self.rbf.as_ref()?;
+        let (m, s) = (input.mean(), input.cov());
+        Some(
+            check_input::<_, f64>(self, None, m, s)
+                .and_then(|()| self.pool.with(|ws| matcher.jacobian(m, s, ws))),
+        )
+    }
+
     /// For random Fourier features, the hand-derived adjoint
-    /// ([`blr_adjoint`](super::blr_adjoint)); the dense dual-number Jacobian for the
-    /// other kinds.
+    /// ([`blr_adjoint`](super::blr_adjoint)); for RBF features, the transpose of the
+    /// GP's hand-derived Jacobian; the dense dual-number Jacobian for linear features.
     fn moments_with_adjoint(
         &self,
         params: Option<&[f64]>,
@@ -238,6 +306,11 @@ impl ExactMoments for Blr {
     ) -> Option<Result<Box<dyn MomentAdjoint>>> {
         if params.is_some_and(|p| !p.is_empty()) {
             return None;
+        }
+        if self.rbf.is_some() {
+            return self
+                .input_jacobian(input)
+                .map(|j| j.map(|j| Box::new(j) as Box<dyn MomentAdjoint>));
         }
         Some(
             self.rff_adjoint(input, SimdLevel::detected())?
@@ -557,6 +630,51 @@ mod tests {
         }
         assert!((mu.cov[(0, 1)] - mo.cov[(0, 1)]).abs() < tol);
         assert_eq!(mu.mean, mo.mean);
+    }
+
+    /// RBF features take the GP's fast moment matching: its hand-derived Jacobian
+    /// (and so the adjoint) equals the dual-number one of the generic BLR formulas,
+    /// with full weight covariances and centres away from the input.
+    #[test]
+    fn rbf_features_share_the_gp_fast_path() {
+        let mut rng = <rand::rngs::StdRng as rand::SeedableRng>::seed_from_u64(11);
+        let (f, e) = (12, 3);
+        let centres =
+            DMatrix::from_fn(f, 2, |_, _| rand::RngExt::random_range(&mut rng, -2.0..2.0));
+        let phi = Features::rbf(centres, DVector::from_vec(vec![0.1, -0.4])).expect("rbf");
+        let w = DMatrix::from_fn(f, e, |_, _| rand::RngExt::random_range(&mut rng, -1.0..1.0));
+        let cov = (0..e)
+            .map(|_| {
+                let b =
+                    DMatrix::from_fn(f, f, |_, _| rand::RngExt::random_range(&mut rng, -0.1..0.1));
+                &b * b.transpose() + DMatrix::identity(f, f) * 1e-3
+            })
+            .collect();
+        let blr = Blr::new(phi, w, cov, DVector::from_element(e, 0.1)).expect("blr");
+        let g = input();
+        let fast = blr
+            .input_jacobian(&g)
+            .expect("an RBF fast path")
+            .expect("jacobian");
+        let dual = moment_jacobian(&blr, &g, false).expect("dual");
+        for (x, y) in [
+            (&fast.dm, &dual.dm),
+            (&fast.ds, &dual.ds),
+            (&fast.moments.cov, &dual.moments.cov),
+            (&fast.moments.io, &dual.moments.io),
+        ] {
+            assert!((x - y).amax() <= 1e-11 * y.amax(), "{x} vs {y}");
+        }
+        assert!(blr.moments_with_adjoint(None, &g).is_some());
+        let rff = Features::rff_sampled(10, DVector::zeros(2), &mut rng).expect("rff");
+        let other = Blr::new(
+            rff,
+            DMatrix::zeros(10, 1),
+            vec![DMatrix::zeros(10, 10)],
+            DVector::from_element(1, 0.1),
+        )
+        .expect("blr");
+        assert!(other.input_jacobian(&g).is_none());
     }
 
     /// `propagate` (the vectorised f64 path) equals the generic moments in f64.

@@ -11,7 +11,8 @@
 //!   ([`exp_approx`]) and folded at once into the sums the moments and derivatives need;
 //! * for the derivatives, each pair needs only the row sums r, column sums c and the
 //!   n×D product (ΩQ)ζ_b of the weighted matrix ΩQ (Ω = β_aβ_bᵀ, minus W on the
-//!   diagonal pairs), from the same exponentials:
+//!   diagonal pairs, or plus Σ_a for Bayesian linear regression over the kernels),
+//!   from the same exponentials:
 //!   ∂E_ab/∂m = (I − Λ_ab T)(Σ r_i ζ_a,i + Σ c_j ζ_b,j),
 //!   ∂E_ab/∂s = −½ E_ab R⁻ᵀΛ_ab + ½ R⁻ᵀ Ξ R⁻¹ with Ξ = Σ ω_ij z_ij z_ijᵀ; blocks of
 //!   rows of ΩQ are written out once and (ΩQ)ζ_bᵀ is one matrix product per block;
@@ -40,8 +41,11 @@ pub struct MomentMatcher {
     /// Per output, the centres transposed: D×n_a, row k contiguous over i.
     xt: Vec<Vec<f64>>,
     beta: Vec<Vec<f64>>,
-    /// Per output, Ω_aa = β_aβ_aᵀ − W_a (row-major n_a×n_a) for models with variance.
+    /// Per output, Ω_aa = β_aβ_aᵀ − W_a (row-major n_a×n_a) for models with variance
+    /// (β_aβ_aᵀ + Σ_a for Bayesian linear regression).
     omega: Vec<Option<Vec<f64>>>,
+    /// Whether S_aa has the prior variance σ_f² (the GP's, not the BLR's).
+    prior: bool,
     log_hyp: DMatrix<f64>,
     /// Diagonal jitter of mean-only models (None for full models).
     mean_only_jitter: Option<f64>,
@@ -204,30 +208,34 @@ impl MomentMatcher {
             })
             .collect();
         let beta: Vec<Vec<f64>> = g.beta.iter().map(|b| b.as_slice().to_vec()).collect();
-        let (omega, mean_only_jitter) = match &g.variance {
-            VarianceTerm::Model(w) => (
-                (0..e)
-                    .map(|a| {
-                        let na = n[a];
-                        let mut o = vec![0.0; na * na];
-                        for i in 0..na {
-                            for j in 0..na {
-                                o[i * na + j] = beta[a][i] * beta[a][j] - w[a][(i, j)];
-                            }
+        // Ω_aa = β_aβ_aᵀ + sign·W_a
+        let weighted = |w: &[DMatrix<f64>], sign: f64| {
+            (0..e)
+                .map(|a| {
+                    let na = n[a];
+                    let mut o = vec![0.0; na * na];
+                    for i in 0..na {
+                        for j in 0..na {
+                            o[i * na + j] = beta[a][i] * beta[a][j] + sign * w[a][(i, j)];
                         }
-                        Some(o)
-                    })
-                    .collect(),
-                None,
-            ),
+                    }
+                    Some(o)
+                })
+                .collect()
+        };
+        let (omega, mean_only_jitter) = match &g.variance {
+            VarianceTerm::Model(w) => (weighted(w, -1.0), None),
+            VarianceTerm::Weights(w) => (weighted(w, 1.0), None),
             VarianceTerm::MeanOnly(j) => (vec![None; e], Some(*j)),
         };
+        let prior = matches!(g.variance, VarianceTerm::Model(_));
         MomentMatcher {
             d,
             n,
             xt,
             beta,
             omega,
+            prior,
             log_hyp: g.log_hyp.clone(),
             mean_only_jitter,
         }
@@ -636,7 +644,7 @@ impl MomentMatcher {
         let mut sab = sums.total - ma * mb;
         let mut clamped = false;
         if a == b {
-            if self.mean_only_jitter.is_none() {
+            if self.prior {
                 sab += (2.0 * self.log_hyp[(d, a)]).exp();
             }
             // A variance is never negative; the sums cancel to a negative number when

@@ -11,7 +11,10 @@
 //! * M_a = Σ_i β_ai q_ai, q_ai = σ_f² |sΛ_a⁻¹ + I|^{-½} exp(−½ ν_iᵀ(s + Λ_a)⁻¹ν_i)
 //! * C(:, a) = Σ_i β_ai q_ai (s + Λ_a)⁻¹ ν_i
 //! * S_ab = β_aᵀ Q_ab β_b − M_a M_b + [a = b](σ_f² − tr(W_a Q_aa))   (full GP, FITC)
-//!   or + 1e-6 [a = b] (posterior mean only, as pilco's gp2).
+//!   or + 1e-6 [a = b] (posterior mean only, as pilco's gp2)
+//!   or + [a = b] tr(Σ_a Q_aa)   (Bayesian linear regression over the kernels as
+//!   features, β_a and Σ_a the weight posterior's mean and covariance: the BLR's RBF
+//!   features take this path, so both models share it).
 
 use super::se_expectations::{SeFirst, se_first, se_second};
 use crate::belief::Moments;
@@ -26,6 +29,9 @@ pub enum VarianceTerm<T: Scalar> {
     Model(Vec<DMatrix<T>>),
     /// Posterior mean only: a fixed diagonal jitter (1e-6 in pilco's gp2).
     MeanOnly(f64),
+    /// Bayesian linear regression with the kernels as features: the weight
+    /// covariances Σ_a; + tr(Σ_a Q_aa) per output, no prior variance.
+    Weights(Vec<DMatrix<T>>),
 }
 
 /// What moment matching needs of a GP posterior.
@@ -66,7 +72,7 @@ pub fn gp_moments<T: Scalar>(
         for b in 0..=a {
             let (ba, bb) = (&g.beta[a], &g.beta[b]);
             let w = match &g.variance {
-                VarianceTerm::Model(w) if a == b => Some(&w[a]),
+                VarianceTerm::Model(w) | VarianceTerm::Weights(w) if a == b => Some(&w[a]),
                 _ => None,
             };
             let mut acc = T::zero();
@@ -79,8 +85,10 @@ pub fn gp_moments<T: Scalar>(
             })?;
             let mut sab = acc - mean[a] * mean[b];
             if a == b {
-                if let VarianceTerm::Model(_) = &g.variance {
-                    sab += (g.log_hyp[(d, a)] * T::cst(2.0)).exp() - tr;
+                match &g.variance {
+                    VarianceTerm::Model(_) => sab += (g.log_hyp[(d, a)] * T::cst(2.0)).exp() - tr,
+                    VarianceTerm::Weights(_) => sab += tr,
+                    VarianceTerm::MeanOnly(_) => {}
                 }
                 // A variance is never negative; βᵀQβ − M² cancels to a negative
                 // number when huge length-scales make the weights β huge.
@@ -127,7 +135,7 @@ pub fn predict_summary<S: Scalar, T: Scalar + From<S>>(
             m += k[i] * T::from(g.beta[a][i]);
         }
         mean[a] = m;
-        if let VarianceTerm::Model(w) = &g.variance {
+        if let VarianceTerm::Model(w) | VarianceTerm::Weights(w) = &g.variance {
             let mut q = T::zero();
             for j in 0..k.len() {
                 let mut row = T::zero();
@@ -136,11 +144,14 @@ pub fn predict_summary<S: Scalar, T: Scalar + From<S>>(
                 }
                 q += row * k[j];
             }
-            var[a] = sf2 - q;
+            var[a] = match g.variance {
+                VarianceTerm::Weights(_) => q,
+                _ => sf2 - q,
+            };
         }
     }
     let variance = match g.variance {
-        VarianceTerm::Model(_) => Some(var),
+        VarianceTerm::Model(_) | VarianceTerm::Weights(_) => Some(var),
         VarianceTerm::MeanOnly(_) => None,
     };
     crate::node::Prediction { mean, variance }

@@ -248,6 +248,7 @@ impl GpSummary<f64> {
             variance: match &self.variance {
                 VarianceTerm::Model(w) => VarianceTerm::Model(w.iter().map(c).collect()),
                 VarianceTerm::MeanOnly(j) => VarianceTerm::MeanOnly(*j),
+                VarianceTerm::Weights(w) => VarianceTerm::Weights(w.iter().map(c).collect()),
             },
         }
     }
