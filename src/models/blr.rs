@@ -374,9 +374,7 @@ impl Blr {
             )
         };
         let mut acc = contraction(pairs(f));
-        if f >= PAIR_SPLIT {
-            // columns 0..split hold split(split + 1)/2 of the f(f + 1)/2 pairs
-            let split = ((f as f64) / std::f64::consts::SQRT_2).round() as usize;
+        if let Some(split) = pair_split(f) {
             let mut rest = contraction(pairs(f) - pairs(split));
             rayon::join(
                 || kernel.columns(0..split, simd, &mut acc),
@@ -403,9 +401,17 @@ impl Blr {
     }
 }
 
-/// The feature count from which `Blr::rff_fast` splits its pair loop between two
-/// threads (below it, the join costs more than it saves).
+/// The feature count from which the forward pair loop splits between two threads
+/// (below it, the join costs more than it saves).
 const PAIR_SPLIT: usize = 64;
+
+/// Where the pair loop over F features splits its columns between two threads:
+/// columns 0..split hold split(split + 1)/2 of the F(F + 1)/2 pairs, about half;
+/// `None` below [`PAIR_SPLIT`] features. The split depends on F only, so results do
+/// not depend on the number of threads.
+fn pair_split(f: usize) -> Option<usize> {
+    (f >= PAIR_SPLIT).then(|| ((f as f64) / std::f64::consts::SQRT_2).round() as usize)
+}
 
 /// Contracts the columns of Cov\[φ\] with the weight posterior as the kernel makes
 /// them, for μ_aᵀCov\[φ\]μ_b and tr(Σ_a E\[φφᵀ\]). Each column is added into
