@@ -384,8 +384,8 @@ impl Blr {
         } else {
             kernel.columns(0..f, simd, &mut acc);
         }
-        let (mean_phi, slope) = (&kernel.mean, &kernel.slope);
-        let mean = w.tr_mul(mean_phi);
+        let slope = &kernel.slope;
+        let mean = w.tr_mul(&kernel.mean());
         let (cross, trace) = acc.finish();
         let mut cov = DMatrix::zeros(e, e);
         for a in 0..e {
@@ -422,9 +422,9 @@ struct RffContraction<'a> {
     w: &'a DMatrix<f64>,
     /// The weight covariances' upper triangles, packed by columns.
     covs: &'a [Vec<f64>],
-    /// F×E, column b is u_b.
+    /// padded(F)×E, column b is u_b (zero in the padding rows).
     upper: DMatrix<f64>,
-    /// F×E, column a is v_a.
+    /// padded(F)×E, column a is v_a (zero in the padding rows).
     pairs: DMatrix<f64>,
     /// Σ_j C_jj μ_ja μ_jb (lower triangle).
     diag_cross: DMatrix<f64>,

@@ -15,7 +15,7 @@ use crate::belief::Moments;
 use crate::linalg::vexp::{Arith, exp_approx};
 use crate::linalg::{SimdLevel, SimdTask, run_at};
 use crate::scalar::Scalar;
-use nalgebra::{DMatrix, DVector};
+use nalgebra::{DMatrix, DVector, DVectorView};
 use std::ops::Range;
 
 /// One phase u = scale·x\[index\] + shift with amplitude e: the term e·sin(u).
@@ -145,15 +145,13 @@ pub(crate) struct SineKernel<'a> {
     /// `right` column by column, each padded with zeros to `padded(k)` rows.
     right: Vec<f64>,
     /// Per phase (each padded with zeros to `padded(k)`): the amplitudes, σ_kk,
-    /// exp(−σ_kk/2), sin μ_k, cos μ_k and E\[y_k\].
+    /// exp(−σ_kk/2), sin μ_k, cos μ_k and E\[y_k\] (see [`SineKernel::mean`]).
     amplitude: Vec<f64>,
     diag: Vec<f64>,
     damp: Vec<f64>,
     sin: Vec<f64>,
     cos: Vec<f64>,
-    mean_padded: Vec<f64>,
-    /// E\[y\].
-    pub mean: DVector<f64>,
+    mean: Vec<f64>,
     /// The slopes g_k (see [`SineMoments::slope`]).
     pub slope: DVector<f64>,
 }
@@ -189,10 +187,15 @@ impl<'a> SineKernel<'a> {
             damp: pad(damp),
             sin: pad(sin),
             cos: pad(cos),
-            mean_padded: pad(mean.as_slice().to_vec()),
-            mean,
+            mean: pad(mean.as_slice().to_vec()),
             slope,
         }
+    }
+
+    /// E\[y\].
+    pub fn mean(&self) -> DVectorView<'_, f64> {
+        let k = self.slope.len();
+        DVectorView::from_slice(&self.mean[..k], k)
     }
 
     /// Columns `cols` of the upper triangle of Cov\[y\], in order, to `out`, with the
@@ -221,7 +224,7 @@ impl<C: SineColumns> SimdTask for SineCov<'_, '_, C> {
     #[inline(always)]
     fn run<A: Arith>(self) {
         let kernel = self.kernel;
-        let (k, kp) = (kernel.mean.len(), kernel.diag.len());
+        let (k, kp) = (kernel.slope.len(), kernel.diag.len());
         let (mut col, mut minus, mut plus) = (vec![0.0; kp], vec![0.0; kp], vec![0.0; kp]);
         let mut sig = vec![0.0; kp];
         let (left, right) = (kernel.left.as_slice(), kernel.right.as_slice());
@@ -268,7 +271,7 @@ impl<C: SineColumns> SimdTask for SineCov<'_, '_, C> {
             let col = SineColumn {
                 upper: &c[..padded(j)],
                 diag: cjj,
-                mean: &kernel.mean_padded,
+                mean: &kernel.mean,
                 minus: &em[..n],
                 plus: &ep[..n],
             };
@@ -312,7 +315,7 @@ mod tests {
         let mut cov = DMatrix::zeros(k, k);
         let kernel = SineKernel::new(mu, left, right, amplitude);
         kernel.columns(0..k, simd, &mut WriteColumns(&mut cov));
-        let (mean, slope) = (kernel.mean, kernel.slope);
+        let (mean, slope) = (kernel.mean().into_owned(), kernel.slope);
         cov.fill_lower_triangle_with_upper_triangle();
         SineMoments { mean, cov, slope }
     }
