@@ -769,7 +769,10 @@ proptest! {
         let own = node.params();
         let (kept, solved) = (node.propagate(&g).expect("kept"), node.moments_with(&own, g.mean(), g.cov()).expect("solved"));
         rel_close("mean", &DMatrix::from_column_slice(e, 1, kept.mean.as_slice()), &DMatrix::from_column_slice(e, 1, solved.mean.as_slice()), 1e-12)?;
-        rel_close("covariance", &kept.cov, &solved.cov, 1e-12)?;
+        // The covariance Σ β_iβ_jQ_ij − M_aM_b cancels (the weights of a small, nearly
+        // singular Gram matrix are large), and the two paths sum it in different
+        // orders: rounding reaches ~2e-12 of the largest entry on some cases.
+        rel_close("covariance", &kept.cov, &solved.cov, 1e-11)?;
         rel_close("input-output", &kept.io, &solved.io, 1e-12)?;
         let x = g.mean().clone();
         let (kept, solved) = (node.evaluate(&x).expect("kept"), node.evaluate_with(&own, &x).expect("solved"));

@@ -8,10 +8,13 @@
 //!   hyper-parameters and training data).
 //! * Small D×D belief blocks use nalgebra directly; [`check_psd`] and friends validate covariances.
 //! * The n×n exponentials of moment matching run in hand-vectorised kernels
-//!   ([`vexp`]) at the widest instruction set the processor has ([`SimdLevel`]).
+//!   ([`vexp`]) at the widest instruction set the processor has ([`SimdLevel`]); their
+//!   inner loop, one row of weighted exponentials ([`exp_row`]), has an AVX-512
+//!   intrinsics kernel beside the portable one.
 
 mod checks;
 mod cholesky;
+pub mod exp_row;
 mod generic;
 mod simd;
 pub mod vexp;

@@ -13,7 +13,7 @@
 //! assert!(SimdLevel::supported().contains(&SimdLevel::Scalar));
 //! ```
 
-use super::vexp::{Arith, Fused, Unfused};
+use super::vexp::{Arith, Fused, Fused512, Unfused};
 use crate::error::{Error, Result};
 
 /// An instruction set for the vectorised kernels.
@@ -126,7 +126,7 @@ fn run_avx2<T: SimdTask>(task: T) -> T::Output {
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx512dq,avx512vl,avx2,fma")]
 fn run_avx512<T: SimdTask>(task: T) -> T::Output {
-    task.run::<Fused>()
+    task.run::<Fused512>()
 }
 
 #[cfg(test)]

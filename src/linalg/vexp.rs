@@ -11,12 +11,12 @@
 //! plainly ([`Unfused`]) or compiled for AVX2 or AVX-512 ([`Fused`]), chosen at run
 //! time by [`run_at`](super::run_at).
 
-const LOG2_E: f64 = std::f64::consts::LOG2_E;
-const LN2_HI: f64 = 0.693_145_751_953_125;
-const LN2_LO: f64 = 1.428_606_820_309_417_2e-6;
+pub(crate) const LOG2_E: f64 = std::f64::consts::LOG2_E;
+pub(crate) const LN2_HI: f64 = 0.693_145_751_953_125;
+pub(crate) const LN2_LO: f64 = 1.428_606_820_309_417_2e-6;
 /// Coefficients c_k of the degree-11 polynomial (c_0 = c_1 = 1), a Chebyshev fit of
 /// exp on [−ln 2/2, ln 2/2] computed with 40-digit arithmetic (mpmath `chebyfit`).
-const C: [f64; 12] = [
+pub(crate) const C: [f64; 12] = [
     1.0,
     1.0,
     0.5000000000000019,
@@ -31,10 +31,13 @@ const C: [f64; 12] = [
     2.5110049204818658e-08,
 ];
 /// 1.5·2⁵²: adding it rounds to an integer held in the low mantissa bits.
-const SHIFTER: f64 = 6_755_399_441_055_744.0;
+pub(crate) const SHIFTER: f64 = 6_755_399_441_055_744.0;
 
 /// How a·b + c is evaluated.
 pub trait Arith: Copy {
+    /// Whether the caller runs compiled for AVX-512, so that kernels with an
+    /// intrinsics version of their own (see [`exp_row`](super::exp_row)) may use it.
+    const AVX512: bool = false;
     /// a·b + c.
     fn mul_add(a: f64, b: f64, c: f64) -> f64;
 }
@@ -43,11 +46,24 @@ pub trait Arith: Copy {
 #[derive(Debug, Clone, Copy)]
 pub struct Fused;
 
+/// Fused multiply-add in code compiled for AVX-512: [`Fused`] arithmetic, and kernels
+/// with an AVX-512 intrinsics version run it (where the processor has AVX-512).
+#[derive(Debug, Clone, Copy)]
+pub struct Fused512;
+
 /// Separate multiply and add (any processor).
 #[derive(Debug, Clone, Copy)]
 pub struct Unfused;
 
 impl Arith for Fused {
+    #[inline(always)]
+    fn mul_add(a: f64, b: f64, c: f64) -> f64 {
+        a.mul_add(b, c)
+    }
+}
+
+impl Arith for Fused512 {
+    const AVX512: bool = true;
     #[inline(always)]
     fn mul_add(a: f64, b: f64, c: f64) -> f64 {
         a.mul_add(b, c)

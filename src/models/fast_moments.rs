@@ -7,15 +7,18 @@
 //!
 //! * the E(E+1)/2 n×n matrices Q_ab are never stored: with ζ_i = Λ_a⁻¹ν_i and
 //!   T = (I + sΛ_ab)⁻¹s, log Q_ab(i, j) = α_i + γ_j + (Tζ_a,i)·ζ_b,j, a rank-D product
-//!   plus one exponential per entry, evaluated row by row with a vectorised exp
-//!   ([`exp_approx`]) and folded at once into the sums the moments and derivatives need;
+//!   plus one exponential per entry, evaluated row by row
+//!   ([`exp_row`](crate::linalg::exp_row): a vectorised exp, and at AVX-512 an
+//!   intrinsics kernel that keeps the exponents in registers) and folded at once into
+//!   the sums the moments and derivatives need;
 //! * for the derivatives, each pair needs only the row sums r, column sums c and the
 //!   n×D product (ΩQ)ζ_b of the weighted matrix ΩQ (Ω = β_aβ_bᵀ, minus W on the
 //!   diagonal pairs, or plus Σ_a for Bayesian linear regression over the kernels),
 //!   from the same exponentials:
 //!   ∂E_ab/∂m = (I − Λ_ab T)(Σ r_i ζ_a,i + Σ c_j ζ_b,j),
-//!   ∂E_ab/∂s = −½ E_ab R⁻ᵀΛ_ab + ½ R⁻ᵀ Ξ R⁻¹ with Ξ = Σ ω_ij z_ij z_ijᵀ; blocks of
-//!   rows of ΩQ are written out once and (ΩQ)ζ_bᵀ is one matrix product per block;
+//!   ∂E_ab/∂s = −½ E_ab R⁻ᵀΛ_ab + ½ R⁻ᵀ Ξ R⁻¹ with Ξ = Σ ω_ij z_ij z_ijᵀ; row i of
+//!   (ΩQ)ζ_bᵀ is summed by the row kernel from the ζ_b it loads for the exponents, so
+//!   ΩQ is never written out;
 //! * every pair and every output's part is compiled three times, plainly, for AVX2
 //!   and for AVX-512 ([`SimdTask`]), and runs at the workspace's [`SimdLevel`] (the
 //!   widest the processor has unless asked otherwise);
@@ -28,6 +31,7 @@ use super::se_expectations::log_det;
 use crate::belief::Moments;
 use crate::derivatives::MomentJacobian;
 use crate::error::{Error, Result};
+use crate::linalg::exp_row::{ExpRow, RowKernel, RowOut};
 use crate::linalg::vexp::{Arith, dot, exp_approx, sum};
 use crate::linalg::{SimdLevel, SimdTask, run_at};
 use nalgebra::{DMatrix, DVector};
@@ -85,8 +89,8 @@ struct PairBuffers {
     rsum: Vec<f64>,
     csum: Vec<f64>,
     acc: Vec<f64>,
-    /// A block of [`BLOCK_ROWS`] rows of ΩQ, row-major (the forward pass uses one row).
-    wblock: Vec<f64>,
+    /// Scratch of the row kernel (one row of ΩQ, and 8·D lane partials).
+    row: Vec<f64>,
     /// The diagonal of ΩQ (diagonal pairs, derivative pass).
     diag: Vec<f64>,
 }
@@ -105,7 +109,7 @@ impl PairBuffers {
         ] {
             v.resize(nmax, 0.0);
         }
-        self.wblock.resize(BLOCK_ROWS * nmax, 0.0);
+        self.row.resize(nmax.max(8 * d), 0.0);
     }
 }
 
@@ -629,10 +633,10 @@ impl MomentMatcher {
             rsum: &mut ws.rsum,
             csum: &mut ws.csum,
             acc: &mut ws.acc,
-            wblock: &mut ws.wblock,
+            row: &mut ws.row,
             diag: &mut ws.diag,
         };
-        let total = pair_rows_body::<A>(args, &mut scratch);
+        let total = pair_rows_body::<A>(args, &mut scratch)?;
         let sums = PairSums {
             total,
             rsum: scratch.rsum,
@@ -793,7 +797,7 @@ struct PairScratch<'w> {
     rsum: &'w mut [f64],
     csum: &'w mut [f64],
     acc: &'w mut [f64],
-    wblock: &'w mut [f64],
+    row: &'w mut [f64],
     diag: &'w mut [f64],
 }
 
@@ -822,33 +826,37 @@ fn entry<A: Arith>(args: &PairArgs<'_>, i: usize, j: usize) -> f64 {
     }
 }
 
-/// `scale`·ω_ij / row_scale(i) = `scale`·Ω_ij exp(α_i + γ_j + y_i·z_j) / row_scale(i)
-/// for j < `out.len()`, into `out`: the exponents by D contiguous multiply-adds over the
-/// row, then one pass of exponentials and weights. Every loop is a plain slice loop, so
-/// it vectorises at the caller's instruction set whatever D is.
+/// Σ_j `scale`·ω_ij / row_scale(i) = Σ_j `scale`·Ω_ij exp(α_i + γ_j + y_i·z_j) /
+/// row_scale(i) over j < the row's length (`i` on diagonal pairs, n_b otherwise), one
+/// [`exp_row`](crate::linalg::exp_row::exp_row) of `kernel` (with `out` its entries,
+/// for the derivative pass).
 #[inline(always)]
-fn fill_row<A: Arith>(args: &PairArgs<'_>, i: usize, scale: f64, out: &mut [f64]) {
+fn row_sum<A: Arith>(
+    args: &PairArgs<'_>,
+    kernel: RowKernel,
+    i: usize,
+    scale: f64,
+    out: RowOut<'_>,
+) -> Result<f64> {
     let (na, nb) = (args.na, args.nb);
-    let len = out.len();
-    let ai = args.alpha[i];
-    for (o, g) in out.iter_mut().zip(&args.gamma[..len]) {
-        *o = ai + g;
-    }
-    for k in 0..args.d {
-        let y = args.ya[k * na + i];
-        for (o, z) in out.iter_mut().zip(&args.zb[k * nb..k * nb + len]) {
-            *o = A::mul_add(y, *z, *o);
-        }
-    }
-    let bound = args.bound;
+    let len = if args.symmetric { i } else { nb };
     let weights = match args.weights {
-        Weights::Outer(_, bb) => &bb[..len],
-        Weights::Matrix(o) => &o[i * nb..i * nb + len],
+        Weights::Outer(_, bb) => bb,
+        Weights::Matrix(o) => &o[i * nb..],
     };
-    for (o, w) in out.iter_mut().zip(weights) {
-        let x = if *o > bound { bound } else { *o };
-        *o = scale * w * exp_approx::<A>(x);
-    }
+    let row = ExpRow {
+        c: args.alpha[i],
+        gamma: &args.gamma[..len],
+        d: args.d,
+        y: &args.ya[i..],
+        y_stride: na,
+        z: args.zb,
+        z_stride: nb,
+        weights,
+        scale,
+        bound: args.bound,
+    };
+    kernel.run::<A>(&row, out)
 }
 
 /// Row i's contribution to Σ ω given the sum of its evaluated entries: on diagonal
@@ -877,60 +885,38 @@ fn finish_row<A: Arith>(
     }
 }
 
-/// Rows of ΩQ the derivative pass holds at once: acc = (ΩQ)ζ_bᵀ is one matrix product
-/// per block (faer), which reuses every loaded entry for all D columns.
-const BLOCK_ROWS: usize = 32;
-
 /// Sums Σ ω, row sums, column sums and (ΩQ)ζ_b over the pair (see [`PairSums`]). On
 /// diagonal pairs (`args.symmetric`) only j < i (and the diagonal) is evaluated and the
-/// rest follows by symmetry. With derivatives, blocks of [`BLOCK_ROWS`] rows of ΩQ
-/// are written out, summed by rows and columns, and multiplied by ζ_bᵀ.
+/// rest follows by symmetry. With derivatives, each row's [`exp_row`] also adds into
+/// the column sums and gives row i of (ΩQ)ζ_bᵀ from the coordinates it has loaded.
+///
+/// [`exp_row`]: crate::linalg::exp_row::exp_row
 #[inline(always)]
-fn pair_rows_body<A: Arith>(args: PairArgs<'_>, sc: &mut PairScratch<'_>) -> f64 {
+fn pair_rows_body<A: Arith>(args: PairArgs<'_>, sc: &mut PairScratch<'_>) -> Result<f64> {
     let (d, na, nb, derivs, sym) = (args.d, args.na, args.nb, args.derivs, args.symmetric);
-    let len_of = |i: usize| if sym { i } else { nb };
+    let kernel = RowKernel::new::<A>();
     let mut total = 0.0;
     if !derivs {
         for i in 0..na {
-            let row = &mut sc.wblock[..len_of(i)];
-            fill_row::<A>(&args, i, 1.0, row);
-            let row_sum = row_scale(&args, i) * sum(row);
+            let row_sum =
+                row_scale(&args, i) * row_sum::<A>(&args, kernel, i, 1.0, RowOut::Sum(sc.row))?;
             total += finish_row::<A>(&args, i, row_sum, sc);
         }
-        return total;
+        return Ok(total);
     }
     sc.csum[..nb].fill(0.0);
-    for i0 in (0..na).step_by(BLOCK_ROWS) {
-        let i1 = (i0 + BLOCK_ROWS).min(na);
-        let width = len_of(i1 - 1);
-        for i in i0..i1 {
-            let len = len_of(i);
-            let row = &mut sc.wblock[(i - i0) * width..(i - i0 + 1) * width];
-            fill_row::<A>(&args, i, row_scale(&args, i), &mut row[..len]);
-            row[len..].fill(0.0);
-            for (c, w) in sc.csum[..len].iter_mut().zip(&row[..len]) {
-                *c += w;
-            }
-            let row_sum = sum(&row[..len]);
-            total += finish_row::<A>(&args, i, row_sum, sc);
+    let mut zdot = vec![0.0; d];
+    for i in 0..na {
+        let sums = RowOut::Sums {
+            scratch: &mut sc.row[..],
+            csum: &mut sc.csum[..],
+            zdot: &mut zdot,
+        };
+        let row_sum = row_sum::<A>(&args, kernel, i, row_scale(&args, i), sums)?;
+        for (k, z) in zdot.iter().enumerate() {
+            sc.acc[k * na + i] = *z;
         }
-        let rows = i1 - i0;
-        let block = faer::MatRef::from_row_major_slice(&sc.wblock[..rows * width], rows, width);
-        let zeta = faer::MatRef::from_row_major_slice_with_stride(args.zb, d, width, nb);
-        let acc = faer::MatMut::from_column_major_slice_with_stride_mut(
-            &mut sc.acc[i0..(d - 1) * na + i1],
-            rows,
-            d,
-            na,
-        );
-        faer::linalg::matmul::matmul(
-            acc,
-            faer::Accum::Replace,
-            block,
-            zeta.transpose(),
-            1.0,
-            faer::Par::Seq,
-        );
+        total += finish_row::<A>(&args, i, row_sum, sc);
     }
     if sym {
         // Full row sums: the lower row, the diagonal and the lower column.
@@ -939,5 +925,5 @@ fn pair_rows_body<A: Arith>(args: PairArgs<'_>, sc: &mut PairScratch<'_>) -> f64
             *c = *r;
         }
     }
-    total
+    Ok(total)
 }
