@@ -296,9 +296,12 @@ mod avx512 {
     #[target_feature(enable = "avx512f,avx512dq,avx512vl,avx2,fma")]
     unsafe fn lanes(row: &ExpRow<'_>, j0: usize, mask: [__mmask8; U]) -> [__m512d; U] {
         // SAFETY (all loads): masked lanes are in bounds by the caller's contract;
-        // masked-out lanes are neither read nor able to fault.
-        let load =
-            |p: *const f64, u: usize| unsafe { _mm512_maskz_loadu_pd(mask[u], p.add(j0 + 8 * u)) };
+        // masked-out lanes are neither read nor able to fault. Addresses are formed
+        // with wrapping_add: a wholly masked vector of the tail block may lie past
+        // the end of its slice, where `add` would be undefined behaviour.
+        let load = |p: *const f64, u: usize| unsafe {
+            _mm512_maskz_loadu_pd(mask[u], p.wrapping_add(j0 + 8 * u))
+        };
         let c = _mm512_set1_pd(row.c);
         let mut e: [_; U] = from_fn(|u| _mm512_add_pd(c, load(row.gamma.as_ptr(), u)));
         for k in 0..row.d {
@@ -335,21 +338,25 @@ mod avx512 {
         lanes: &mut [f64],
     ) {
         // SAFETY (all accesses): in bounds by the caller's contract; masked-out lanes
-        // are neither read nor written.
+        // are neither read nor written (addresses by wrapping_add, as in `lanes`).
         for (u, (v, &mask)) in v.iter().zip(mask).enumerate() {
             unsafe {
-                let cp = csum.as_mut_ptr().add(j0 + 8 * u);
+                let cp = csum.as_mut_ptr().wrapping_add(j0 + 8 * u);
                 let old = _mm512_maskz_loadu_pd(mask, cp);
                 _mm512_mask_storeu_pd(cp, mask, _mm512_add_pd(old, *v));
             }
         }
         for k in 0..row.d {
             unsafe {
-                let zk = row.z.as_ptr().add(k * row.z_stride + j0);
+                let zk = row.z.as_ptr().wrapping_add(k * row.z_stride + j0);
                 let lp = lanes.as_mut_ptr().add(8 * k);
                 let mut acc = _mm512_loadu_pd(lp);
                 for (u, (v, &mask)) in v.iter().zip(mask).enumerate() {
-                    acc = _mm512_fmadd_pd(*v, _mm512_maskz_loadu_pd(mask, zk.add(8 * u)), acc);
+                    acc = _mm512_fmadd_pd(
+                        *v,
+                        _mm512_maskz_loadu_pd(mask, zk.wrapping_add(8 * u)),
+                        acc,
+                    );
                 }
                 _mm512_storeu_pd(lp, acc);
             }
