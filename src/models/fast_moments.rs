@@ -93,6 +93,8 @@ struct PairBuffers {
     row: Vec<f64>,
     /// The diagonal of ΩQ (diagonal pairs, derivative pass).
     diag: Vec<f64>,
+    /// One row of (ΩQ)ζ_bᵀ (derivative pass).
+    zdot: Vec<f64>,
 }
 
 impl PairBuffers {
@@ -110,6 +112,7 @@ impl PairBuffers {
             v.resize(nmax, 0.0);
         }
         self.row.resize(nmax.max(8 * d), 0.0);
+        self.zdot.resize(d, 0.0);
     }
 }
 
@@ -635,6 +638,7 @@ impl MomentMatcher {
             acc: &mut ws.acc,
             row: &mut ws.row,
             diag: &mut ws.diag,
+            zdot: &mut ws.zdot,
         };
         let total = pair_rows_body::<A>(args, &mut scratch)?;
         let sums = PairSums {
@@ -799,6 +803,7 @@ struct PairScratch<'w> {
     acc: &'w mut [f64],
     row: &'w mut [f64],
     diag: &'w mut [f64],
+    zdot: &'w mut [f64],
 }
 
 /// The factor of row i in ω_ij: β_a,i for outer-product weights (applied once per row),
@@ -905,15 +910,14 @@ fn pair_rows_body<A: Arith>(args: PairArgs<'_>, sc: &mut PairScratch<'_>) -> Res
         return Ok(total);
     }
     sc.csum[..nb].fill(0.0);
-    let mut zdot = vec![0.0; d];
     for i in 0..na {
         let sums = RowOut::Sums {
             scratch: &mut sc.row[..],
             csum: &mut sc.csum[..],
-            zdot: &mut zdot,
+            zdot: &mut sc.zdot[..],
         };
         let row_sum = row_sum::<A>(&args, kernel, i, row_scale(&args, i), sums)?;
-        for (k, z) in zdot.iter().enumerate() {
+        for (k, z) in sc.zdot[..d].iter().enumerate() {
             sc.acc[k * na + i] = *z;
         }
         total += finish_row::<A>(&args, i, row_sum, sc);
