@@ -38,6 +38,9 @@ pub struct Args {
     /// BLRs in the ensemble (`--model blr-ensemble`).
     #[arg(long, default_value_t = 5)]
     pub members: usize,
+    /// RBF basis functions of the policy (the default's, 20, when absent).
+    #[arg(long)]
+    pub basis: Option<usize>,
 }
 
 /// The dynamics models the examples offer.
@@ -113,6 +116,9 @@ pub fn config(args: &Args) -> PilcoConfig {
     } else {
         PilcoConfig::default()
     };
+    if let Some(basis) = args.basis {
+        config.basis_functions = basis;
+    }
     config.model = match args.model {
         Model::Gp => ModelFamily::Gp,
         Model::Blr => ModelFamily::BlrRff {
