@@ -5,17 +5,19 @@
 //! coefficient as a parameter. It sits in a graph with a linear policy and a
 //! saturating cost; both the policy's parameters and the damping are marked, so the
 //! rollout returns dJ/dθ for all of them. Exact moment matching is refused for the
-//! custom node, with the reason.
+//! custom node, with the reason. The gradients and the node's derivatives are
+//! checked with [`propel::testing`], as a user's own tests would check them.
 //!
 //! Run: `cargo run --release --example custom_node`.
 
 use nalgebra::{DMatrix, DVector, dmatrix, dvector};
 use propel::belief::Gaussian;
 use propel::costs::SaturatingCost;
-use propel::graph::{GraphBuilder, Plan, Strategy};
+use propel::graph::{GraphBuilder, Plan, PointNode, Strategy};
 use propel::node::{Evaluate, Node, Prediction, check_point};
 use propel::policies::LinearPolicy;
 use propel::scalar::Scalar;
+use propel::testing::{check_gradient, check_rollout, check_strategy_derivatives};
 
 /// x = [ω, θ], input [ω, θ, u]; parameter: the damping b.
 #[derive(Debug)]
@@ -99,35 +101,27 @@ fn main() -> propel::Result<()> {
         Strategy::unscented(),
         Strategy::particles(200, 7),
     ] {
-        let mut plan = graph(strategy)?;
+        let plan = graph(strategy)?;
         println!("{}", plan.explain());
         let (rollout, grad) = plan.rollout_with_gradient(&x0, 30)?;
         println!("J over 30 steps = {:.6}", rollout.value);
 
-        let names = ["policy b", "policy w_ω", "policy w_θ", "damping"];
-        // A finite-difference check of the gradient, as a user would write one.
+        // The kit's checks, as a user's own test would run them: the gradient
+        // against finite differences of J, every belief symmetric PSD, and the
+        // node's derivatives under the strategy against finite differences.
         let theta = plan.params().to_vec();
-        for (k, name) in names.iter().enumerate() {
-            let h = 1e-5;
-            let mut up = theta.clone();
-            up[k] += h;
-            plan.set_params(&up)?;
-            let jp = plan.rollout(&x0, 30)?.value;
-            up[k] -= 2.0 * h;
-            plan.set_params(&up)?;
-            let jm = plan.rollout(&x0, 30)?.value;
-            plan.set_params(&theta)?;
-            let fd = (jp - jm) / (2.0 * h);
-            println!(
-                "  dJ/d({name}) = {:+.6}   (finite differences {:+.6})",
-                grad[k], fd
-            );
-            if (grad[k] - fd).abs() > 1e-5 * fd.abs().max(1e-3) {
-                return Err(propel::Error::invalid(
-                    "gradient",
-                    format!("{name}: {} vs {fd}", grad[k]),
-                ));
-            }
+        let gradient = check_gradient(&plan, &theta, &x0, 30, 1e-5)?.ensure()?;
+        println!("  dJ/dθ = {grad:+.6?}\n  {gradient}");
+        println!("  {}", check_rollout(&rollout)?.ensure()?);
+        if !matches!(strategy, Strategy::Particles(_)) {
+            let node = PointNode(Pendulum {
+                dt: 0.05,
+                damping: 0.2,
+            });
+            let input = Gaussian::new(dvector![0.1, 0.9, -0.5], DMatrix::identity(3, 3) * 0.02)?;
+            let local =
+                check_strategy_derivatives("pendulum", &node, strategy, &input, true, 1e-6)?;
+            println!("  {}", local.ensure()?);
         }
         let last = rollout
             .beliefs

@@ -107,6 +107,29 @@ pub enum Error {
         /// Why it failed.
         reason: String,
     },
+    /// A check of the testing kit found an entry outside its tolerance
+    /// (`propel::testing`, feature `testing`).
+    #[error(
+        "{check} failed at {what}: got {got}, want {want} (error {error:.3e} > tolerance \
+         {tolerance:.3e}){}",
+        seed_note(.seed)
+    )]
+    CheckFailed {
+        /// The check and the node or graph it ran on.
+        check: String,
+        /// The worst entry.
+        what: String,
+        /// Its value.
+        got: f64,
+        /// The reference value.
+        want: f64,
+        /// |got − want|.
+        error: f64,
+        /// The error allowed there.
+        tolerance: f64,
+        /// The seed that reproduces the case, where the check drew random numbers.
+        seed: Option<u64>,
+    },
     /// A file (a checkpoint, a report) could not be written.
     #[error("cannot write {path}: {reason}")]
     Write {
@@ -115,6 +138,11 @@ pub enum Error {
         /// Why it failed.
         reason: String,
     },
+}
+
+/// ", seed N" for a check that drew random numbers.
+fn seed_note(seed: &Option<u64>) -> String {
+    seed.map(|s| format!(", seed {s}")).unwrap_or_default()
 }
 
 /// The result type of every fallible propel operation.

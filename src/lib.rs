@@ -92,6 +92,8 @@
 //! * [`models`], [`transforms`], [`policies`], [`costs`]: the nodes;
 //! * [`derivatives`]: Jacobians from dual numbers;
 //! * [`linalg`], [`optim`], [`scalar`]: the numerical foundations;
+//! * `testing` (feature `testing`): checks and proptest strategies for property-testing
+//!   a node or graph of your own;
 //! * [`guide`]: notation and sharp bits.
 
 #![warn(missing_docs)]
@@ -114,6 +116,8 @@ pub mod optim;
 pub mod policies;
 pub mod propagation;
 pub mod scalar;
+#[cfg(feature = "testing")]
+pub mod testing;
 pub mod transforms;
 
 /// Guide pages from `docs/`, compiled and run as doctests.

@@ -15,22 +15,22 @@ use nalgebra::{DMatrix, DVector};
 use propel::belief::Gaussian;
 use propel::belief::Moments;
 use propel::costs::{QuadraticCost, SaturatingCost, TrigSaturatingCost};
-use propel::derivatives::{
-    MomentAdjoint, MomentJacobian, adjoint_rel_diff, moment_jacobian, moment_jacobian_at,
-};
+use propel::derivatives::moment_jacobian;
 use propel::linalg::SimdLevel;
 use propel::models::training::neg_log_likelihood_generic;
 use propel::models::{Blr, Ensemble, Features, Gp, GpMean, MomentWorkspace, SparseGp};
 use propel::node::{Evaluate, ExactMoments, Node};
 use propel::policies::{LinearPolicy, RbfPolicy, Squashed};
+use propel::testing::{
+    MonteCarlo, check_adjoint as adjoint_against_duals, check_covariance, check_derivatives,
+    check_monte_carlo,
+};
 use propel::transforms::{Sin, SinSat, Trig};
 use proptest::prelude::*;
 use proptest::test_runner::RngSeed;
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 use rand_distr::StandardNormal;
-use rayon::prelude::*;
-use statrs::distribution::{ContinuousCDF, Normal};
 
 fn config(cases: u32) -> ProptestConfig {
     ProptestConfig {
@@ -153,16 +153,7 @@ fn amplitudes(rng: &mut StdRng, k: usize) -> Vec<f64> {
 // ------------------------------------------------------------------ checks
 
 fn check_psd(name: &str, c: &DMatrix<f64>) -> Result<(), TestCaseError> {
-    let asym = (c - c.transpose()).amax();
-    prop_assert!(
-        asym <= 1e-12 * c.amax().max(1.0),
-        "{name}: asymmetry {asym}"
-    );
-    let eig = c.clone().symmetric_eigenvalues();
-    prop_assert!(
-        eig.min() >= -1e-10 * eig.amax().max(1e-12),
-        "{name}: eigenvalues {eig}"
-    );
+    check_covariance(name, c).ensure()?;
     Ok(())
 }
 
@@ -180,82 +171,6 @@ fn rel_close(
         "{name}: relative error {err:.3e} > {tol:.1e}\n{a}\n{b}"
     );
     Ok(())
-}
-
-/// Jacobian by Richardson-extrapolated central differences of the f64 moments
-/// (steps 1e-3 and 5e-4, as the fixtures' own checks): columns m (D), s (D², split
-/// symmetric convention) and params (P).
-fn finite_differences<N: ExactMoments>(
-    node: &N,
-    g: &Gaussian,
-    with_params: bool,
-) -> MomentJacobian {
-    let d = g.dim();
-    let p0 = node.params();
-    let eval = |m: &DVector<f64>, s: &DMatrix<f64>, p: &[f64]| -> DVector<f64> {
-        DVector::from_vec(node.moments_with(p, m, s).expect("moments").flatten())
-    };
-    // Derivative along a perturbation: shift(t) returns the perturbed (m, s, p).
-    let derivative =
-        |shift: &dyn Fn(f64) -> (DVector<f64>, DMatrix<f64>, Vec<f64>)| -> DVector<f64> {
-            let central = |h: f64| {
-                let (ma, sa, pa) = shift(h);
-                let (mb, sb, pb) = shift(-h);
-                (eval(&ma, &sa, &pa) - eval(&mb, &sb, &pb)) / (2.0 * h)
-            };
-            let (d1, d2) = (central(1e-3), central(5e-4));
-            (d2 * 4.0 - d1) / 3.0
-        };
-    let base = node.moments_with(&p0, g.mean(), g.cov()).expect("moments");
-    let rows = base.flatten().len();
-    let mut dm = DMatrix::zeros(rows, d);
-    for k in 0..d {
-        dm.set_column(
-            k,
-            &derivative(&|t| {
-                let mut m = g.mean().clone();
-                m[k] += t;
-                (m, g.cov().clone(), p0.clone())
-            }),
-        );
-    }
-    let mut ds = DMatrix::zeros(rows, d * d);
-    for i in 0..d {
-        for j in 0..=i {
-            let col = derivative(&|t| {
-                let mut s = g.cov().clone();
-                s[(i, j)] += t;
-                if i != j {
-                    s[(j, i)] += t;
-                }
-                (g.mean().clone(), s, p0.clone())
-            });
-            if i == j {
-                ds.set_column(i + d * i, &col);
-            } else {
-                ds.set_column(i + d * j, &(&col * 0.5));
-                ds.set_column(j + d * i, &(&col * 0.5));
-            }
-        }
-    }
-    let np = if with_params { p0.len() } else { 0 };
-    let mut dp = DMatrix::zeros(rows, np);
-    for k in 0..np {
-        dp.set_column(
-            k,
-            &derivative(&|t| {
-                let mut p = p0.clone();
-                p[k] += t;
-                (g.mean().clone(), g.cov().clone(), p)
-            }),
-        );
-    }
-    MomentJacobian {
-        moments: base,
-        dm,
-        ds,
-        dp,
-    }
 }
 
 /// The largest condition number of the mean-only GP's K_a + σ_n²I (σ_n forced when
@@ -312,17 +227,6 @@ fn check_adjoint_cases<N: ExactMoments + Sync>(
     params_too: bool,
 ) -> Result<(), TestCaseError> {
     let tol = 1e-9 * (kappa / 1e3).max(1.0);
-    let e = node.output_dim();
-    let d = node.input_dim();
-    let sym = |rng: &mut StdRng| {
-        let a = DMatrix::from_fn(e, e, |_, _| uniform(rng, -1.0, 1.0));
-        &a + a.transpose()
-    };
-    let bar = Moments {
-        mean: DVector::from_fn(e, |_, _| uniform(rng, -1.0, 1.0)),
-        cov: sym(rng),
-        io: DMatrix::from_fn(d, e, |_, _| uniform(rng, -1.0, 1.0)),
-    };
     let theta: Vec<f64> = node
         .params()
         .iter()
@@ -334,29 +238,7 @@ fn check_adjoint_cases<N: ExactMoments + Sync>(
         vec![None]
     };
     for params in cases {
-        let hand = node
-            .moments_with_adjoint(params, g)
-            .expect("has a hand adjoint")
-            .expect("adjoint");
-        let dual = moment_jacobian_at(node, g.mean(), g.cov(), params).expect("dual");
-        rel_close(
-            &format!("{name} moments"),
-            &DMatrix::from_column_slice(
-                1,
-                hand.moments().flatten().len(),
-                &hand.moments().flatten(),
-            ),
-            &DMatrix::from_column_slice(1, dual.moments.flatten().len(), &dual.moments.flatten()),
-            tol,
-        )?;
-        let want = dual.vjp(&bar).expect("dual vjp");
-        let got = hand.vjp(&bar).expect("hand vjp");
-        let err = adjoint_rel_diff(&got, &want);
-        prop_assert!(
-            err <= tol,
-            "{name} adjoint (params {}): relative difference {err:.3e}\nhand {got:?}\ndual {want:?}",
-            params.is_some()
-        );
+        adjoint_against_duals(name, node, g, params, rng.random::<u64>(), tol)?.ensure()?;
     }
     Ok(())
 }
@@ -367,18 +249,12 @@ fn check_fd<N: ExactMoments + Sync>(
     g: &Gaussian,
     with_params: bool,
 ) -> Result<(), TestCaseError> {
-    let dual = moment_jacobian(node, g, with_params).expect("dual jacobian");
-    let fd = finite_differences(node, g, with_params);
-    rel_close(&format!("{name} d/dm"), &dual.dm, &fd.dm, 1e-5)?;
-    rel_close(&format!("{name} d/ds"), &dual.ds, &fd.ds, 1e-5)?;
-    if with_params {
-        rel_close(&format!("{name} d/dθ"), &dual.dp, &fd.dp, 1e-5)?;
-    }
+    check_derivatives(name, node, g, with_params, 1e-5)?.ensure()?;
     Ok(())
 }
 
-/// Monte-Carlo moments of y = f(x) (f may draw noise from the RNG it is handed) and
-/// their comparison with the exact ones.
+/// The exact moments of `node` against 10⁶-sample Monte Carlo of y = f(x) (f may draw
+/// noise from the RNG it is handed).
 fn check_mc<N, F>(
     name: &str,
     node: &N,
@@ -391,72 +267,14 @@ where
     N: ExactMoments,
     F: Fn(&DVector<f64>, &mut StdRng) -> DVector<f64> + Sync,
 {
-    const N_SAMPLES: usize = 1_000_000;
-    const BATCHES: usize = 16;
-    let exact = node.moments(g.mean(), g.cov()).expect("moments");
-    let d = g.dim();
-    let e = node.output_dim();
-    let l = g.cov().clone().cholesky().expect("spd input").l();
-    let w = d + e;
-    // Sums of z = [x; y], z zᵀ and the products needed for the standard errors.
-    let per = N_SAMPLES / BATCHES;
-    let samples: Vec<Vec<f64>> = (0..BATCHES)
-        .into_par_iter()
-        .map(|b| {
-            let mut rng = StdRng::seed_from_u64(seed ^ ((b as u64 + 1) * 0x9E37_79B9_7F4A_7C15));
-            let mut out = Vec::with_capacity(per * w);
-            for _ in 0..per {
-                let z = DVector::from_fn(d, |_, _| rng.sample::<f64, _>(StandardNormal));
-                let x = g.mean() + &l * z;
-                let y = f(&x, &mut rng);
-                out.extend(x.iter().chain(y.iter()));
-            }
-            out
-        })
-        .collect();
-    let all: Vec<&[f64]> = samples.iter().flat_map(|s| s.chunks(w)).collect();
-    let n = all.len() as f64;
-    let mean: Vec<f64> = (0..w)
-        .map(|k| all.iter().map(|z| z[k]).sum::<f64>() / n)
-        .collect();
-    // (estimate, standard error) of E[z_k z_l] - centred products.
-    let moment = |k: usize, l: usize| -> (f64, f64) {
-        let v: Vec<f64> = all
-            .iter()
-            .map(|z| (z[k] - mean[k]) * (z[l] - mean[l]))
-            .collect();
-        let mu = v.iter().sum::<f64>() / n;
-        let var = v.iter().map(|x| (x - mu) * (x - mu)).sum::<f64>() / (n - 1.0);
-        (mu, (var / n).sqrt())
+    let exact = node.moments(g.mean(), g.cov())?;
+    let mc = MonteCarlo {
+        samples: 1_000_000,
+        seed,
+        variance_offset: jitter,
+        ..MonteCarlo::default()
     };
-    let mut checks: Vec<(String, f64, f64, f64)> = Vec::new();
-    for a in 0..e {
-        let (var, _) = moment(d + a, d + a);
-        checks.push((
-            format!("E[y{a}]"),
-            mean[d + a],
-            exact.mean[a],
-            (var / n).sqrt(),
-        ));
-        for b in 0..=a {
-            let (c, se) = moment(d + a, d + b);
-            let j = if a == b { jitter } else { 0.0 };
-            checks.push((format!("Cov[y{a},y{b}]"), c + j, exact.cov[(a, b)], se));
-        }
-        let cross = g.cov() * exact.io.column(a);
-        for k in 0..d {
-            let (c, se) = moment(k, d + a);
-            checks.push((format!("Cov[x{k},y{a}]"), c, cross[k], se));
-        }
-    }
-    let z_crit = Normal::standard().inverse_cdf(1.0 - 0.0027 / (2.0 * checks.len() as f64));
-    for (what, mc, ex, se) in &checks {
-        let z = (mc - ex).abs() / se.max(1e-300);
-        prop_assert!(
-            z <= z_crit || (mc - ex).abs() <= 1e-12,
-            "{name} {what}: exact {ex}, Monte Carlo {mc} ± {se} ({z:.2} SE > {z_crit:.2})"
-        );
-    }
+    check_monte_carlo(name, &exact, g, |x, r| Ok(f(x, r)), &mc)?.ensure()?;
     Ok(())
 }
 

@@ -76,8 +76,10 @@ pub struct PilcoConfig {
 impl Default for PilcoConfig {
     /// The settings that learn the cart-pole swing-up: 20 basis functions (with 10,
     /// pilco-matlab's cart-pole setting, the policy search stalled at J ≈ 33 of 40 for
-    /// nine trials; 50 cost 1.7× as much per gradient as 10 with the policy's hand
-    /// adjoint, but have not been compared on learning); L-BFGS for at most 150
+    /// nine trials; pilco-matlab's 50 solved seeds 1–5 at the same median trial, 4,
+    /// but took 1.9× the time to the first solve, median 193 s against 101 s, and 303 s
+    /// against 190 s for the whole run: the same learning per trial at more cost per
+    /// minute); L-BFGS for at most 150
     /// iterations per start while unsolved (50 once solved: `refine_iterations`),
     /// stopping when an iteration gains less than 1e-4, restarted from the best point
     /// after a failed line search or a run that ended above its best point; one

@@ -1,0 +1,150 @@
+//! The testing kit catches what it is for: a node with a planted wrong derivative,
+//! a wrong variance or a wrong hand adjoint fails the matching check, and the same
+//! node without the fault passes all of them.
+
+use nalgebra::{DMatrix, DVector, dmatrix, dvector};
+use propel::belief::{Gaussian, Moments};
+use propel::derivatives::{MomentAdjoint, MomentJacobian, moment_jacobian_at};
+use propel::node::{ExactMoments, Node};
+use propel::scalar::Scalar;
+use propel::testing::{
+    MonteCarlo, check_adjoint, check_covariance, check_derivatives, check_monte_carlo,
+};
+use propel::{Error, Result};
+use rand::rngs::StdRng;
+use rand_distr::{Distribution, StandardNormal};
+
+/// Which fault the node carries.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Fault {
+    None,
+    /// ∂M/∂m lost: the mean goes through f64.
+    Derivative,
+    /// The output variance 10 % too large.
+    Variance,
+    /// The hand adjoint's m̄ twice what it should be.
+    Adjoint,
+}
+
+/// y = θ₀·x₀ + θ₁·x₁ + ε, ε ~ N(0, 0.01): D = 2, E = 1.
+#[derive(Debug)]
+struct Linear(Fault);
+
+const NOISE: f64 = 0.01;
+
+impl Node for Linear {
+    fn name(&self) -> &'static str {
+        "Linear"
+    }
+    fn input_dim(&self) -> usize {
+        2
+    }
+    fn output_dim(&self) -> usize {
+        1
+    }
+    fn params(&self) -> Vec<f64> {
+        vec![0.8, -1.5]
+    }
+}
+
+impl ExactMoments for Linear {
+    fn moments_with<T: Scalar>(
+        &self,
+        p: &[T],
+        m: &DVector<T>,
+        s: &DMatrix<T>,
+    ) -> Result<Moments<T>> {
+        let w = DVector::from_vec(p.to_vec());
+        let mut mean = w.dot(m);
+        if self.0 == Fault::Derivative {
+            mean = T::cst(mean.re());
+        }
+        let mut var = w.dot(&(s * &w)) + T::cst(NOISE);
+        if self.0 == Fault::Variance {
+            var *= T::cst(1.1);
+        }
+        Ok(Moments {
+            mean: DVector::from_element(1, mean),
+            cov: DMatrix::from_element(1, 1, var),
+            io: DMatrix::from_column_slice(2, 1, w.as_slice()),
+        })
+    }
+
+    fn moments_with_adjoint(
+        &self,
+        params: Option<&[f64]>,
+        input: &Gaussian,
+    ) -> Option<Result<Box<dyn MomentAdjoint>>> {
+        // The dense dual-number Jacobian stands in for a hand-derived adjoint here.
+        Some(
+            moment_jacobian_at(self, input.mean(), input.cov(), params).map(
+                |mut j: MomentJacobian| {
+                    if self.0 == Fault::Adjoint {
+                        j.dm *= 2.0;
+                    }
+                    Box::new(j) as Box<dyn MomentAdjoint>
+                },
+            ),
+        )
+    }
+}
+
+fn point(x: &DVector<f64>, rng: &mut StdRng) -> Result<DVector<f64>> {
+    let e: f64 = StandardNormal.sample(rng);
+    Ok(dvector![0.8 * x[0] - 1.5 * x[1] + NOISE.sqrt() * e])
+}
+
+fn input() -> Gaussian {
+    Gaussian::new(dvector![0.4, -0.3], dmatrix![0.3, 0.1; 0.1, 0.2]).expect("input")
+}
+
+/// All three checks on one node; Ok(names of the failed checks).
+fn failures(node: &Linear) -> Result<Vec<&'static str>> {
+    let g = input();
+    let mut failed = Vec::new();
+    let mc = MonteCarlo {
+        samples: 200_000,
+        seed: 7,
+        ..MonteCarlo::default()
+    };
+    if !check_monte_carlo("Linear", &node.propagate(&g)?, &g, point, &mc)?.passed() {
+        failed.push("monte carlo");
+    }
+    if !check_derivatives("Linear", node, &g, true, 1e-6)?.passed() {
+        failed.push("derivatives");
+    }
+    for params in [None, Some(&[0.5, 0.2][..])] {
+        if !check_adjoint("Linear", node, &g, params, 3, 1e-12)?.passed() {
+            failed.push("adjoint");
+            break;
+        }
+    }
+    Ok(failed)
+}
+
+#[test]
+fn each_planted_fault_is_caught_by_its_check_and_only_there() -> Result<()> {
+    assert_eq!(failures(&Linear(Fault::None))?, Vec::<&str>::new());
+    assert_eq!(failures(&Linear(Fault::Derivative))?, vec!["derivatives"]);
+    assert_eq!(failures(&Linear(Fault::Variance))?, vec!["monte carlo"]);
+    assert_eq!(failures(&Linear(Fault::Adjoint))?, vec!["adjoint"]);
+    Ok(())
+}
+
+#[test]
+fn a_failed_check_is_a_typed_error_with_the_worst_entry() -> Result<()> {
+    let g = input();
+    let report = check_derivatives("Linear", &Linear(Fault::Derivative), &g, false, 1e-6)?;
+    match report.ensure() {
+        Err(Error::CheckFailed {
+            what, got, want, ..
+        }) => {
+            assert!(what.contains("M[0]"), "{what}");
+            assert_eq!(got, 0.0);
+            assert!((want.abs() - 0.8).abs() < 1e-6 || (want.abs() - 1.5).abs() < 1e-6);
+        }
+        other => panic!("expected CheckFailed, got {other:?}"),
+    }
+    assert!(!check_covariance("bad", &dmatrix![1.0, 0.0; 0.0, -0.5]).passed());
+    Ok(())
+}
