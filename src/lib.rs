@@ -128,6 +128,13 @@ pub mod guide {
     pub mod sharp_bits {}
     #[doc = include_str!("../docs/gp_mpc.md")]
     pub mod gp_mpc {}
+    /// Tutorials from `docs/tutorials/`: each says what the reader has at the end, and
+    /// its code runs as doctests.
+    pub mod tutorials {
+        #[cfg(feature = "testing")]
+        #[doc = include_str!("../docs/tutorials/property_testing.md")]
+        pub mod property_testing {}
+    }
 }
 
 pub use error::{Error, Result};

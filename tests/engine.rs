@@ -15,6 +15,9 @@ use propel::costs::{ChanceConstraint, QuadraticCost, TrigSaturatingCost};
 use propel::graph::{ExactNode, GraphBuilder, PilcoLayout, Plan, Strategy, pilco_graph};
 use propel::models::Gp;
 use propel::policies::{LinearPolicy, OpenLoop, RbfPolicy, Squashed};
+use propel::testing::{
+    LinearGaussian, check_covariance, check_gradient, check_kalman, check_rollout, richardson,
+};
 use propel::transforms::Affine;
 use proptest::prelude::*;
 use proptest::test_runner::RngSeed;
@@ -43,55 +46,9 @@ fn spd(rng: &mut StdRng, d: usize, scale: f64) -> DMatrix<f64> {
     (&a * a.transpose()) * (scale / d as f64) + DMatrix::identity(d, d) * (0.05 * scale)
 }
 
-struct Linear {
-    plan: Plan,
-    a: DMatrix<f64>,
-    b: DMatrix<f64>,
-    k: DMatrix<f64>,
-    offset: DVector<f64>,
-    w: DMatrix<f64>,
-    z: DVector<f64>,
-}
-
-/// x' = A x + B u, u = K x + b, cost (x' − z)ᵀ W (x' − z) (always exact); the policy
-/// is marked and every other node uses `strategy`.
-fn linear_graph(rng: &mut StdRng, strategy: Strategy) -> Linear {
-    let d = rng.random_range(1..5);
-    let u = rng.random_range(1..3);
-    let a = random(rng, d, d, 0.6);
-    let b = random(rng, d, u, 0.5);
-    let k = random(rng, u, d, 0.5);
-    let offset = DVector::from_fn(u, |_, _| uniform(rng, -0.3, 0.3));
-    let w = spd(rng, d, 1.0);
-    let z = DVector::from_fn(d, |_, _| uniform(rng, -1.0, 1.0));
-    let mut g = GraphBuilder::new(d);
-    let x = g.state();
-    let act = g
-        .node(
-            "policy",
-            LinearPolicy::new(k.clone(), offset.clone()).expect("policy"),
-            &x,
-        )
-        .expect("node");
-    let next = linear_step(&mut g, &x, &act, &a, &b);
-    g.cost(
-        "cost",
-        QuadraticCost::new(z.clone(), w.clone()).expect("cost"),
-        &next,
-    )
-    .expect("cost");
-    g.mark("policy").expect("mark");
-    // Strategies mix in one graph: the cost keeps its exact expectation.
-    g.prefer("cost", &[Strategy::Exact]);
-    Linear {
-        plan: g.compile(&[strategy]).expect("compile"),
-        a,
-        b,
-        k,
-        offset,
-        w,
-        z,
-    }
+/// A random linear-Gaussian graph of the testing kit.
+fn linear_graph(rng: &mut StdRng, strategy: Strategy) -> LinearGaussian {
+    LinearGaussian::random(rng, strategy).expect("linear graph")
 }
 
 /// [A, B] for x' = A x + B u.
@@ -158,41 +115,34 @@ fn pilco_plan(rng: &mut StdRng, strategy: Strategy) -> Plan {
 }
 
 fn check_psd(what: &str, c: &DMatrix<f64>) -> Result<(), TestCaseError> {
-    prop_assert!(
-        (c - c.transpose()).amax() <= 1e-12 * c.amax().max(1.0),
-        "{what}: not symmetric"
-    );
-    let eig = c.clone().symmetric_eigenvalues();
-    prop_assert!(
-        eig.min() >= -1e-10 * eig.amax().max(1e-12),
-        "{what}: eigenvalues {eig}"
-    );
+    check_covariance(what, c).ensure()?;
     Ok(())
 }
 
-/// dJ/dθ by Richardson-extrapolated central differences, θ passed to the plan as an
-/// argument. Particle values curve more (each particle's trajectory is a sharp
-/// function of θ), so they get a smaller step.
-fn fd_gradient(plan: &Plan, x0: &Gaussian, horizon: usize) -> Vec<f64> {
-    let h = if plan.has_particles() { 1e-4 } else { 1e-3 };
-    let j = |p: &[f64]| plan.rollout_at(p, x0, horizon).expect("rollout").value;
-    fd(j, plan.params(), h)
+/// dJ/dθ at the plan's own θ against finite differences (the testing kit's check).
+fn check_plan_gradient(
+    plan: &Plan,
+    x0: &Gaussian,
+    horizon: usize,
+    tol: f64,
+) -> Result<(), TestCaseError> {
+    check_gradient(plan, plan.params(), x0, horizon, tol)?.ensure()?;
+    Ok(())
 }
 
-/// The gradient of `f` at `theta` by Richardson-extrapolated central differences.
+/// The gradient of `f` at `theta` by the kit's Richardson-extrapolated central
+/// differences.
 fn fd(f: impl Fn(&[f64]) -> f64, theta: &[f64], h: f64) -> Vec<f64> {
-    let mut grad = Vec::with_capacity(theta.len());
-    for k in 0..theta.len() {
-        let central = |h: f64| {
-            let (mut a, mut b) = (theta.to_vec(), theta.to_vec());
-            a[k] += h;
-            b[k] -= h;
-            (f(&a) - f(&b)) / (2.0 * h)
-        };
-        let (d1, d2) = (central(h), central(h / 2.0));
-        grad.push((4.0 * d2 - d1) / 3.0);
-    }
-    grad
+    (0..theta.len())
+        .map(|k| {
+            let shifted = |t: f64| {
+                let mut p = theta.to_vec();
+                p[k] += t;
+                Ok(vec![f(&p)])
+            };
+            richardson(shifted, h).expect("differences")[0]
+        })
+        .collect()
 }
 
 fn close(what: &str, a: &[f64], b: &[f64], tol: f64) -> Result<(), TestCaseError> {
@@ -222,50 +172,17 @@ proptest! {
             let mut rng = StdRng::seed_from_u64(seed);
             let lin = linear_graph(&mut rng, strategy);
             let x0 = gaussian(&mut rng, lin.a.nrows(), 0.5);
-            let (_, grad) = lin.plan.rollout_with_gradient(&x0, 5).expect("gradient");
-            let fd = fd_gradient(&lin.plan, &x0, 5);
-            close(&format!("linear dJ/dθ ({strategy})"), &grad, &fd, 1e-6)?;
+            check_plan_gradient(&lin.plan, &x0, 5, 1e-6)?;
         }
     }
 }
 
 fn kalman_case(seed: u64, strategy: Strategy) -> Result<(), TestCaseError> {
-    {
-        let mut rng = StdRng::seed_from_u64(seed);
-        let lin = linear_graph(&mut rng, strategy);
-        let d = lin.a.nrows();
-        let x0 = gaussian(&mut rng, d, 0.5);
-        let horizon = 6;
-        let r = lin.plan.rollout(&x0, horizon).expect("rollout");
-        let f = &lin.a + &lin.b * &lin.k;
-        let (mut m, mut s) = (x0.mean().clone(), x0.cov().clone());
-        let mut value = 0.0;
-        for t in 1..=horizon {
-            m = &f * &m + &lin.b * &lin.offset;
-            s = &f * &s * f.transpose();
-            let got = &r.beliefs[t];
-            prop_assert!(
-                (got.mean() - &m).amax() <= 1e-12 * m.amax().max(1.0),
-                "{strategy}: mean at step {t}"
-            );
-            prop_assert!(
-                (got.cov() - &s).amax() <= 1e-11 * s.amax().max(1.0),
-                "{strategy}: covariance at step {t}"
-            );
-            check_psd(&format!("step {t}"), got.cov())?;
-            let e = &m - &lin.z;
-            let cost = (&lin.w * &s).trace() + e.dot(&(&lin.w * &e));
-            prop_assert!(
-                (r.cost_mean[t - 1] - cost).abs() <= 1e-11 * cost.abs().max(1.0),
-                "{strategy}: cost"
-            );
-            value += cost;
-        }
-        prop_assert!(
-            (r.value - value).abs() <= 1e-11 * value.abs().max(1.0),
-            "{strategy}: J"
-        );
-    }
+    let mut rng = StdRng::seed_from_u64(seed);
+    let lin = linear_graph(&mut rng, strategy);
+    let x0 = gaussian(&mut rng, lin.a.nrows(), 0.5);
+    check_kalman(&lin, &x0, 6, 1e-11)?.ensure()?;
+    check_rollout(&lin.plan.rollout(&x0, 6).expect("rollout"))?.ensure()?;
     Ok(())
 }
 
@@ -296,8 +213,7 @@ fn pilco_gradient_case(seed: u64, strategy: Strategy) -> Result<(), TestCaseErro
         for (t, b) in r.beliefs.iter().enumerate() {
             check_psd(&format!("step {t}"), b.cov())?;
         }
-        let fd = fd_gradient(&plan, &x0, 5);
-        close(&format!("PILCO dJ/dθ ({strategy})"), &grad, &fd, 1e-5)?;
+        check_plan_gradient(&plan, &x0, 5, 1e-5)?;
         // Forward sensitivities and reverse chaining are the same derivative.
         let (fr, fgrad) = plan
             .rollout_with_forward_sensitivities(&x0, 5)
@@ -970,9 +886,7 @@ fn ensemble_gradient_case(seed: u64) -> Result<(), TestCaseError> {
         let plan = g
             .compile(&[Strategy::particles(60, seed)])
             .expect("compile");
-        let (_, grad) = plan.rollout_with_gradient(&x0, 4).expect("gradient");
-        let fd = fd_gradient(&plan, &x0, 4);
-        close(&format!("ensemble dJ/dθ ({mode:?})"), &grad, &fd, 1e-5)?;
+        check_plan_gradient(&plan, &x0, 4, 1e-5)?;
     }
     Ok(())
 }

@@ -148,3 +148,18 @@ fn a_failed_check_is_a_typed_error_with_the_worst_entry() -> Result<()> {
     assert!(!check_covariance("bad", &dmatrix![1.0, 0.0; 0.0, -0.5]).passed());
     Ok(())
 }
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(8))]
+
+    /// Every Gaussian strategy is the Kalman prediction on linear-Gaussian graphs, and
+    /// the check sees a plan whose dynamics differ from the model it is compared with.
+    #[test]
+    fn the_kalman_check_passes_exact_plans_and_catches_a_wrong_model(
+        (mut graph, x0) in propel::testing::strategies::linear_gaussian(propel::graph::Strategy::Exact)
+    ) {
+        propel::testing::check_kalman(&graph, &x0, 5, 1e-11)?.ensure()?;
+        graph.a[(0, 0)] += 0.05;
+        proptest::prop_assert!(!propel::testing::check_kalman(&graph, &x0, 5, 1e-11)?.passed());
+    }
+}

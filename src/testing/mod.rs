@@ -16,8 +16,11 @@
 //! * [`check_gradient`]: a plan's dJ/dθ against finite differences of J (particle
 //!   plans included: their random numbers are fixed);
 //! * [`check_covariance`], [`check_rollout`]: symmetry and PSD of every belief;
+//! * [`check_kalman`]: a strategy against the Kalman prediction on a random
+//!   linear-Gaussian graph ([`LinearGaussian`]), where every Gaussian strategy is
+//!   exact;
 //! * [`strategies`]: proptest strategies for SPD covariances of a chosen condition
-//!   number, Gaussians and input batches.
+//!   number, Gaussians, input batches and linear-Gaussian graphs.
 //!
 //! A node of your own, checked against Monte Carlo and finite differences:
 //!
@@ -38,6 +41,7 @@
 mod adjoint;
 mod beliefs;
 mod finite_differences;
+mod linear_gaussian;
 mod monte_carlo;
 mod report;
 pub mod strategies;
@@ -48,5 +52,6 @@ pub use finite_differences::{
     check_derivatives, check_gradient, check_strategy_derivatives, moment_differences,
     moment_row_name, richardson,
 };
+pub use linear_gaussian::{KalmanPrediction, LinearGaussian, check_kalman};
 pub use monte_carlo::{MonteCarlo, check_monte_carlo};
 pub use report::{CheckReport, Entry};

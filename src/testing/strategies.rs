@@ -1,8 +1,11 @@
 //! proptest strategies for the inputs of propagation tests: SPD covariances with a
-//! chosen condition number, Gaussians, and batches of input points; and the plain
-//! generators behind them, for tests that draw from their own RNG.
+//! chosen condition number, Gaussians, batches of input points and linear-Gaussian
+//! graphs; and the plain generators behind them, for tests that draw from their own
+//! RNG.
 
+use super::LinearGaussian;
 use crate::belief::Gaussian;
+use crate::graph::Strategy as Propagation;
 use nalgebra::{DMatrix, DVector};
 use proptest::prelude::*;
 use rand::rngs::StdRng;
@@ -51,6 +54,19 @@ pub fn gaussian(d: usize, scale: f64, condition: f64) -> impl Strategy<Value = G
 /// Strategy: n×d input points with entries uniform in [lo, hi).
 pub fn input_batch(n: usize, d: usize, lo: f64, hi: f64) -> impl Strategy<Value = DMatrix<f64>> {
     proptest::collection::vec(lo..hi, n * d).prop_map(move |v| DMatrix::from_vec(n, d, v))
+}
+
+/// Strategy: a [`LinearGaussian::random`] graph under `propagation`, with a
+/// [`random_gaussian`] initial state (scale 0.5, condition number up to 100).
+pub fn linear_gaussian(
+    propagation: Propagation,
+) -> impl Strategy<Value = (LinearGaussian, Gaussian)> {
+    any::<u64>().prop_filter_map("the graph compiles", move |seed| {
+        let mut rng = StdRng::seed_from_u64(seed);
+        let graph = LinearGaussian::random(&mut rng, propagation).ok()?;
+        let x0 = random_gaussian(&mut rng, graph.a.nrows(), 0.5, 100.0);
+        Some((graph, x0))
+    })
 }
 
 #[cfg(test)]
