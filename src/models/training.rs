@@ -138,11 +138,19 @@ pub(crate) fn input_std(inputs: &DMatrix<f64>) -> Vec<f64> {
 }
 
 /// pilco-matlab's starting point: ℓ_k = std(x_k), σ_f = std(y), σ_n = std(y)/10.
+///
+/// A target that does not vary (std(y) at its 1e-6 floor: a state that never moved
+/// in a short trial) starts from its root mean square instead, as a GP without a
+/// mean function fits a constant with the signal: σ_f = 1e-6 against y = 1 would put
+/// the likelihood at 10¹³ with a gradient no line search can step along.
 pub fn initial_log_hyp(inputs: &DMatrix<f64>, targets: &DMatrix<f64>) -> DMatrix<f64> {
     let d = inputs.ncols();
     let sx = input_std(inputs);
     DMatrix::from_fn(d + 2, targets.ncols(), |r, a| {
-        let sy = std_dev(targets.column(a).iter().copied());
+        let y = targets.column(a);
+        let sy = std_dev(y.iter().copied());
+        let rms = (y.iter().map(|v| v * v).sum::<f64>() / y.len().max(1) as f64).sqrt();
+        let sy = if sy <= 1e-6 { rms.max(1e-6) } else { sy };
         match r {
             r if r < d => sx[r].ln(),
             r if r == d => sy.ln(),
@@ -323,4 +331,28 @@ pub fn train_full_gp(
         reports.push(report);
     }
     Ok((hyp, reports))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::models::Gp;
+
+    /// A target column that never moves (y = 1 on all 30 points) used to send the
+    /// fit into a line search without end from σ_f = 1e-6; it now starts from the
+    /// column's root mean square and converges, beside a varying column.
+    #[test]
+    fn a_constant_target_column_fits_and_converges() {
+        let x = DMatrix::from_fn(30, 2, |i, k| ((i * 7 + k * 3) % 11) as f64 / 5.0 - 1.0);
+        let y = DMatrix::from_fn(30, 2, |i, a| if a == 0 { 1.0 } else { x[(i, 0)].sin() });
+        let init = initial_log_hyp(&x, &y);
+        assert!(init[(2, 0)].abs() < 1e-12, "σ_f = rms = 1: {init}");
+        let (gp, report) = Gp::fit(x.clone(), y, &TrainingOptions::default()).expect("fit");
+        for out in &report.outputs {
+            assert!(out.neg_log_likelihood.is_finite(), "{out:?}");
+            assert_eq!(out.termination, "Solver converged", "{out:?}");
+        }
+        let p = gp.predict(&x.row(3).transpose()).expect("predict");
+        assert!((p.0[0] - 1.0).abs() < 1e-3, "{p:?}");
+    }
 }

@@ -38,6 +38,23 @@ pub struct MinimizeOptions {
     /// iteration budget (default 0).
     #[serde(default)]
     pub retries: usize,
+    /// The most evaluations of f and ∇f one run may spend (default `None`: 25 per
+    /// iteration of `max_iterations`, at least 100). A line search can otherwise
+    /// evaluate without end inside one iteration: on an objective unbounded below
+    /// (a GP's likelihood on a constant target column, whose noise level can shrink
+    /// forever) it extrapolates step after step. When the budget runs out the run
+    /// ends at the best point, with `budget_exhausted` set and the reason in
+    /// `termination`.
+    #[serde(default)]
+    pub max_evaluations: Option<u64>,
+}
+
+impl MinimizeOptions {
+    /// The evaluation budget of one run ([`max_evaluations`](Self::max_evaluations)).
+    pub fn evaluation_budget(&self) -> u64 {
+        self.max_evaluations
+            .unwrap_or_else(|| self.max_iterations.saturating_mul(25).max(100))
+    }
 }
 
 impl Default for MinimizeOptions {
@@ -49,6 +66,7 @@ impl Default for MinimizeOptions {
             tolerance_cost: 0.0,
             initial_step: None,
             retries: 0,
+            max_evaluations: None,
         }
     }
 }
@@ -67,8 +85,8 @@ pub struct Minimum {
     /// Why the optimiser stopped (argmin's termination reason, or the error that
     /// ended it).
     pub termination: String,
-    /// Whether the iteration budget ran out before any other stopping rule held (the
-    /// point may still be far from a minimum).
+    /// Whether the iteration or evaluation budget ran out before any other stopping
+    /// rule held (the point may still be far from a minimum).
     #[serde(default)]
     pub budget_exhausted: bool,
 }
@@ -97,7 +115,12 @@ struct Tracker {
 struct Memo<'a, O> {
     objective: &'a O,
     seen: &'a Tracker,
+    /// Evaluations allowed.
+    budget: usize,
 }
+
+/// How a run that ran out of evaluations says so.
+const EVALUATIONS_EXHAUSTED: &str = "evaluation budget exhausted";
 
 impl<O: Objective> Memo<'_, O> {
     fn eval(&self, x: &[f64]) -> std::result::Result<(f64, Vec<f64>), argmin::core::Error> {
@@ -105,6 +128,12 @@ impl<O: Objective> Memo<'_, O> {
             && lx.as_slice() == x
         {
             return Ok((*f, g.clone()));
+        }
+        if *self.seen.evaluations.borrow() >= self.budget {
+            return Err(argmin::core::Error::msg(format!(
+                "{EVALUATIONS_EXHAUSTED} ({} evaluations)",
+                self.budget
+            )));
         }
         *self.seen.evaluations.borrow_mut() += 1;
         let outcome = match self.objective.value_and_gradient(x) {
@@ -188,7 +217,7 @@ pub fn minimize<O: Objective>(
         let failed = best.termination.starts_with("Line search")
             || best.termination.starts_with("stopped by error")
             || best.termination.starts_with(ABOVE_BEST);
-        if !failed || left == 0 {
+        if !failed || left == 0 || best.budget_exhausted {
             break;
         }
         let next = scaled_run(objective, best.x.clone(), options, left)?;
@@ -203,13 +232,14 @@ pub fn minimize<O: Objective>(
             best = next;
         } else {
             best.termination = next.termination;
+            best.budget_exhausted |= next.budget_exhausted;
             break;
         }
     }
     best.iterations = iterations;
     best.evaluations = evaluations;
     best.termination = notes.join("; ");
-    best.budget_exhausted = iterations >= options.max_iterations;
+    best.budget_exhausted |= iterations >= options.max_iterations;
     Ok(best)
 }
 
@@ -275,6 +305,7 @@ fn run<O: Objective>(
     let memo = Memo {
         objective,
         seen: &seen,
+        budget: usize::try_from(options.evaluation_budget()).unwrap_or(usize::MAX),
     };
     memo.eval(&x0).map_err(|e| Error::Optimisation {
         reason: format!("cannot evaluate the starting point: {e}"),
@@ -312,6 +343,7 @@ fn run<O: Objective>(
         }
         _ => termination,
     };
+    let budget_exhausted = termination.contains(EVALUATIONS_EXHAUSTED);
     match best {
         Some((x, value, _)) => Ok(Minimum {
             x,
@@ -319,7 +351,7 @@ fn run<O: Objective>(
             iterations,
             evaluations,
             termination,
-            budget_exhausted: false,
+            budget_exhausted,
         }),
         None => Err(Error::Optimisation {
             reason: termination,
@@ -437,5 +469,26 @@ mod tests {
             "{}",
             m.termination
         );
+    }
+
+    /// f(x) = −x·e^{x/10} is unbounded below; runs end within their evaluation budget
+    /// (the line search would otherwise extrapolate without end).
+    #[test]
+    fn an_unbounded_objective_ends_within_the_evaluation_budget() {
+        struct Unbounded;
+        impl Objective for Unbounded {
+            fn value_and_gradient(&self, x: &[f64]) -> Result<(f64, Vec<f64>)> {
+                let e = (x[0] / 10.0).exp();
+                Ok((-x[0] * e, vec![-e * (1.0 + x[0] / 10.0)]))
+            }
+        }
+        let options = MinimizeOptions {
+            max_evaluations: Some(60),
+            retries: 2,
+            ..MinimizeOptions::default()
+        };
+        let m = minimize(&Unbounded, vec![0.0], &options).expect("the start is valid");
+        assert!(m.evaluations <= 60 * 3, "{m:?}");
+        assert!(m.value < 0.0, "{m:?}");
     }
 }
