@@ -110,6 +110,8 @@ struct Tracker {
     evaluations: RefCell<usize>,
     failures: RefCell<usize>,
     last_failure: RefCell<Option<String>>,
+    /// Whether an evaluation was refused for want of budget.
+    exhausted: RefCell<bool>,
 }
 
 struct Memo<'a, O> {
@@ -130,6 +132,7 @@ impl<O: Objective> Memo<'_, O> {
             return Ok((*f, g.clone()));
         }
         if *self.seen.evaluations.borrow() >= self.budget {
+            *self.seen.exhausted.borrow_mut() = true;
             return Err(argmin::core::Error::msg(format!(
                 "{EVALUATIONS_EXHAUSTED} ({} evaluations)",
                 self.budget
@@ -343,7 +346,7 @@ fn run<O: Objective>(
         }
         _ => termination,
     };
-    let budget_exhausted = termination.contains(EVALUATIONS_EXHAUSTED);
+    let budget_exhausted = *seen.exhausted.borrow();
     match best {
         Some((x, value, _)) => Ok(Minimum {
             x,
