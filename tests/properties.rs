@@ -490,6 +490,29 @@ proptest! {
         check_adjoint("Squashed<RbfPolicy>", &squashed, &g, k_sq, &mut rng)?;
     }
 
+    /// The hand adjoints of the fixed transforms and the costs equal the dual-number
+    /// products: Affine, SaturatingCost (target and weight random, the weight PSD) and
+    /// TrigSaturatingCost on the cart-pole (target and one to three widths random).
+    #[test]
+    fn transform_and_cost_adjoints_match_dual_numbers(seed in any::<u64>()) {
+        let mut rng = StdRng::seed_from_u64(seed);
+        let d = rng.random_range(1..7);
+        let g = gaussian(&mut rng, d, 0.5);
+        let e = rng.random_range(1..5);
+        let a = DMatrix::from_fn(e, d, |_, _| uniform(&mut rng, -1.0, 1.0));
+        let b = DVector::from_fn(e, |_, _| uniform(&mut rng, -1.0, 1.0));
+        let affine = propel::transforms::Affine::new(a, b).expect("affine");
+        check_adjoint("Affine", &affine, &g, 1.0, &mut rng)?;
+        let z = DVector::from_fn(d, |_, _| uniform(&mut rng, -1.0, 1.0));
+        let sat = SaturatingCost::new(z, spd(&mut rng, d, 1.0)).expect("sat");
+        check_adjoint("SaturatingCost", &sat, &g, 1.0, &mut rng)?;
+        let target = DVector::from_fn(4, |_, _| uniform(&mut rng, -3.0, 3.0));
+        let widths = (0..rng.random_range(1..4)).map(|_| uniform(&mut rng, 0.2, 1.5)).collect();
+        let cp = TrigSaturatingCost::cart_pole(uniform(&mut rng, 0.3, 1.0), target, widths).expect("cp");
+        let g4 = gaussian(&mut rng, 4, 0.5);
+        check_adjoint("TrigSaturatingCost", &cp, &g4, 1.0, &mut rng)?;
+    }
+
     #[test]
     fn likelihood_gradient_matches_dual_numbers(seed in any::<u64>()) {
         let mut rng = StdRng::seed_from_u64(seed);

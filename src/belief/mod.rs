@@ -10,4 +10,4 @@ mod gaussian;
 mod moments;
 
 pub use gaussian::Gaussian;
-pub use moments::{Moments, append_moments};
+pub use moments::{Moments, append_adjoint, append_moments};

@@ -79,3 +79,34 @@ pub fn append_moments<T: Scalar>(
     s.view_mut((d, d), (e, e)).copy_from(&y.cov);
     (m, s)
 }
+
+/// The reverse of [`append_moments`] for the adjoints `mean_bar`, `cov_bar` of the
+/// joint `[μ; M]`, `[[Σ, Σ[:, idx] C], [·ᵀ, S]]` (d + e entries): returns the
+/// adjoints of z's mean and covariance through the append rule alone, and the output
+/// adjoint (M̄, S̄, C̄) to hand to the node's own adjoint, whose input adjoint the
+/// caller then adds at `indices`. `cols` is Σ[:, idx] (d × indices) and `io` the
+/// node's C. The covariance adjoint is not symmetrised.
+pub fn append_adjoint(
+    cols: &DMatrix<f64>,
+    io: &DMatrix<f64>,
+    indices: &[usize],
+    mean_bar: &DVector<f64>,
+    cov_bar: &DMatrix<f64>,
+) -> (DVector<f64>, DMatrix<f64>, Moments<f64>) {
+    let d = cols.nrows();
+    let e = io.ncols();
+    let x_bar = cov_bar.view((0, d), (d, e)) + cov_bar.view((d, 0), (e, d)).transpose();
+    let out = Moments {
+        mean: mean_bar.rows(d, e).into_owned(),
+        cov: cov_bar.view((d, d), (e, e)).into_owned(),
+        io: cols.transpose() * &x_bar,
+    };
+    let cross_bar = &x_bar * io.transpose();
+    let mut z_cov = cov_bar.view((0, 0), (d, d)).into_owned();
+    for (kk, &i) in indices.iter().enumerate() {
+        for row in 0..d {
+            z_cov[(row, i)] += cross_bar[(row, kk)];
+        }
+    }
+    (mean_bar.rows(0, d).into_owned(), z_cov, out)
+}

@@ -1,9 +1,12 @@
 //! Scenario costs on the pendulum tip: loss_cp (cart-pole) and loss_pendulum.
 
-use super::saturating::saturating_moments;
-use crate::belief::{Moments, append_moments};
+use super::saturating::{SaturatingAdjoint, saturating_moments};
+use crate::belief::{Gaussian, Moments, append_adjoint, append_moments};
+use crate::derivatives::{
+    InputAdjoint, MomentAdjoint, MomentJacobian, check_adjoint_shape, moment_jacobian_at,
+};
 use crate::error::{Error, Result};
-use crate::linalg::check_finite;
+use crate::linalg::{check_finite, symmetrise};
 use crate::node::{Evaluate, ExactMoments, Node, Prediction, check_input, check_point};
 use crate::scalar::Scalar;
 use crate::transforms::Trig;
@@ -115,6 +118,80 @@ impl Node for TrigSaturatingCost {
     }
 }
 
+impl TrigSaturatingCost {
+    /// The trig augmentation of the state's angle.
+    fn trig(&self) -> Result<Trig> {
+        Trig::unit(self.state_dim, vec![self.angle])
+    }
+
+    /// The target on the augmented state, z = [x*; sin θ*; cos θ*].
+    fn augmented_target(&self) -> DVector<f64> {
+        let d0 = self.state_dim;
+        let th = self.target[self.angle];
+        let mut z = DVector::zeros(d0 + 2);
+        z.rows_mut(0, d0).copy_from(&self.target);
+        z[d0] = th.sin();
+        z[d0 + 1] = th.cos();
+        z
+    }
+
+    /// The saturating weight for width `w`: Q / w².
+    fn weight<T: Scalar>(&self, w: f64) -> DMatrix<T> {
+        self.q.map(|x| T::cst(x / (w * w)))
+    }
+
+    /// The adjoint: the trig step's dense (dual-number) Jacobian, the append rule's
+    /// adjoint and every width's hand-derived saturating adjoint.
+    fn adjoint(&self, params: Option<&[f64]>, input: &Gaussian) -> Result<TrigSaturatingAdjoint> {
+        check_input(self, params, input.mean(), input.cov())?;
+        let (m, s) = (input.mean(), input.cov());
+        let trig = moment_jacobian_at(&self.trig()?, m, s, None)?;
+        let idx: Vec<usize> = (0..self.state_dim).collect();
+        let (jm, js) = append_moments(m, s, &idx, &trig.moments);
+        let z = self.augmented_target();
+        let widths = self
+            .widths
+            .iter()
+            .map(|&w| SaturatingAdjoint::new(&z, &self.weight(w), &jm, &js))
+            .collect::<Result<Vec<_>>>()?;
+        let k = 1.0 / widths.len() as f64;
+        let d6 = self.state_dim + 2;
+        let (mut mean, mut var, mut io6) = (0.0, 0.0, DVector::zeros(d6));
+        for c in &widths {
+            let c = SaturatingAdjoint::moments(c);
+            mean += c.mean[0] * k;
+            var += c.cov[(0, 0)] * k;
+            io6 += c.io.column(0) * k;
+        }
+        let moments = self.combine(mean, var, &io6, &trig.moments);
+        Ok(TrigSaturatingAdjoint {
+            moments,
+            cols: s.clone(),
+            io6,
+            trig,
+            widths,
+        })
+    }
+
+    /// The cost's moments from the width averages on the augmented state:
+    /// C = [I, C_trig] C̃.
+    fn combine<T: Scalar>(
+        &self,
+        mean: T,
+        var: T,
+        io6: &DVector<T>,
+        trig: &Moments<T>,
+    ) -> Moments<T> {
+        let d0 = self.state_dim;
+        let io = io6.rows(0, d0) + &trig.io * io6.rows(d0, 2);
+        Moments {
+            mean: DVector::from_element(1, mean),
+            cov: DMatrix::from_element(1, 1, var),
+            io: DMatrix::from_column_slice(d0, 1, io.as_slice()),
+        }
+    }
+}
+
 impl ExactMoments for TrigSaturatingCost {
     fn moments_with<T: Scalar>(
         &self,
@@ -123,34 +200,81 @@ impl ExactMoments for TrigSaturatingCost {
         s: &DMatrix<T>,
     ) -> Result<Moments<T>> {
         check_input(self, Some(p), m, s)?;
-        let d0 = self.state_dim;
-        let trig = Trig::unit(d0, vec![self.angle])?;
-        let t = trig.moments_with(&[], m, s)?;
-        let idx: Vec<usize> = (0..d0).collect();
+        let t = self.trig()?.moments_with(&[], m, s)?;
+        let idx: Vec<usize> = (0..self.state_dim).collect();
         let (jm, js) = append_moments(m, s, &idx, &t);
-        let th = self.target[self.angle];
-        let mut z = DVector::zeros(d0 + 2);
-        z.rows_mut(0, d0).copy_from(&self.target);
-        z[d0] = th.sin();
-        z[d0 + 1] = th.cos();
-        let z = z.map(T::cst);
+        let z = self.augmented_target().map(T::cst);
         let k = T::cst(1.0 / self.widths.len() as f64);
         let mut mean = T::zero();
         let mut var = T::zero();
-        let mut io6 = DVector::zeros(d0 + 2);
+        let mut io6 = DVector::zeros(self.state_dim + 2);
         for &w in &self.widths {
-            let wm = self.q.map(|x| T::cst(x / (w * w)));
-            let c = saturating_moments(&z, &wm, &jm, &js)?;
+            let c = saturating_moments(&z, &self.weight(w), &jm, &js)?;
             mean += c.mean[0] * k;
             var += c.cov[(0, 0)] * k;
             io6 += c.io.column(0) * k;
         }
-        // C = [I, C_trig] C̃
-        let io = io6.rows(0, d0) + &t.io * io6.rows(d0, 2);
-        Ok(Moments {
-            mean: DVector::from_element(1, mean),
-            cov: DMatrix::from_element(1, 1, var),
-            io: DMatrix::from_column_slice(d0, 1, io.as_slice()),
+        Ok(self.combine(mean, var, &io6, &t))
+    }
+
+    fn moments_with_adjoint(
+        &self,
+        params: Option<&[f64]>,
+        input: &Gaussian,
+    ) -> Option<Result<Box<dyn MomentAdjoint>>> {
+        Some(
+            self.adjoint(params, input)
+                .map(|a| Box::new(a) as Box<dyn MomentAdjoint>),
+        )
+    }
+}
+
+/// [`TrigSaturatingCost`]'s adjoint, kept from the forward pass.
+#[derive(Debug)]
+struct TrigSaturatingAdjoint {
+    moments: Moments<f64>,
+    /// The input covariance (Σ[:, idx] of the append rule: every column).
+    cols: DMatrix<f64>,
+    /// The width-averaged C̃ on the augmented state.
+    io6: DVector<f64>,
+    trig: MomentJacobian,
+    widths: Vec<SaturatingAdjoint>,
+}
+
+impl MomentAdjoint for TrigSaturatingAdjoint {
+    fn moments(&self) -> &Moments<f64> {
+        &self.moments
+    }
+
+    fn vjp(&self, bar: &Moments<f64>) -> Result<InputAdjoint> {
+        check_adjoint_shape(&self.moments, bar)?;
+        let d0 = self.cols.nrows();
+        let c_bar = bar.io.column(0);
+        // C = C̃_x + C_trig C̃_t.
+        let t_io = &self.trig.moments.io;
+        let mut io6_bar = DVector::zeros(d0 + 2);
+        io6_bar.rows_mut(0, d0).copy_from(&c_bar);
+        io6_bar.rows_mut(d0, 2).copy_from(&t_io.tr_mul(&c_bar));
+        let k = 1.0 / self.widths.len() as f64;
+        let mut jm_bar = DVector::zeros(d0 + 2);
+        let mut js_bar = DMatrix::zeros(d0 + 2, d0 + 2);
+        for c in &self.widths {
+            let (m, s) = c.apply(bar.mean[0] * k, bar.cov[(0, 0)] * k, &(&io6_bar * k));
+            jm_bar += m;
+            js_bar += s;
+        }
+        let idx: Vec<usize> = (0..d0).collect();
+        let (mut mean, mut cov, mut t_bar) =
+            append_adjoint(&self.cols, t_io, &idx, &jm_bar, &js_bar);
+        t_bar.io += c_bar * self.io6.rows(d0, 2).transpose();
+        let t_adj = self.trig.vjp(&t_bar)?;
+        mean += t_adj.mean;
+        cov += t_adj.cov;
+        symmetrise(&mut cov);
+        Ok(InputAdjoint {
+            mean,
+            cov,
+            params: DVector::zeros(0),
         })
     }
 }

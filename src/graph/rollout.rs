@@ -5,7 +5,7 @@ use super::Plan;
 use super::objective::{BeliefObjective, NoObjective, objective_term};
 use super::particle_node::ParticleStates;
 use super::plan::StepRecord;
-use crate::belief::{Gaussian, Moments};
+use crate::belief::{Gaussian, append_adjoint};
 use crate::error::{Error, Result};
 use crate::linalg::symmetrise;
 use nalgebra::{DMatrix, DVector};
@@ -34,6 +34,21 @@ impl Plan {
     ) -> Result<(Rollout, Vec<StepRecord>)> {
         self.check_theta(theta)?;
         self.check_horizon(horizon)?;
+        // The steps run on a worker of rayon's pool (at once when already on one): the
+        // nodes' parallel loops (a GP's output pairs, the dual-number passes) then
+        // start from inside the pool, without the hand-off to it and back (a futex
+        // wake and wait each, tens of µs on a virtual machine) that every loop
+        // started from outside costs.
+        rayon::scope(|_| self.forward_steps(theta, x0, horizon, record))
+    }
+
+    fn forward_steps(
+        &self,
+        theta: &[f64],
+        x0: &Gaussian,
+        horizon: usize,
+        record: bool,
+    ) -> Result<(Rollout, Vec<StepRecord>)> {
         let mut beliefs = Vec::with_capacity(horizon + 1);
         beliefs.push(x0.clone());
         let mut records = Vec::with_capacity(horizon);
@@ -226,19 +241,10 @@ impl Plan {
         }
         for (n, r) in self.nodes.iter().zip(&rec.nodes).rev() {
             let moments = r.adjoint.moments();
-            let (d_old, e) = (r.d_old, moments.mean.len());
             // Adjoints of the node's outputs: M, S and C (through Cov[z, y] = Σ[:, I] C).
-            let m_out = mu.rows(d_old, e).into_owned();
-            let s_out = sig.view((d_old, d_old), (e, e)).into_owned();
-            let x_bar =
-                sig.view((0, d_old), (d_old, e)) + sig.view((d_old, 0), (e, d_old)).transpose();
-            let c_bar = r.cross.transpose() * &x_bar;
-            let cross_bar = &x_bar * moments.io.transpose(); // d_old × d_in
-            let bar = Moments {
-                mean: m_out,
-                cov: s_out,
-                io: c_bar,
-            };
+            // (mu and sig are the joint up to this node's outputs: d_old + e entries.)
+            let (mut mu_old, mut sig_old, bar) =
+                append_adjoint(&r.cross, &moments.io, &n.input, &mu, &sig);
             let adj = r.adjoint.vjp(&bar).map_err(|e| Error::Rollout {
                 node: n.name.clone(),
                 step: t,
@@ -252,14 +258,9 @@ impl Plan {
                     *g += pi;
                 }
             }
-            // Shrink to the joint before the node and add the input adjoints.
-            let mut mu_old = mu.rows(0, d_old).into_owned();
-            let mut sig_old = sig.view((0, 0), (d_old, d_old)).into_owned();
+            // The joint before the node: add the input adjoints.
             for (kk, &i) in n.input.iter().enumerate() {
                 mu_old[i] += m_in[kk];
-                for row in 0..d_old {
-                    sig_old[(row, i)] += cross_bar[(row, kk)];
-                }
                 for (ll, &j) in n.input.iter().enumerate() {
                     sig_old[(i, j)] += s_in[(kk, ll)];
                 }

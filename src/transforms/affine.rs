@@ -1,8 +1,9 @@
 //! A fixed affine map y = A x + b (selections, sums, differences of variables).
 
-use crate::belief::Moments;
+use crate::belief::{Gaussian, Moments};
+use crate::derivatives::{InputAdjoint, MomentAdjoint, check_adjoint_shape};
 use crate::error::{Error, Result};
-use crate::linalg::check_finite;
+use crate::linalg::{check_finite, symmetrise};
 use crate::node::{Evaluate, ExactMoments, Node, Prediction, check_input, check_point};
 use crate::scalar::Scalar;
 use nalgebra::{DMatrix, DVector};
@@ -84,6 +85,47 @@ impl ExactMoments for Affine {
             m,
             s,
         ))
+    }
+
+    /// The adjoint of a linear map: m̄ = AᵀM̄, s̄ = sym(AᵀS̄A); C = Aᵀ does not depend
+    /// on the input.
+    fn moments_with_adjoint(
+        &self,
+        params: Option<&[f64]>,
+        input: &Gaussian,
+    ) -> Option<Result<Box<dyn MomentAdjoint>>> {
+        Some(
+            check_input(self, params, input.mean(), input.cov()).map(|()| {
+                Box::new(AffineAdjoint {
+                    moments: affine_moments(&self.a, &self.b, input.mean(), input.cov()),
+                    a: self.a.clone(),
+                }) as Box<dyn MomentAdjoint>
+            }),
+        )
+    }
+}
+
+/// [`Affine`]'s adjoint: the map and the moments it gave.
+#[derive(Debug)]
+struct AffineAdjoint {
+    moments: Moments<f64>,
+    a: DMatrix<f64>,
+}
+
+impl MomentAdjoint for AffineAdjoint {
+    fn moments(&self) -> &Moments<f64> {
+        &self.moments
+    }
+
+    fn vjp(&self, bar: &Moments<f64>) -> Result<InputAdjoint> {
+        check_adjoint_shape(&self.moments, bar)?;
+        let mut cov = self.a.tr_mul(&(&bar.cov * &self.a));
+        symmetrise(&mut cov);
+        Ok(InputAdjoint {
+            mean: self.a.tr_mul(&bar.mean),
+            cov,
+            params: DVector::zeros(0),
+        })
     }
 }
 
