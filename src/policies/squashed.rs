@@ -1,9 +1,8 @@
 //! A policy squashed to its bounds by gSat (pilco's conCat(con, gSat)).
 
-use crate::belief::{Gaussian, Moments, append_moments};
+use crate::belief::{Gaussian, Moments};
 use crate::derivatives::{
-    InputAdjoint, MomentAdjoint, VectorFn, check_adjoint_shape, jacobian, moment_jacobian_at,
-    pack_lower, unpack_lower,
+    InputAdjoint, MomentAdjoint, MomentJacobian, check_adjoint_shape, moment_jacobian_at,
 };
 use crate::error::{Error, Result};
 use crate::node::{
@@ -17,8 +16,9 @@ use serde::{Deserialize, Serialize};
 /// u = u_max ∘ (9 sin v + sin 3v)/8 with v = inner(x).
 ///
 /// The moments pass a Gaussian approximation between the two parts, exactly as
-/// pilco-matlab: the joint of [x; v] is moment matched, then [`SinSat`] is applied to
-/// the v block, and C = [I, C_v] C_sat. Parameters are the inner policy's.
+/// pilco-matlab: v is moment matched, [`SinSat`] is applied to N(M_v, S_v), and
+/// C = C_v C_sat (pilco-matlab's [I, C_v] C̃ on the joint of [x; v], whose x rows are
+/// zero). Parameters are the inner policy's.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Squashed<P> {
     inner: P,
@@ -74,13 +74,13 @@ impl<P: ExactMoments + Sync> ExactMoments for Squashed<P> {
     ) -> Result<Moments<T>> {
         check_input(self, Some(p), m, s)?;
         let v = self.inner.moments_with(p, m, s)?;
-        squash(&self.max_u, &v, m, s)
+        squash(&self.max_u, &v)
     }
 
     fn moments<T: Scalar>(&self, m: &DVector<T>, s: &DMatrix<T>) -> Result<Moments<T>> {
         check_input::<_, T>(self, None, m, s)?;
         let v = self.inner.moments(m, s)?;
-        squash(&self.max_u, &v, m, s)
+        squash(&self.max_u, &v)
     }
 
     /// The inner policy's adjoint (hand-derived where it has one, dense otherwise)
@@ -111,51 +111,31 @@ impl<P: ExactMoments + Sync> Squashed<P> {
                 params,
             )?),
         };
-        let d = input.dim();
-        let mut x = inner.moments().flatten();
-        let nv = x.len();
-        x.extend(input.mean().iter());
-        x.extend(pack_lower(input.cov()));
-        let step = SquashStep {
-            max_u: &self.max_u,
-            d,
-            nv,
-        };
-        let (flat, jac) = jacobian(&step, &x)?;
+        let v = inner.moments();
+        let sat = moment_jacobian_at(&saturation(&self.max_u)?, &v.mean, &v.cov, None)?;
         Ok(Box::new(SquashedAdjoint {
-            moments: Moments::unflatten(&flat, d, self.max_u.len()),
-            jac,
+            moments: combine(sat.moments.clone(), &v.io),
+            sat,
             inner,
-            d,
         }))
     }
 }
 
-/// The squashing step as a function of [flatten(inner moments); m; packed s].
-struct SquashStep<'a> {
-    max_u: &'a [f64],
-    d: usize,
-    nv: usize,
+/// gSat on the inner output alone: the squashed moments depend on the input only
+/// through the inner moments.
+fn saturation(max_u: &[f64]) -> Result<SinSat> {
+    let u = max_u.len();
+    SinSat::new(u, (0..u).collect(), max_u.to_vec())
 }
 
-impl VectorFn for SquashStep<'_> {
-    fn eval<T: Scalar>(&self, x: &[T]) -> Result<Vec<T>> {
-        let (d, nv) = (self.d, self.nv);
-        let v = Moments::unflatten(&x[..nv], d, self.max_u.len());
-        let m = DVector::from_column_slice(&x[nv..nv + d]);
-        let s = unpack_lower(&x[nv + d..], d);
-        Ok(squash(self.max_u, &v, &m, &s)?.flatten())
-    }
-}
-
-/// The adjoint of [`Squashed`]: the squashing step's Jacobian, then the inner adjoint.
+/// The adjoint of [`Squashed`]: gSat's dense Jacobian on the inner output (u + u(u+1)/2
+/// dual directions), then the inner adjoint.
 #[derive(Debug)]
 struct SquashedAdjoint {
     moments: Moments<f64>,
-    /// ∂ flatten(u moments) / ∂[flatten(v moments); m; packed s].
-    jac: DMatrix<f64>,
+    /// gSat's moments and Jacobian at N(M_v, S_v).
+    sat: MomentJacobian,
     inner: Box<dyn MomentAdjoint>,
-    d: usize,
 }
 
 impl MomentAdjoint for SquashedAdjoint {
@@ -165,49 +145,38 @@ impl MomentAdjoint for SquashedAdjoint {
 
     fn vjp(&self, bar: &Moments<f64>) -> Result<InputAdjoint> {
         check_adjoint_shape(&self.moments, bar)?;
-        let d = self.d;
-        let w = self.jac.tr_mul(&DVector::from_vec(bar.flatten()));
-        let inner_moments = self.inner.moments();
-        let nv = inner_moments.flatten().len();
-        let v_bar = Moments::unflatten(&w.as_slice()[..nv], d, inner_moments.mean.len());
-        let mut adj = self.inner.vjp(&v_bar)?;
-        adj.mean += w.rows(nv, d);
-        let mut k = nv + d;
-        for b in 0..d {
-            for a in b..d {
-                if a == b {
-                    adj.cov[(a, a)] += w[k];
-                } else {
-                    adj.cov[(a, b)] += 0.5 * w[k];
-                    adj.cov[(b, a)] += 0.5 * w[k];
-                }
-                k += 1;
-            }
-        }
-        Ok(adj)
+        // C = C_v C_sat.
+        let c_v = &self.inner.moments().io;
+        let sat_bar = Moments {
+            mean: bar.mean.clone(),
+            cov: bar.cov.clone(),
+            io: c_v.tr_mul(&bar.io),
+        };
+        let sat = self.sat.vjp(&sat_bar)?;
+        let v_bar = Moments {
+            mean: sat.mean,
+            cov: sat.cov,
+            io: &bar.io * self.sat.moments.io.transpose(),
+        };
+        self.inner.vjp(&v_bar)
     }
 }
 
-fn squash<T: Scalar>(
-    max_u: &[f64],
-    v: &Moments<T>,
-    m: &DVector<T>,
-    s: &DMatrix<T>,
-) -> Result<Moments<T>> {
-    let d = m.len();
-    let u = max_u.len();
-    let idx: Vec<usize> = (0..d).collect();
-    let (jm, js) = append_moments(m, s, &idx, v);
-    let sat = SinSat::new(d + u, (d..d + u).collect(), max_u.to_vec())?;
-    let r = sat.moments_with(&[], &jm, &js)?;
-    // C = [I, C_v] R
-    let mut io = r.io.rows(0, d).into_owned();
-    io += &v.io * r.io.rows(d, u);
-    Ok(Moments {
-        mean: r.mean,
-        cov: r.cov,
-        io,
-    })
+/// The squashed moments from gSat's moments on N(M_v, S_v) and the inner C_v: the
+/// mean and covariance are gSat's, and C = C_v C_sat (pilco-matlab's C = [I, C_v] C̃
+/// on the joint of [x; v], whose x rows are zero because gSat reads v alone).
+fn combine<T: Scalar>(sat: Moments<T>, c_v: &DMatrix<T>) -> Moments<T> {
+    Moments {
+        io: c_v * &sat.io,
+        ..sat
+    }
+}
+
+fn squash<T: Scalar>(max_u: &[f64], v: &Moments<T>) -> Result<Moments<T>> {
+    Ok(combine(
+        saturation(max_u)?.moments_with(&[], &v.mean, &v.cov)?,
+        &v.io,
+    ))
 }
 
 impl<P: ExactMoments + Evaluate + Sync> Evaluate for Squashed<P> {
