@@ -66,7 +66,7 @@ fn main() -> propel::Result<()> {
     // 1. A GP on n random transitions of the cart-pole.
     let cart_pole = CartPole::default();
     let (states, actions, next) =
-        random_transitions(&cart_pole, n, &[1.0, 2.0, 6.0, PI], 10.0, 0.1, &mut rng);
+        random_transitions(&cart_pole, n, &[1.0, 2.0, 6.0, PI], 10.0, 0.1, &mut rng)?;
     let layout = PilcoLayout::cart_pole();
     let (inputs, targets) = layout.model_data(&states, &actions, &next)?;
     let options = TrainingOptions {

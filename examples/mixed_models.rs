@@ -109,7 +109,7 @@ fn main() -> propel::Result<()> {
         10.0,
         0.1,
         &mut rng,
-    );
+    )?;
     let (inputs, targets) = layout.model_data(&states, &actions, &next)?;
 
     // The cart by BLR on random Fourier features.

@@ -782,6 +782,130 @@ fn bad_inputs_give_typed_errors() {
 }
 
 /// JSON round trip of a value.
+/// y = k·x with k a parameter, whose hand adjoint (wrongly) never covers k: a plan
+/// that marks it must refuse to return a gradient rather than a zero.
+#[derive(Debug)]
+struct ForgetfulScale;
+
+impl Node for ForgetfulScale {
+    fn name(&self) -> &'static str {
+        "ForgetfulScale"
+    }
+    fn input_dim(&self) -> usize {
+        1
+    }
+    fn output_dim(&self) -> usize {
+        1
+    }
+    fn params(&self) -> Vec<f64> {
+        vec![0.9]
+    }
+}
+
+impl ExactMoments for ForgetfulScale {
+    fn moments_with<T: propel::scalar::Scalar>(
+        &self,
+        p: &[T],
+        m: &DVector<T>,
+        s: &DMatrix<T>,
+    ) -> propel::Result<Moments<T>> {
+        propel::node::check_input(self, Some(p), m, s)?;
+        Ok(Moments {
+            mean: m * p[0],
+            cov: s * (p[0] * p[0]),
+            io: DMatrix::from_element(1, 1, p[0]),
+        })
+    }
+
+    fn moments_with_adjoint(
+        &self,
+        _params: Option<&[f64]>,
+        input: &Gaussian,
+    ) -> Option<propel::Result<Box<dyn propel::derivatives::MomentAdjoint>>> {
+        let dense = propel::derivatives::moment_jacobian_at(self, input.mean(), input.cov(), None);
+        Some(dense.map(|j| Box::new(j) as Box<dyn propel::derivatives::MomentAdjoint>))
+    }
+}
+
+impl Evaluate for ForgetfulScale {
+    fn evaluate_with<T: propel::scalar::Scalar>(
+        &self,
+        p: &[T],
+        x: &DVector<T>,
+    ) -> propel::Result<propel::node::Prediction<T>> {
+        Ok(propel::node::Prediction::point(x * p[0]))
+    }
+}
+
+/// The places issue 14 found by reading the code, each now a typed error: layout
+/// indices, ragged checkpoint rows (unit test in `transitions.rs`), the integrator's
+/// state length, the fantasy sampler's input width, flattened moments and packed
+/// triangles of the wrong length, and a marked node whose adjoint lacks its
+/// parameters.
+#[test]
+fn unchecked_places_found_by_reading_give_typed_errors() {
+    use propel::Error;
+    use propel::graph::{GraphBuilder, PilcoLayout, Strategy, pilco_graph};
+    let mut layout = PilcoLayout::cart_pole();
+    layout.angles = vec![7];
+    assert!(matches!(
+        layout.augment(&[0.0; 4]),
+        Err(Error::InvalidArgument { .. })
+    ));
+    let layout = PilcoLayout::cart_pole();
+    assert!(matches!(
+        layout.augment(&[0.0; 3]),
+        Err(Error::DimensionMismatch { .. })
+    ));
+    let mut far = PilcoLayout::cart_pole();
+    far.differences.push(4);
+    let mut rng = StdRng::seed_from_u64(3);
+    let policy = rbf(&mut rng, 5, 1);
+    let dynamics = gp(&mut rng, 6, 4);
+    let cost = SaturatingCost::new(DVector::zeros(4), DMatrix::identity(4, 4)).expect("cost");
+    assert!(matches!(
+        pilco_graph(&far, policy, dynamics.clone(), cost),
+        Err(Error::InvalidArgument { .. })
+    ));
+    let cp = propel::env::CartPole::default();
+    assert!(matches!(
+        propel::env::rk4_step(&cp, &[0.0; 3], &[0.0], 0.1, 10),
+        Err(Error::DimensionMismatch { .. })
+    ));
+    assert!(propel::env::rk4_step(&cp, &[0.0; 4], &[0.0], f64::NAN, 10).is_err());
+    use propel::models::fantasy::{FunctionSampler, GpFantasySampler};
+    let mut sampler = GpFantasySampler::<f64>::new(dynamics.summary().clone(), 2).expect("sampler");
+    assert!(matches!(
+        sampler.draw(&DMatrix::zeros(2, 5), &DMatrix::zeros(2, 4)),
+        Err(Error::DimensionMismatch { .. })
+    ));
+    assert!(
+        sampler
+            .draw(&DMatrix::zeros(2, 6), &DMatrix::zeros(2, 4))
+            .is_ok()
+    );
+    assert!(Moments::<f64>::unflatten(&[0.0; 5], 2, 1).is_err());
+    assert!(Moments::<f64>::unflatten(&[0.0; 4], 2, 1).is_ok());
+    assert!(propel::derivatives::unpack_lower(&[0.0; 2], 2).is_err());
+    // A marked node whose adjoint has no parameter entries.
+    let mut g = GraphBuilder::new(1);
+    let x = g.state();
+    let y = g.node("scale", ForgetfulScale, &x).expect("node");
+    g.set_next_state(&y).expect("next");
+    g.cost(
+        "cost",
+        SaturatingCost::new(DVector::zeros(1), DMatrix::identity(1, 1)).expect("c"),
+        &y,
+    )
+    .expect("cost");
+    g.mark("scale").expect("mark");
+    let plan = g.compile(&[Strategy::Exact]).expect("plan");
+    let x0 =
+        Gaussian::new(DVector::from_element(1, 1.0), DMatrix::identity(1, 1) * 0.1).expect("x0");
+    let err = plan.rollout_with_gradient(&x0, 3).unwrap_err();
+    assert!(err.to_string().contains("scale"), "{err}");
+}
+
 fn round_trip<T: serde::Serialize + serde::de::DeserializeOwned>(v: &T) -> T {
     serde_json::from_str(&serde_json::to_string(v).expect("serialise")).expect("deserialise")
 }

@@ -19,7 +19,8 @@ pub fn cart_pole_data(n: usize, rng: &mut StdRng) -> (DMatrix<f64>, DMatrix<f64>
         10.0,
         0.1,
         rng,
-    );
+    )
+    .expect("cart-pole transitions");
     next.iter_mut()
         .for_each(|v| *v += 0.01 * rng.random_range(-1.0..1.0));
     PilcoLayout::cart_pole()

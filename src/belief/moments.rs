@@ -1,5 +1,6 @@
 //! The moments a node returns for a Gaussian input.
 
+use crate::error::{Error, Result};
 use crate::scalar::Scalar;
 use nalgebra::{DMatrix, DVector};
 
@@ -31,13 +32,22 @@ impl<T: Scalar> Moments<T> {
             .collect()
     }
 
-    /// Inverse of [`flatten`](Self::flatten) for input dimension `d`, output `e`.
-    pub fn unflatten(flat: &[T], d: usize, e: usize) -> Self {
-        Moments {
+    /// Inverse of [`flatten`](Self::flatten) for input dimension `d`, output `e`; an
+    /// error unless `flat` has exactly e + e² + d·e entries.
+    pub fn unflatten(flat: &[T], d: usize, e: usize) -> Result<Self> {
+        let want = e + e * e + d * e;
+        if flat.len() != want {
+            return Err(Error::dims(
+                "flattened moments (E + E² + D·E)",
+                want,
+                flat.len(),
+            ));
+        }
+        Ok(Moments {
             mean: DVector::from_column_slice(&flat[..e]),
             cov: DMatrix::from_column_slice(e, e, &flat[e..e + e * e]),
-            io: DMatrix::from_column_slice(d, e, &flat[e + e * e..e + e * e + d * e]),
-        }
+            io: DMatrix::from_column_slice(d, e, &flat[e + e * e..]),
+        })
     }
 
     /// Cov[x, y] = Σ C for the input covariance `s`.

@@ -192,7 +192,8 @@ impl ExactMoments for SaturatingCost {
         saturating_moments(&self.target.map(T::cst), &self.weight.map(T::cst), m, s)
     }
 
-    /// The hand-derived adjoint ([`SaturatingAdjoint`]'s formulas).
+    /// The hand-derived adjoint (pilco-matlab's lossSat derivatives applied to the
+    /// output adjoint).
     fn moments_with_adjoint(
         &self,
         params: Option<&[f64]>,

@@ -2,7 +2,7 @@
 
 use super::{VectorFn, jacobian};
 use crate::belief::{Gaussian, Moments};
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::node::ExactMoments;
 use crate::scalar::Scalar;
 use nalgebra::{DMatrix, DMatrixView, DVector};
@@ -97,7 +97,7 @@ impl<F: GaussianMap> VectorFn for Adapter<'_, F> {
     fn eval<T: Scalar>(&self, x: &[T]) -> Result<Vec<T>> {
         let d = self.d;
         let m = DVector::from_column_slice(&x[..d]);
-        let s = unpack_lower(&x[d..], d);
+        let s = unpack_lower(&x[d..], d)?;
         let k = d + d * (d + 1) / 2;
         let p = if self.params { Some(&x[k..]) } else { None };
         Ok(self.map.map(p, &m, &s)?.flatten())
@@ -168,7 +168,7 @@ pub fn gaussian_map_jacobian<F: GaussianMap + Sync>(
         params: params.is_some(),
     };
     let (flat, jac) = jacobian(&adapter, &x)?;
-    let moments = Moments::unflatten(&flat, d, map.output_dim());
+    let moments = Moments::unflatten(&flat, d, map.output_dim())?;
     let dm = jac.columns(0, d).into_owned();
     let ds = packed_to_full_columns(&jac, d, d);
     let k = d + d * (d + 1) / 2;
@@ -195,8 +195,15 @@ pub fn pack_lower<T: Scalar>(s: &DMatrix<T>) -> Vec<T> {
 }
 
 /// Inverse of [`pack_lower`]: the symmetric d×d matrix from its packed lower triangle
-/// (the first d(d+1)/2 entries of `x`).
-pub fn unpack_lower<T: Scalar>(x: &[T], d: usize) -> DMatrix<T> {
+/// (the first d(d+1)/2 entries of `x`; an error when there are fewer).
+pub fn unpack_lower<T: Scalar>(x: &[T], d: usize) -> Result<DMatrix<T>> {
+    if x.len() < d * (d + 1) / 2 {
+        return Err(Error::dims(
+            "packed lower triangle (d(d+1)/2 entries)",
+            d * (d + 1) / 2,
+            x.len(),
+        ));
+    }
     let mut s = DMatrix::zeros(d, d);
     let mut k = 0;
     for b in 0..d {
@@ -206,7 +213,7 @@ pub fn unpack_lower<T: Scalar>(x: &[T], d: usize) -> DMatrix<T> {
             k += 1;
         }
     }
-    s
+    Ok(s)
 }
 
 /// Converts the d(d+1)/2 Jacobian columns of a packed covariance, starting at column

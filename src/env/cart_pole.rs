@@ -85,8 +85,8 @@ mod tests {
     fn substeps_converge_to_1e_6_over_a_control_step() {
         let cp = CartPole::default();
         let x = [0.1, -0.5, 2.0, 1.0];
-        let fine = rk4_step(&cp, &x, &[5.0], 0.1, 1000);
-        let used = rk4_step(&cp, &x, &[5.0], 0.1, 10);
+        let fine = rk4_step(&cp, &x, &[5.0], 0.1, 1000).unwrap();
+        let used = rk4_step(&cp, &x, &[5.0], 0.1, 10).unwrap();
         let err = fine
             .iter()
             .zip(&used)

@@ -5,8 +5,11 @@
 //! use propel::env::{CartPole, Dynamics, rk4_step};
 //! let cp = CartPole::default();
 //! // Hanging still with no force stays still.
-//! let x = rk4_step(&cp, &[0.0; 4], &[0.0], 0.1, 10);
+//! let x = rk4_step(&cp, &[0.0; 4], &[0.0], 0.1, 10)?;
 //! assert!(x.iter().all(|v| v.abs() < 1e-12));
+//! // A state of the wrong length is a typed error.
+//! assert!(rk4_step(&cp, &[0.0; 3], &[0.0], 0.1, 10).is_err());
+//! # Ok::<(), propel::Error>(())
 //! ```
 
 mod cart_double_pendulum;
@@ -15,6 +18,7 @@ mod double_pendulum;
 mod pendulum;
 mod system;
 
+use crate::error::{Error, Result};
 use nalgebra::DMatrix;
 use rand::{Rng, RngExt};
 
@@ -35,14 +39,24 @@ pub trait Dynamics {
 }
 
 /// One zero-order-hold step of length `dt`: classical fourth-order Runge–Kutta with
-/// `substeps` equal substeps (the action is held constant).
+/// `substeps` equal substeps (the action is held constant). An error when x or u is
+/// not of the system's dimension, or dt is not finite.
 pub fn rk4_step<D: Dynamics + ?Sized>(
     sys: &D,
     x: &[f64],
     u: &[f64],
     dt: f64,
     substeps: usize,
-) -> Vec<f64> {
+) -> Result<Vec<f64>> {
+    if x.len() != sys.state_dim() {
+        return Err(Error::dims("rk4_step state", sys.state_dim(), x.len()));
+    }
+    if u.len() != sys.action_dim() {
+        return Err(Error::dims("rk4_step action", sys.action_dim(), u.len()));
+    }
+    if !dt.is_finite() {
+        return Err(Error::invalid("rk4_step dt", format!("{dt} is not finite")));
+    }
     let n = x.len();
     let h = dt / substeps.max(1) as f64;
     let mut s = x.to_vec();
@@ -71,12 +85,13 @@ pub fn rk4_step<D: Dynamics + ?Sized>(
             s[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
         }
     }
-    s
+    Ok(s)
 }
 
 /// `n` transitions from states drawn uniformly from [−h_k, h_k] (`state_half_widths`)
 /// and actions uniformly from [−u_max, u_max], one zero-order-hold step of `dt` each
-/// (RK4, 10 substeps): the rows of (states, actions, next states).
+/// (RK4, 10 substeps): the rows of (states, actions, next states). An error when dt
+/// is not finite.
 pub fn random_transitions<D: Dynamics + ?Sized, R: Rng + ?Sized>(
     sys: &D,
     n: usize,
@@ -84,7 +99,7 @@ pub fn random_transitions<D: Dynamics + ?Sized, R: Rng + ?Sized>(
     u_max: f64,
     dt: f64,
     rng: &mut R,
-) -> (DMatrix<f64>, DMatrix<f64>, DMatrix<f64>) {
+) -> Result<(DMatrix<f64>, DMatrix<f64>, DMatrix<f64>)> {
     let (d, u) = (sys.state_dim(), sys.action_dim());
     let states = DMatrix::from_fn(n, d, |_, k| {
         let h = state_half_widths.get(k).copied().unwrap_or(1.0).abs();
@@ -105,10 +120,10 @@ pub fn random_transitions<D: Dynamics + ?Sized, R: Rng + ?Sized>(
     for r in 0..n {
         let x: Vec<f64> = states.row(r).iter().copied().collect();
         let a: Vec<f64> = actions.row(r).iter().copied().collect();
-        let x1 = rk4_step(sys, &x, &a, dt, 10);
+        let x1 = rk4_step(sys, &x, &a, dt, 10)?;
         next.row_mut(r).copy_from_slice(&x1);
     }
-    (states, actions, next)
+    Ok((states, actions, next))
 }
 
 /// |E(x_T) − E(x₀)| / max(|E(x₀)|, 1) after `steps` unforced control steps of `dt` with
@@ -126,7 +141,7 @@ pub(crate) fn energy_drift<D: Dynamics>(
     let e0 = energy(x0);
     let mut x = x0.to_vec();
     for _ in 0..steps {
-        x = rk4_step(sys, &x, &u, dt, substeps);
+        x = rk4_step(sys, &x, &u, dt, substeps).expect("a state of the system's size");
     }
     (energy(&x) - e0).abs() / e0.abs().max(1.0)
 }

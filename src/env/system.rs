@@ -132,7 +132,7 @@ impl<D: Dynamics> System for OdeSystem<D> {
         if u.len() != self.action_dim() {
             return Err(Error::dims("action", self.action_dim(), u.len()));
         }
-        let next = rk4_step(&self.dynamics, x, u, self.dt, self.substeps);
+        let next = rk4_step(&self.dynamics, x, u, self.dt, self.substeps)?;
         if let Some(i) = next.iter().position(|v| !v.is_finite()) {
             return Err(Error::NonFinite {
                 context: "simulated state".into(),
@@ -159,7 +159,7 @@ mod tests {
     /// The substeps used are accurate to 1e-6 over one control step from a lively
     /// state (fast swinging, the largest action).
     fn accurate<D: Dynamics>(sys: &OdeSystem<D>, x: &[f64], u: &[f64]) {
-        let fine = rk4_step(&sys.dynamics, x, u, sys.dt, 2000);
+        let fine = rk4_step(&sys.dynamics, x, u, sys.dt, 2000).expect("step");
         let used = sys.step(x, u).expect("step");
         let err = fine
             .iter()

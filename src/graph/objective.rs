@@ -66,7 +66,7 @@ struct Term<'a, O: ?Sized> {
 impl<O: BeliefObjective + ?Sized> VectorFn for Term<'_, O> {
     fn eval<T: Scalar>(&self, x: &[T]) -> Result<Vec<T>> {
         let m = DVector::from_column_slice(&x[..self.d]);
-        let s = unpack_lower(&x[self.d..], self.d);
+        let s = unpack_lower(&x[self.d..], self.d)?;
         Ok(vec![self.objective.term(self.t, &m, &s)?])
     }
 }

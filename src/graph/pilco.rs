@@ -35,14 +35,73 @@ impl PilcoLayout {
         }
     }
 
-    /// [x; sin θ₁, cos θ₁, …]: the state augmented as the graph's `trig` node does.
-    pub fn augment(&self, x: &[f64]) -> Vec<f64> {
+    /// Dimension of the augmented state [x; sin θ₁, cos θ₁, …].
+    pub fn augmented_dim(&self) -> usize {
+        self.state_dim + 2 * self.angles.len()
+    }
+
+    /// Checks every index: angles and differences inside the state, the policy's
+    /// and the model's inputs inside the augmented state, and no index listed twice
+    /// in one list.
+    pub fn check(&self) -> Result<()> {
+        let aug = self.augmented_dim();
+        for (what, list, bound) in [
+            ("angles", &self.angles, self.state_dim),
+            ("differences", &self.differences, self.state_dim),
+            ("policy_inputs", &self.policy_inputs, aug),
+            ("dynamics_inputs", &self.dynamics_inputs, aug),
+        ] {
+            for (k, &i) in list.iter().enumerate() {
+                if i >= bound {
+                    return Err(crate::Error::invalid(
+                        format!("PilcoLayout {what}"),
+                        format!("index {i} outside 0..{bound}"),
+                    ));
+                }
+                if list[..k].contains(&i) {
+                    return Err(crate::Error::invalid(
+                        format!("PilcoLayout {what}"),
+                        format!("index {i} listed twice"),
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// [x; sin θ₁, cos θ₁, …]: the state augmented as the graph's `trig` node does
+    /// (an error when x is not of the state's dimension or the layout is invalid).
+    pub fn augment(&self, x: &[f64]) -> Result<Vec<f64>> {
+        self.check()?;
+        if x.len() != self.state_dim {
+            return Err(crate::Error::dims(
+                "PilcoLayout state",
+                self.state_dim,
+                x.len(),
+            ));
+        }
         let mut a = x.to_vec();
         for &i in &self.angles {
             a.push(x[i].sin());
             a.push(x[i].cos());
         }
-        a
+        Ok(a)
+    }
+
+    /// `indices` of the augmented state of x.
+    pub fn select(&self, x: &[f64], indices: &[usize]) -> Result<Vec<f64>> {
+        let aug = self.augment(x)?;
+        indices
+            .iter()
+            .map(|&i| {
+                aug.get(i).copied().ok_or_else(|| {
+                    crate::Error::invalid(
+                        "augmented state index",
+                        format!("{i} outside 0..{}", aug.len()),
+                    )
+                })
+            })
+            .collect()
     }
 
     /// GP training data from transitions (xₜ, uₜ) → xₜ₊₁ (rows of `states`,
@@ -71,14 +130,12 @@ impl PilcoLayout {
         let mut targets = DMatrix::zeros(n, d0);
         for r in 0..n {
             let x: Vec<f64> = states.row(r).iter().copied().collect();
-            let aug = self.augment(&x);
-            for (c, &i) in self.dynamics_inputs.iter().enumerate() {
-                inputs[(r, c)] = *aug.get(i).ok_or_else(|| {
-                    crate::Error::invalid(
-                        "dynamics_inputs",
-                        format!("index {i} outside the augmented state"),
-                    )
-                })?;
+            for (c, v) in self
+                .select(&x, &self.dynamics_inputs)?
+                .into_iter()
+                .enumerate()
+            {
+                inputs[(r, c)] = v;
             }
             for c in 0..u {
                 inputs[(r, k + c)] = actions[(r, c)];
@@ -129,6 +186,7 @@ where
     G: ExactMoments + Evaluate + Send + Sync + std::fmt::Debug + 'static,
     C: ExactMoments + Evaluate + Send + Sync + std::fmt::Debug + 'static,
 {
+    layout.check()?;
     let d0 = layout.state_dim;
     let mut g = GraphBuilder::new(d0);
     let x = g.state();
@@ -143,9 +201,7 @@ where
         p[(k, d0 + k)] = 1.0;
     }
     for &k in &layout.differences {
-        if k < d0 {
-            p[(k, k)] = 1.0;
-        }
+        p[(k, k)] = 1.0;
     }
     let x_delta = g.concat(&[&x, &delta]);
     let next = g.node("next state", Affine::new(p, DVector::zeros(d0))?, &x_delta)?;

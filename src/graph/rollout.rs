@@ -251,11 +251,24 @@ impl Plan {
                 source: Box::new(e),
             })?;
             let (m_in, s_in) = (&adj.mean, &adj.cov);
-            if let Some(range) = n.binding.range(t)
-                && let Some(g) = grad.get_mut(range)
-            {
-                for (g, pi) in g.iter_mut().zip(adj.params.iter()) {
-                    *g += pi;
+            if let Some(range) = n.binding.range(t) {
+                // An adjoint without the marked parameters' entries would otherwise
+                // give a zero gradient without a word.
+                if adj.params.len() != range.len() {
+                    return Err(Error::Rollout {
+                        node: n.name.clone(),
+                        step: t,
+                        source: Box::new(Error::dims(
+                            "parameter adjoint (the node's marked parameters)",
+                            range.len(),
+                            adj.params.len(),
+                        )),
+                    });
+                }
+                if let Some(g) = grad.get_mut(range) {
+                    for (g, pi) in g.iter_mut().zip(adj.params.iter()) {
+                        *g += pi;
+                    }
                 }
             }
             // The joint before the node: add the input adjoints.

@@ -36,16 +36,25 @@ fn tangent_moments(
     s: &DMatrix<Chunk>,
     block: Option<std::ops::Range<usize>>,
     start: usize,
-) -> Moments<Chunk> {
+) -> Result<Moments<Chunk>> {
     let d = m.len();
     let e = jac.moments.mean.len();
     let dm = DMatrix::from_fn(d, CHUNK, |i, j| eps(&m[i])[j]);
     let ds = DMatrix::from_fn(d * d, CHUNK, |k, j| eps(&s[k])[j]);
     let mut out = &jac.dm * dm + &jac.ds * ds;
     if let Some(block) = block {
+        // A marked node whose Jacobian lacks its parameter columns would otherwise
+        // give a zero gradient without a word.
+        if jac.dp.ncols() != block.len() {
+            return Err(Error::dims(
+                "parameter Jacobian columns (the node's marked parameters)",
+                block.len(),
+                jac.dp.ncols(),
+            ));
+        }
         for j in 0..CHUNK {
             let i = start + j;
-            if block.contains(&i) && jac.dp.ncols() == block.len() {
+            if block.contains(&i) {
                 out.column_mut(j)
                     .axpy(1.0, &jac.dp.column(i - block.start), 1.0);
             }
@@ -226,7 +235,7 @@ impl Plan {
                         .and_then(|c| c.get(index))
                         .and_then(Option::as_ref)
                         .ok_or_else(|| wrap(Error::invalid("cache", "no Jacobian recorded")))?;
-                    tangent_moments(jac, &m, &s, n.binding.range(t), start)
+                    tangent_moments(jac, &m, &s, n.binding.range(t), start).map_err(wrap)?
                 };
                 let flat = y.re().flatten();
                 if let Some(i) = flat.iter().position(|v| !v.is_finite()) {

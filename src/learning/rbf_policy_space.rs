@@ -85,9 +85,9 @@ impl RbfPolicySpace {
         }
         let mut centres = DMatrix::zeros(n, d);
         for r in 0..n {
-            let aug = layout.augment(&system.reset(rng)?);
-            for (k, &i) in layout.policy_inputs.iter().enumerate() {
-                centres[(r, k)] = aug[i];
+            let x = layout.select(&system.reset(rng)?, &layout.policy_inputs)?;
+            for (k, v) in x.into_iter().enumerate() {
+                centres[(r, k)] = v;
             }
         }
         let targets = DMatrix::from_fn(n, u, |_, _| 0.1 * rng.sample::<f64, _>(StandardNormal));
@@ -101,9 +101,7 @@ impl RbfPolicySpace {
 
     /// The action of `policy` at the observed state `obs`.
     pub fn act(&self, policy: &Squashed<RbfPolicy>, obs: &[f64]) -> Result<Vec<f64>> {
-        let aug = self.layout.augment(obs);
-        let inputs = &self.layout.policy_inputs;
-        let x = DVector::from_iterator(inputs.len(), inputs.iter().map(|&i| aug[i]));
+        let x = DVector::from_vec(self.layout.select(obs, &self.layout.policy_inputs)?);
         Ok(policy.evaluate(&x)?.mean.iter().copied().collect())
     }
 }

@@ -1,6 +1,6 @@
 //! The data an algorithm learns its dynamics model from: observed transitions.
 
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::graph::PilcoLayout;
 use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
@@ -39,14 +39,37 @@ impl Transitions {
     /// state differences.
     pub fn model_data(&self, layout: &PilcoLayout) -> Result<(DMatrix<f64>, DMatrix<f64>)> {
         layout.model_data(
-            &matrix(&self.states),
-            &matrix(&self.actions),
-            &matrix(&self.next),
+            &matrix("transition states", &self.states)?,
+            &matrix("transition actions", &self.actions)?,
+            &matrix("transition successor states", &self.next)?,
         )
     }
 }
 
-fn matrix(rows: &[Vec<f64>]) -> DMatrix<f64> {
+/// The rows as a matrix; an error naming the first row whose length differs from the
+/// first row's (a hand-edited or corrupted checkpoint).
+fn matrix(what: &str, rows: &[Vec<f64>]) -> Result<DMatrix<f64>> {
     let c = rows.first().map_or(0, Vec::len);
-    DMatrix::from_fn(rows.len(), c, |r, k| rows[r][k])
+    if let Some((r, row)) = rows.iter().enumerate().find(|(_, row)| row.len() != c) {
+        return Err(Error::dims(format!("{what}: row {r}"), c, row.len()));
+    }
+    Ok(DMatrix::from_fn(rows.len(), c, |r, k| rows[r][k]))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ragged_rows_give_a_typed_error_naming_the_row() {
+        let mut t = Transitions::default();
+        t.push(vec![0.0; 4], vec![0.0], vec![0.0; 4]);
+        t.push(vec![0.0; 4], vec![0.0], vec![0.0; 4]);
+        t.states[1].pop();
+        let err = t.model_data(&PilcoLayout::cart_pole()).unwrap_err();
+        assert!(err.to_string().contains("row 1"), "{err}");
+        t.states[1].push(0.0);
+        t.next.pop();
+        assert!(t.model_data(&PilcoLayout::cart_pole()).is_err());
+    }
 }

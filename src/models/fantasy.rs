@@ -93,6 +93,14 @@ impl<T: Scalar> FunctionSampler<T> for GpFantasySampler<T> {
                 n_p,
             ));
         }
+        let want_d = self.summary.log_hyp.nrows().saturating_sub(2);
+        if d != want_d {
+            return Err(Error::dims(
+                "fantasy sampler inputs (columns = the GP's input dimension)",
+                want_d,
+                d,
+            ));
+        }
         if z.nrows() != n_p || z.ncols() != e {
             return Err(Error::dims(
                 "fantasy sampler normals (columns = outputs)",
