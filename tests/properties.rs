@@ -887,6 +887,13 @@ fn unchecked_places_found_by_reading_give_typed_errors() {
     assert!(Moments::<f64>::unflatten(&[0.0; 5], 2, 1).is_err());
     assert!(Moments::<f64>::unflatten(&[0.0; 4], 2, 1).is_ok());
     assert!(propel::derivatives::unpack_lower(&[0.0; 2], 2).is_err());
+    let (cols, io) = (DMatrix::<f64>::zeros(2, 1), DMatrix::<f64>::zeros(1, 1));
+    let joint = (DVector::<f64>::zeros(3), DMatrix::<f64>::zeros(3, 3));
+    assert!(propel::belief::append_adjoint(&cols, &io, &[1], &joint.0, &joint.1).is_ok());
+    assert!(propel::belief::append_adjoint(&cols, &io, &[2], &joint.0, &joint.1).is_err());
+    assert!(
+        propel::belief::append_adjoint(&cols, &io, &[1], &joint.0, &DMatrix::zeros(2, 2)).is_err()
+    );
     // A marked node whose adjoint has no parameter entries.
     let mut g = GraphBuilder::new(1);
     let x = g.state();

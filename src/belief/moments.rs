@@ -95,16 +95,50 @@ pub fn append_moments<T: Scalar>(
 /// adjoints of z's mean and covariance through the append rule alone, and the output
 /// adjoint (M̄, S̄, C̄) to hand to the node's own adjoint, whose input adjoint the
 /// caller then adds at `indices`. `cols` is Σ[:, idx] (d × indices) and `io` the
-/// node's C. The covariance adjoint is not symmetrised.
+/// node's C. The covariance adjoint is not symmetrised. An error when the shapes do
+/// not fit together or an index is outside z.
 pub fn append_adjoint(
     cols: &DMatrix<f64>,
     io: &DMatrix<f64>,
     indices: &[usize],
     mean_bar: &DVector<f64>,
     cov_bar: &DMatrix<f64>,
-) -> (DVector<f64>, DMatrix<f64>, Moments<f64>) {
+) -> Result<(DVector<f64>, DMatrix<f64>, Moments<f64>)> {
     let d = cols.nrows();
     let e = io.ncols();
+    for (what, want, got) in [
+        (
+            "append adjoint: Σ[:, idx] columns (= indices)",
+            indices.len(),
+            cols.ncols(),
+        ),
+        (
+            "append adjoint: C rows (= indices)",
+            indices.len(),
+            io.nrows(),
+        ),
+        ("append adjoint: joint mean adjoint", d + e, mean_bar.len()),
+        (
+            "append adjoint: joint covariance adjoint rows",
+            d + e,
+            cov_bar.nrows(),
+        ),
+        (
+            "append adjoint: joint covariance adjoint columns",
+            d + e,
+            cov_bar.ncols(),
+        ),
+    ] {
+        if want != got {
+            return Err(Error::dims(what, want, got));
+        }
+    }
+    if let Some(&i) = indices.iter().find(|&&i| i >= d) {
+        return Err(Error::invalid(
+            "append adjoint index",
+            format!("{i} outside 0..{d}"),
+        ));
+    }
     let x_bar = cov_bar.view((0, d), (d, e)) + cov_bar.view((d, 0), (e, d)).transpose();
     let out = Moments {
         mean: mean_bar.rows(d, e).into_owned(),
@@ -118,5 +152,5 @@ pub fn append_adjoint(
             z_cov[(row, i)] += cross_bar[(row, kk)];
         }
     }
-    (mean_bar.rows(0, d).into_owned(), z_cov, out)
+    Ok((mean_bar.rows(0, d).into_owned(), z_cov, out))
 }

@@ -265,7 +265,7 @@ impl MomentAdjoint for TrigSaturatingAdjoint {
         }
         let idx: Vec<usize> = (0..d0).collect();
         let (mut mean, mut cov, mut t_bar) =
-            append_adjoint(&self.cols, t_io, &idx, &jm_bar, &js_bar);
+            append_adjoint(&self.cols, t_io, &idx, &jm_bar, &js_bar)?;
         t_bar.io += c_bar * self.io6.rows(d0, 2).transpose();
         let t_adj = self.trig.vjp(&t_bar)?;
         mean += t_adj.mean;

@@ -243,27 +243,24 @@ impl Plan {
             let moments = r.adjoint.moments();
             // Adjoints of the node's outputs: M, S and C (through Cov[z, y] = Σ[:, I] C).
             // (mu and sig are the joint up to this node's outputs: d_old + e entries.)
-            let (mut mu_old, mut sig_old, bar) =
-                append_adjoint(&r.cross, &moments.io, &n.input, &mu, &sig);
-            let adj = r.adjoint.vjp(&bar).map_err(|e| Error::Rollout {
+            let wrap = |e: Error| Error::Rollout {
                 node: n.name.clone(),
                 step: t,
                 source: Box::new(e),
-            })?;
+            };
+            let (mut mu_old, mut sig_old, bar) =
+                append_adjoint(&r.cross, &moments.io, &n.input, &mu, &sig).map_err(wrap)?;
+            let adj = r.adjoint.vjp(&bar).map_err(wrap)?;
             let (m_in, s_in) = (&adj.mean, &adj.cov);
             if let Some(range) = n.binding.range(t) {
                 // An adjoint without the marked parameters' entries would otherwise
                 // give a zero gradient without a word.
                 if adj.params.len() != range.len() {
-                    return Err(Error::Rollout {
-                        node: n.name.clone(),
-                        step: t,
-                        source: Box::new(Error::dims(
-                            "parameter adjoint (the node's marked parameters)",
-                            range.len(),
-                            adj.params.len(),
-                        )),
-                    });
+                    return Err(wrap(Error::dims(
+                        "parameter adjoint (the node's marked parameters)",
+                        range.len(),
+                        adj.params.len(),
+                    )));
                 }
                 if let Some(g) = grad.get_mut(range) {
                     for (g, pi) in g.iter_mut().zip(adj.params.iter()) {
