@@ -11,11 +11,11 @@
 
 mod common;
 
-use clap::Parser;
 use propel::learning::{Pilco, Scenario};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let args = common::Args::parse();
+    let (mut args, settings) = common::parse_args::<common::Args>("pilco_cartpole")?;
+    args.settings = settings;
     let mut pilco = Pilco::new(Scenario::cart_pole()?, common::config(&args));
     let labels = common::state_labels("cart-pole");
     common::run(&args, "cart-pole", &mut pilco, labels, None)?;

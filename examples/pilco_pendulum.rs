@@ -11,11 +11,11 @@
 
 mod common;
 
-use clap::Parser;
 use propel::learning::{Pilco, Scenario};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let args = common::Args::parse();
+    let (mut args, settings) = common::parse_args::<common::Args>("pilco_pendulum")?;
+    args.settings = settings;
     let mut pilco = Pilco::new(Scenario::pendulum()?, common::config(&args));
     let labels = common::state_labels("pendulum");
     common::run(&args, "pendulum", &mut pilco, labels, None)?;

@@ -130,6 +130,17 @@ pub enum Error {
         /// The seed that reproduces the case, where the check drew random numbers.
         seed: Option<u64>,
     },
+    /// A checkpoint was written in another format than this propel reads (by another
+    /// version of it).
+    #[error("{path} is in checkpoint format {found}; this propel reads format {expected}")]
+    CheckpointFormat {
+        /// The file.
+        path: String,
+        /// Its format (0: written before checkpoints carried one).
+        found: u32,
+        /// The format this propel reads and writes.
+        expected: u32,
+    },
     /// A file (a checkpoint, a report) could not be written.
     #[error("cannot write {path}: {reason}")]
     Write {

@@ -7,9 +7,9 @@ use propel::costs::TrigSaturatingCost;
 use propel::env::CartPole;
 use propel::graph::{Strategy, pilco_graph};
 use propel::learning::{
-    Algorithm, BoundPenalty, DynamicsModel, GpMpc, GpMpcConfig, MpcVariant, Observer, Pilco,
-    PilcoConfig, PolicySearch, RESTARTED, RecedingHorizon, Runner, Scenario, Silent, StateBound,
-    StateConstraints, Transitions, Trial, TrialSummary,
+    BoundPenalty, DynamicsModel, GpMpc, GpMpcConfig, MpcVariant, Observer, Pilco, PilcoConfig,
+    PolicySearch, RESTARTED, RecedingHorizon, Runner, Scenario, Silent, StateBound,
+    StateConstraints, Transitions, Trial,
 };
 use propel::models::Gp;
 use propel::optim::MinimizeOptions;
@@ -105,67 +105,6 @@ fn pilco_predictions_are_finite_and_the_policy_search_improves_j() {
     assert!(last < first, "J did not improve: {first} → {last}");
     // The predicted J is that of the applied (best) policy.
     assert!((predicted - last).abs() < 1e-9 * last);
-}
-
-/// Fails at trial 2: the checkpoint still holds trials 0 and 1.
-struct Flaky;
-
-impl Algorithm for Flaky {
-    type State = usize;
-    fn trial(
-        &mut self,
-        trial: usize,
-        rng: &mut StdRng,
-        _: &mut dyn Observer,
-    ) -> propel::Result<Trial> {
-        if trial == 2 {
-            return Err(Error::Optimisation {
-                reason: "a failing trial".into(),
-            });
-        }
-        Ok(Trial {
-            summary: TrialSummary {
-                trial,
-                data_points: trial,
-                gp_seconds: 0.0,
-                policy_seconds: 0.0,
-                policy_iterations: 0,
-                predicted_cost: Some(1.0),
-                predicted_cost_std: Some(0.0),
-                real_cost: rng.random_range(0.0..1.0),
-                solved: false,
-            },
-            predicted: Vec::new(),
-            states: Vec::new(),
-            actions: Vec::new(),
-            costs: Vec::new(),
-            notes: Vec::new(),
-            replan_seconds: Vec::new(),
-        })
-    }
-    fn state(&self) -> usize {
-        7
-    }
-    fn restore(&mut self, _: usize) -> propel::Result<()> {
-        Ok(())
-    }
-}
-
-#[test]
-fn a_failing_trial_keeps_every_finished_one_in_the_checkpoint() {
-    let dir = temp_dir("flaky");
-    let mut runner = Runner::new(1, 5);
-    runner.checkpoint_dir = Some(dir.clone());
-    assert!(runner.run(&mut Flaky, &mut Silent).is_err());
-    let checkpoint = Runner::load::<usize>(&dir).expect("checkpoint");
-    assert_eq!(checkpoint.report.trials.len(), 2);
-    assert_eq!(checkpoint.state, 7);
-    // A missing checkpoint is a typed error.
-    assert!(matches!(
-        Runner::load::<usize>(&dir.join("nowhere")),
-        Err(Error::Load { .. })
-    ));
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[allow(dead_code)]

@@ -1,6 +1,10 @@
 //! What the PILCO examples share: command-line options, the screen (a per-trial
 //! table and a progress bar while the policy is optimised), plots and the report.
 
+mod settings;
+
+pub use settings::parse_args;
+
 use clap::{Parser, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
 use plotters::prelude::*;
@@ -32,6 +36,9 @@ pub struct Args {
     /// The dynamics model.
     #[arg(long, value_enum, default_value = "gp")]
     pub model: Model,
+    /// What the run keeps in its checkpoints to be resumed with ([`parse_args`]).
+    #[arg(skip)]
+    pub settings: serde_json::Value,
     /// Random Fourier features per BLR (`--model blr|blr-ensemble`).
     #[arg(long, default_value_t = 200)]
     pub features: usize,
@@ -77,12 +84,16 @@ pub fn run<A: Algorithm>(
     let out = args.out_dir(name);
     let mut runner = Runner::new(args.seed, if args.smoke { 2 } else { args.trials });
     runner.checkpoint_dir = Some(out.clone());
+    runner.settings = args.settings.clone();
     let mut screen = Screen::new(&out, labels);
     screen.bound = bound;
     let report = match &args.resume {
         Some(dir) => {
             let checkpoint = Runner::load(dir)?;
-            runner.seed = checkpoint.runner.seed;
+            if checkpoint.runner.settings.is_null() {
+                // Written before checkpoints kept their settings.
+                runner.seed = checkpoint.runner.seed;
+            }
             runner.resume(algorithm, &mut screen, checkpoint)?
         }
         None => runner.run(algorithm, &mut screen)?,
@@ -150,6 +161,8 @@ pub struct Screen {
     bar: Option<ProgressBar>,
     /// Per learning trial: the first and the best J the optimiser saw.
     pub improvement: Vec<(f64, f64)>,
+    /// Learning trials this session ran (none when a resumed run was finished).
+    learning_trials: usize,
     first: Option<f64>,
     best: f64,
 }
@@ -167,6 +180,7 @@ impl Screen {
             bound: None,
             bar: None,
             improvement: Vec::new(),
+            learning_trials: 0,
             first: None,
             best: f64::INFINITY,
         }
@@ -201,7 +215,8 @@ impl Screen {
                 return Err(format!("trial {}: non-finite cost", s.trial).into());
             }
         }
-        if self.improvement.is_empty() || self.improvement.iter().any(|(f, b)| b >= f) {
+        let none = self.learning_trials > 0 && self.improvement.is_empty();
+        if none || self.improvement.iter().any(|(f, b)| b >= f) {
             return Err(format!("J did not improve: {:?}", self.improvement).into());
         }
         Ok(())
@@ -239,6 +254,7 @@ impl Observer for Screen {
         }
         self.best = f64::INFINITY;
         let s = &trial.summary;
+        self.learning_trials += usize::from(s.trial > 0);
         println!(
             "{:>5} {:>6} {:>7.1} {:>9.1} {:>6} {:>17} {:>9.2}  {}",
             s.trial,

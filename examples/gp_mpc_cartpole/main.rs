@@ -22,7 +22,6 @@
 mod common;
 mod compare;
 
-use clap::Parser;
 use propel::learning::{
     BoundPenalty, GpMpc, GpMpcConfig, MpcVariant, Pilco, RunReport, Scenario, StateBound, Trial,
 };
@@ -30,7 +29,7 @@ use serde_json::json;
 use std::error::Error;
 
 /// Options: the PILCO examples' plus the method and the bound.
-#[derive(Parser, Debug, Clone)]
+#[derive(clap::Parser, Debug, Clone)]
 struct Args {
     #[command(flatten)]
     common: common::Args,
@@ -75,7 +74,8 @@ struct Args {
 }
 
 fn main() -> Result<(), Box<dyn Error>> {
-    let args = Args::parse();
+    let (mut args, settings) = common::parse_args::<Args>("gp_mpc_cartpole")?;
+    args.common.settings = settings;
     if !args.compare {
         let summary = run(&args)?;
         if let Some(path) = &args.common.report {
@@ -99,6 +99,8 @@ fn main() -> Result<(), Box<dyn Error>> {
                     let mut one = args.clone();
                     (one.method, one.common.seed) = (method.clone(), seed);
                     one.common.out = Some(root.join(format!("{method}-seed{seed}")));
+                    // Its own method and seed, not the comparison's command line.
+                    one.common.settings = serde_json::Value::Null;
                     let summary = run(&one)?;
                     std::fs::write(&path, serde_json::to_string_pretty(&summary)?)?;
                     summary

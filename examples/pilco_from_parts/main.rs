@@ -8,12 +8,12 @@
 mod common;
 mod user_pilco;
 
-use clap::Parser;
 use propel::learning::{PilcoState, RbfPolicySpace, Scenario};
 use user_pilco::UserPilco;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let args = common::Args::parse();
+    let (mut args, settings) = common::parse_args::<common::Args>("pilco_from_parts")?;
+    args.settings = settings;
     let scenario = Scenario::cart_pole()?;
     let config = common::config(&args);
     let mut pilco = UserPilco {

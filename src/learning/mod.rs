@@ -1,7 +1,8 @@
 //! Learning from interaction: an [`Algorithm`] runs one trial at a time, a [`Runner`]
 //! owns the loop (seed, number of trials, time limit), tells [`Observer`]s what
 //! happens and writes a checkpoint after every trial, from which a run continues
-//! exactly. [`Pilco`] is PILCO over the engine; [`Scenario`] holds pilco-matlab's
+//! exactly (written atomically, versioned, the trial before kept beside it; the
+//! caller's settings ride along in [`Runner::settings`]). [`Pilco`] is PILCO over the engine; [`Scenario`] holds pilco-matlab's
 //! tasks. The parts PILCO is written from serve other algorithms too: the data store
 //! ([`Transitions`]), the dynamics model with its full/sparse switch and warm start
 //! ([`DynamicsModel`]), the policy's parameter space ([`RbfPolicySpace`]), multi-start
@@ -43,7 +44,7 @@ pub use policy_search::{PolicySearch, SearchOutcome};
 pub use rbf_policy_space::RbfPolicySpace;
 pub use receding_horizon::{RESTARTED, RecedingHorizon, shift_blocks};
 pub use report::{RunReport, Trial, TrialSummary};
-pub use runner::{CHECKPOINT, Checkpoint, Runner};
+pub use runner::{CHECKPOINT, CHECKPOINT_FORMAT, Checkpoint, PREVIOUS_CHECKPOINT, Runner};
 pub use scenario::Scenario;
 pub use state_bound::{BoundPenalty, StateBound, StateConstraints};
 pub use transitions::Transitions;
