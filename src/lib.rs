@@ -132,6 +132,11 @@ pub mod guide {
     /// its code runs as doctests.
     pub mod tutorials {
         #[cfg(feature = "testing")]
+        #[doc = include_str!("../docs/tutorials/gaussian_through_a_gp.md")]
+        pub mod gaussian_through_a_gp {}
+        #[doc = include_str!("../docs/tutorials/own_node.md")]
+        pub mod own_node {}
+        #[cfg(feature = "testing")]
         #[doc = include_str!("../docs/tutorials/property_testing.md")]
         pub mod property_testing {}
     }
