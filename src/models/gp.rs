@@ -31,20 +31,8 @@ pub struct GpData {
 impl GpData {
     /// Checks sizes and finiteness.
     pub fn validate(&self) -> Result<()> {
-        let (n, d) = self.inputs.shape();
-        if n == 0 {
-            return Err(Error::invalid(
-                "inputs",
-                "a GP needs at least one training point",
-            ));
-        }
-        if self.targets.nrows() != n {
-            return Err(Error::dims(
-                "GP targets (rows = training points)",
-                n,
-                self.targets.nrows(),
-            ));
-        }
+        super::training::check_data(&self.inputs, &self.targets)?;
+        let d = self.inputs.ncols();
         if self.log_hyp.nrows() != d + 2 {
             return Err(Error::dims(
                 "GP log hyper-parameters (rows = D + 2)",
@@ -59,8 +47,6 @@ impl GpData {
                 self.log_hyp.ncols(),
             ));
         }
-        check_finite("GP training inputs", self.inputs.as_slice())?;
-        check_finite("GP training targets", self.targets.as_slice())?;
         check_finite("GP log hyper-parameters", self.log_hyp.as_slice())
     }
 }

@@ -104,12 +104,23 @@ impl FitReport {
     }
 }
 
-/// Checks training data: at least one point, matching rows, finite entries.
+/// Checks training data: at least one point, input dimension and output, matching
+/// rows, finite entries.
 pub(crate) fn check_data(inputs: &DMatrix<f64>, targets: &DMatrix<f64>) -> Result<()> {
     if inputs.nrows() == 0 {
         return Err(Error::invalid(
             "inputs",
             "a GP needs at least one training point",
+        ));
+    }
+    if inputs.ncols() == 0 || targets.ncols() == 0 {
+        return Err(Error::invalid(
+            "inputs",
+            format!(
+                "a GP needs at least one input dimension and one output, got {} and {}",
+                inputs.ncols(),
+                targets.ncols()
+            ),
         ));
     }
     if targets.nrows() != inputs.nrows() {
@@ -354,5 +365,25 @@ mod tests {
         }
         let p = gp.predict(&x.row(3).transpose()).expect("predict");
         assert!((p.0[0] - 1.0).abs() < 1e-3, "{p:?}");
+    }
+
+    /// No input dimension or no output: an error, not a panic in the moment kernels
+    /// (found by the bad-input campaign).
+    #[test]
+    fn a_gp_without_inputs_or_outputs_is_an_error() {
+        use crate::models::Gp;
+        let empty_inputs = Gp::new(
+            DMatrix::zeros(3, 0),
+            DMatrix::zeros(3, 1),
+            DMatrix::zeros(2, 1),
+        );
+        let no_outputs = Gp::new(
+            DMatrix::zeros(3, 1),
+            DMatrix::zeros(3, 0),
+            DMatrix::zeros(3, 0),
+        );
+        for e in [empty_inputs.unwrap_err(), no_outputs.unwrap_err()] {
+            assert!(matches!(e, Error::InvalidArgument { .. }), "{e}");
+        }
     }
 }

@@ -140,6 +140,11 @@ impl<O: Objective> Memo<'_, O> {
         }
         *self.seen.evaluations.borrow_mut() += 1;
         let outcome = match self.objective.value_and_gradient(x) {
+            Ok((_, g)) if g.len() != x.len() => Err(format!(
+                "the objective's gradient has {} entries for {} parameters",
+                g.len(),
+                x.len()
+            )),
             Ok((f, g)) if f.is_finite() && g.iter().all(|v| v.is_finite()) => Ok((f, g)),
             Ok((f, _)) => Err(format!("non-finite objective {f} or gradient")),
             Err(e) => Err(e.to_string()),
@@ -493,5 +498,22 @@ mod tests {
         let m = minimize(&Unbounded, vec![0.0], &options).expect("the start is valid");
         assert!(m.evaluations <= 60 * 3, "{m:?}");
         assert!(m.value < 0.0, "{m:?}");
+    }
+
+    /// A gradient of the wrong length (a caller's bug) is an error, not a panic in
+    /// argmin's vector arithmetic (found by the bad-input campaign).
+    #[test]
+    fn a_gradient_of_the_wrong_length_is_an_error() {
+        struct Short;
+        impl Objective for Short {
+            fn value_and_gradient(&self, x: &[f64]) -> Result<(f64, Vec<f64>)> {
+                Ok((x.iter().map(|v| v * v).sum(), vec![1.0]))
+            }
+        }
+        let e = minimize(&Short, vec![1.0, 2.0], &MinimizeOptions::default()).unwrap_err();
+        assert!(
+            matches!(&e, Error::Optimisation { reason } if reason.contains("1 entries for 2")),
+            "{e}"
+        );
     }
 }
