@@ -16,8 +16,9 @@ use propel::learning::{Pilco, Scenario};
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let (mut args, settings) = common::parse_args::<common::Args>("pilco_cartpole")?;
     args.settings = settings;
-    let mut pilco = Pilco::new(Scenario::cart_pole()?, common::config(&args));
-    let labels = common::state_labels("cart-pole");
-    common::run(&args, "cart-pole", &mut pilco, labels, None)?;
+    let scenario = Scenario::cart_pole()?;
+    let plots = common::Plots::of(&scenario, None);
+    let mut pilco = Pilco::new(scenario, common::config(&args));
+    common::run(&args, "cart-pole", &mut pilco, plots)?;
     Ok(())
 }

@@ -16,8 +16,9 @@ use propel::learning::{Pilco, Scenario};
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let (mut args, settings) = common::parse_args::<common::Args>("pilco_pendulum")?;
     args.settings = settings;
-    let mut pilco = Pilco::new(Scenario::pendulum()?, common::config(&args));
-    let labels = common::state_labels("pendulum");
-    common::run(&args, "pendulum", &mut pilco, labels, None)?;
+    let scenario = Scenario::pendulum()?;
+    let plots = common::Plots::of(&scenario, None);
+    let mut pilco = Pilco::new(scenario, common::config(&args));
+    common::run(&args, "pendulum", &mut pilco, plots)?;
     Ok(())
 }

@@ -441,6 +441,7 @@ impl Algorithm for Steady {
             costs: Vec::new(),
             notes: Vec::new(),
             replan_seconds: Vec::new(),
+            predicted_costs: Vec::new(),
         })
     }
     fn state(&self) -> Vec<f64> {

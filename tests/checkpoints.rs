@@ -69,6 +69,7 @@ impl Algorithm for Counter {
             costs: Vec::new(),
             notes: Vec::new(),
             replan_seconds: Vec::new(),
+            predicted_costs: Vec::new(),
         })
     }
     fn state(&self) -> Vec<f64> {

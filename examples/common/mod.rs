@@ -1,13 +1,14 @@
 //! What the PILCO examples share: command-line options, the screen (a per-trial
 //! table and a progress bar while the policy is optimised), plots and the report.
 
+mod plots;
 mod settings;
 
+pub use plots::Plots;
 pub use settings::parse_args;
 
 use clap::{Parser, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
-use plotters::prelude::*;
 use propel::learning::{Algorithm, ModelFamily, Observer, PilcoConfig, RunReport, Runner, Trial};
 use std::error::Error;
 use std::path::{Path, PathBuf};
@@ -72,21 +73,18 @@ impl Args {
 }
 
 /// Runs (or, with `--resume`, continues) `algorithm` with checkpoints, the table and
-/// the plots (with the state bound |x\[i\]| ≤ b of `bound` = (i, b) drawn); writes the
-/// report; under `--smoke` fails on a degenerate result. Returns the run's report.
+/// the figures of `plots`; writes the report; under `--smoke` fails on a degenerate result. Returns the run's report.
 pub fn run<A: Algorithm>(
     args: &Args,
     name: &str,
     algorithm: &mut A,
-    labels: Vec<&'static str>,
-    bound: Option<(usize, f64)>,
+    plots: Plots,
 ) -> Result<RunReport, Box<dyn Error>> {
     let out = args.out_dir(name);
     let mut runner = Runner::new(args.seed, if args.smoke { 2 } else { args.trials });
     runner.checkpoint_dir = Some(out.clone());
     runner.settings = args.settings.clone();
-    let mut screen = Screen::new(&out, labels);
-    screen.bound = bound;
+    let mut screen = Screen::new(&out, plots);
     let report = match &args.resume {
         Some(dir) => {
             let checkpoint = Runner::load(dir)?;
@@ -155,9 +153,7 @@ fn smoke_config(mut config: PilcoConfig) -> PilcoConfig {
 /// The table, the progress bar and the plots.
 pub struct Screen {
     out: PathBuf,
-    labels: Vec<&'static str>,
-    /// A state bound |x[i]| ≤ b to draw into the trial plots.
-    pub bound: Option<(usize, f64)>,
+    plots: Plots,
     bar: Option<ProgressBar>,
     /// Per learning trial: the first and the best J the optimiser saw.
     pub improvement: Vec<(f64, f64)>,
@@ -168,16 +164,15 @@ pub struct Screen {
 }
 
 impl Screen {
-    /// A screen writing plots into `out`, with one label per state dimension.
-    pub fn new(out: &Path, labels: Vec<&'static str>) -> Self {
+    /// A screen writing the figures of `plots` into `out`.
+    pub fn new(out: &Path, plots: Plots) -> Self {
         println!(
             "{:>5} {:>6} {:>7} {:>9} {:>6} {:>17} {:>9}  solved",
             "trial", "data", "GP s", "policy s", "iters", "predicted J ± sd", "real J"
         );
         Screen {
             out: out.to_path_buf(),
-            labels,
-            bound: None,
+            plots,
             bar: None,
             improvement: Vec::new(),
             learning_trials: 0,
@@ -189,7 +184,7 @@ impl Screen {
     /// Writes the learning curve and the report, and says where everything is.
     pub fn finish(&self, report: &RunReport, path: Option<&Path>) -> Result<(), Box<dyn Error>> {
         let curve = self.out.join("learning_curve.svg");
-        learning_curve(report, &curve)?;
+        self.plots.learning_curve(report, &curve)?;
         match report.solved_at_trial {
             Some(k) => println!("solved at trial {k}"),
             None => println!("not solved"),
@@ -272,116 +267,8 @@ impl Observer for Screen {
         for note in &trial.notes {
             println!("        note: {note}");
         }
-        if let Err(e) = trial_plot(trial, &self.labels, self.bound, &self.out) {
+        if let Err(e) = self.plots.trial(trial, &self.out) {
             println!("        (plot failed: {e})");
         }
     }
-}
-
-/// Predicted state mean ± 2σ against the real trajectory, one panel per state, with
-/// the bound ±b of `bound` = (i, b) dashed on state i's panel.
-fn trial_plot(
-    trial: &Trial,
-    labels: &[&str],
-    bound: Option<(usize, f64)>,
-    out: &Path,
-) -> Result<(), Box<dyn Error>> {
-    std::fs::create_dir_all(out)?;
-    let path = out.join(format!("trial_{:02}.svg", trial.summary.trial));
-    let root = SVGBackend::new(&path, (1000, 700)).into_drawing_area();
-    root.fill(&WHITE)?;
-    let d = labels.len();
-    let panels = root.split_evenly((d.div_ceil(2), 2));
-    let steps = trial.states.len();
-    for (k, panel) in panels.iter().enumerate().take(d) {
-        let real: Vec<(f64, f64)> = (0..steps).map(|t| (t as f64, trial.states[t][k])).collect();
-        let band: Vec<(f64, f64, f64)> = trial
-            .predicted
-            .iter()
-            .enumerate()
-            .map(|(t, b)| {
-                let sd = b.cov()[(k, k)].max(0.0).sqrt();
-                (t as f64, b.mean()[k] - 2.0 * sd, b.mean()[k] + 2.0 * sd)
-            })
-            .collect();
-        let limit = bound.filter(|&(i, _)| i == k).map(|(_, b)| b);
-        let lo = real
-            .iter()
-            .map(|p| p.1)
-            .chain(band.iter().map(|b| b.1))
-            .chain(limit.map(|b| -b))
-            .fold(f64::INFINITY, f64::min);
-        let hi = real
-            .iter()
-            .map(|p| p.1)
-            .chain(band.iter().map(|b| b.2))
-            .chain(limit)
-            .fold(f64::NEG_INFINITY, f64::max);
-        let pad = 0.05 * (hi - lo).max(1e-3);
-        let mut chart = ChartBuilder::on(panel)
-            .caption(labels[k], ("sans-serif", 18))
-            .margin(10)
-            .x_label_area_size(25)
-            .y_label_area_size(45)
-            .build_cartesian_2d(0.0..(steps.max(2) - 1) as f64, (lo - pad)..(hi + pad))?;
-        chart.configure_mesh().x_desc("step").draw()?;
-        for b in limit.into_iter().flat_map(|b| [-b, b]) {
-            let edge = [(0.0, b), ((steps.max(2) - 1) as f64, b)];
-            chart.draw_series(DashedLineSeries::new(edge, 6, 4, BLACK.into()))?;
-        }
-        if !band.is_empty() {
-            let mut area: Vec<(f64, f64)> = band.iter().map(|b| (b.0, b.2)).collect();
-            area.extend(band.iter().rev().map(|b| (b.0, b.1)));
-            chart.draw_series(std::iter::once(Polygon::new(area, BLUE.mix(0.2))))?;
-            chart.draw_series(LineSeries::new(
-                trial
-                    .predicted
-                    .iter()
-                    .enumerate()
-                    .map(|(t, b)| (t as f64, b.mean()[k])),
-                &BLUE,
-            ))?;
-        }
-        chart.draw_series(LineSeries::new(real, &RED))?;
-    }
-    root.present()?;
-    Ok(())
-}
-
-/// Predicted and real J per trial.
-fn learning_curve(report: &RunReport, path: &Path) -> Result<(), Box<dyn Error>> {
-    if let Some(dir) = path.parent() {
-        std::fs::create_dir_all(dir)?;
-    }
-    let root = SVGBackend::new(path, (800, 500)).into_drawing_area();
-    root.fill(&WHITE)?;
-    let pts = |f: &dyn Fn(&Trial) -> f64| -> Vec<(f64, f64)> {
-        report
-            .trials
-            .iter()
-            .filter(|t| f(t).is_finite())
-            .map(|t| (t.summary.trial as f64, f(t)))
-            .collect()
-    };
-    let real = pts(&|t| t.summary.real_cost);
-    let predicted = pts(&|t| t.summary.predicted_cost.unwrap_or(f64::NAN));
-    let hi = real
-        .iter()
-        .chain(&predicted)
-        .map(|p| p.1)
-        .fold(1.0, f64::max);
-    let mut chart = ChartBuilder::on(&root)
-        .caption(
-            "J per trial: predicted (blue), real (red)",
-            ("sans-serif", 20),
-        )
-        .margin(10)
-        .x_label_area_size(30)
-        .y_label_area_size(45)
-        .build_cartesian_2d(0.0..(report.trials.len().max(2) - 1) as f64, 0.0..hi * 1.05)?;
-    chart.configure_mesh().x_desc("trial").y_desc("J").draw()?;
-    chart.draw_series(LineSeries::new(predicted, &BLUE))?;
-    chart.draw_series(LineSeries::new(real, &RED))?;
-    root.present()?;
-    Ok(())
 }

@@ -123,7 +123,7 @@ fn run(args: &Args) -> Result<serde_json::Value, Box<dyn Error>> {
     let bound = args.x_max.map(|b| StateBound { index: 0, bound: b });
     let drawn = bound.map(|b| (b.index, b.bound));
     let dt = scenario.system.dt * scenario.horizon as f64;
-    let labels = common::state_labels("cart-pole");
+    let plots = common::Plots::of(&scenario, drawn);
     let name = format!("gp-mpc-{}", args.method);
     // The report is written here, with the constraint's figures.
     let mut run_args = args.common.clone();
@@ -136,7 +136,7 @@ fn run(args: &Args) -> Result<serde_json::Value, Box<dyn Error>> {
                 config.violation_cost = w;
             }
             let mut pilco = Pilco::new(scenario, config);
-            common::run(&run_args, &name, &mut pilco, labels, drawn)?
+            common::run(&run_args, &name, &mut pilco, plots)?
         }
         method => {
             let variant = match method {
@@ -172,7 +172,7 @@ fn run(args: &Args) -> Result<serde_json::Value, Box<dyn Error>> {
                 run_args.trials = 2;
             }
             let mut mpc = GpMpc::new(scenario, config);
-            let report = common::run(&run_args, &name, &mut mpc, labels, drawn)?;
+            let report = common::run(&run_args, &name, &mut mpc, plots)?;
             if args.common.smoke {
                 check_smoke(&report)?;
             }

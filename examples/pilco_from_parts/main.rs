@@ -15,6 +15,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let (mut args, settings) = common::parse_args::<common::Args>("pilco_from_parts")?;
     args.settings = settings;
     let scenario = Scenario::cart_pole()?;
+    let plots = common::Plots::of(&scenario, None);
     let config = common::config(&args);
     let mut pilco = UserPilco {
         space: RbfPolicySpace::new(&scenario, config.basis_functions),
@@ -22,7 +23,6 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         config,
         state: PilcoState::default(),
     };
-    let labels = common::state_labels("cart-pole");
-    common::run(&args, "cart-pole-from-parts", &mut pilco, labels, None)?;
+    common::run(&args, "cart-pole-from-parts", &mut pilco, plots)?;
     Ok(())
 }

@@ -36,6 +36,11 @@ pub struct TrigSaturatingCost {
 }
 
 impl TrigSaturatingCost {
+    /// The target state x\* (dimension D₀).
+    pub fn target(&self) -> &DVector<f64> {
+        &self.target
+    }
+
     /// The general form: state dimension, the angle's index, the (D₀+2)² tip metric Q
     /// on [x; sin θ; cos θ], the target state and the widths.
     pub fn new(

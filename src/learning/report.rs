@@ -48,6 +48,10 @@ pub struct Trial {
     /// policy).
     #[serde(default)]
     pub replan_seconds: Vec<f64>,
+    /// The predicted E\[c(xₜ)\] and Var\[c(xₜ)\] of every step t = 1 … H (empty
+    /// without a prediction of the whole trial).
+    #[serde(default)]
+    pub predicted_costs: Vec<(f64, f64)>,
 }
 
 impl Trial {
@@ -71,6 +75,7 @@ impl Trial {
             costs: episode.costs,
             notes: Vec::new(),
             replan_seconds: Vec::new(),
+            predicted_costs: Vec::new(),
         }
     }
 
@@ -86,6 +91,12 @@ impl Trial {
         solved: bool,
     ) -> Self {
         let prediction = outcome.prediction;
+        let predicted_costs = prediction
+            .cost_mean
+            .iter()
+            .copied()
+            .zip(prediction.cost_var.iter().copied())
+            .collect();
         Trial {
             summary: TrialSummary {
                 trial,
@@ -104,6 +115,7 @@ impl Trial {
             costs: episode.costs,
             notes: outcome.notes,
             replan_seconds: Vec::new(),
+            predicted_costs,
         }
     }
 }
