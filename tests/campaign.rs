@@ -13,7 +13,7 @@ use propel::derivatives::unpack_lower;
 use propel::env::{CartPole, Pendulum, rk4_step};
 use propel::graph::{GraphBuilder, PilcoLayout, Strategy as Propagation};
 use propel::learning::{
-    Algorithm, CHECKPOINT, Observer, Runner, Silent, Transitions, Trial, TrialSummary,
+    Algorithm, CHECKPOINT, Episode, Observer, Runner, Silent, Transitions, Trial,
 };
 use propel::linalg::{JitteredCholesky, check_psd, check_symmetric};
 use propel::models::{Gp, TrainingOptions};
@@ -423,26 +423,12 @@ impl Algorithm for Steady {
         _: &mut StdRng,
         _: &mut dyn Observer,
     ) -> propel::Result<Trial> {
-        Ok(Trial {
-            summary: TrialSummary {
-                trial,
-                data_points: 0,
-                gp_seconds: 0.0,
-                policy_seconds: 0.0,
-                policy_iterations: 0,
-                predicted_cost: None,
-                predicted_cost_std: None,
-                real_cost: 0.0,
-                solved: false,
-            },
-            predicted: Vec::new(),
+        let episode = Episode {
             states: Vec::new(),
             actions: Vec::new(),
             costs: Vec::new(),
-            notes: Vec::new(),
-            replan_seconds: Vec::new(),
-            predicted_costs: Vec::new(),
-        })
+        };
+        Ok(Trial::exploration(trial, episode, false))
     }
     fn state(&self) -> Vec<f64> {
         self.0.clone()

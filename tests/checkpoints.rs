@@ -5,8 +5,8 @@
 
 use propel::Error;
 use propel::learning::{
-    Algorithm, CHECKPOINT, CHECKPOINT_FORMAT, Observer, PREVIOUS_CHECKPOINT, Runner, Silent, Trial,
-    TrialSummary,
+    Algorithm, CHECKPOINT, CHECKPOINT_FORMAT, Episode, Observer, PREVIOUS_CHECKPOINT, Runner,
+    Silent, Trial,
 };
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
@@ -51,26 +51,12 @@ impl Algorithm for Counter {
             });
         }
         self.last = trial;
-        Ok(Trial {
-            summary: TrialSummary {
-                trial,
-                data_points: trial,
-                gp_seconds: 0.0,
-                policy_seconds: 0.0,
-                policy_iterations: 0,
-                predicted_cost: Some(1.0),
-                predicted_cost_std: Some(0.0),
-                real_cost: rng.random_range(0.0..1.0),
-                solved: false,
-            },
-            predicted: Vec::new(),
+        let episode = Episode {
             states: Vec::new(),
             actions: Vec::new(),
-            costs: Vec::new(),
-            notes: Vec::new(),
-            replan_seconds: Vec::new(),
-            predicted_costs: Vec::new(),
-        })
+            costs: vec![rng.random_range(0.0..1.0)],
+        };
+        Ok(Trial::exploration(trial, episode, false))
     }
     fn state(&self) -> Vec<f64> {
         vec![self.last as f64; self.width]
