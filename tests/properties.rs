@@ -491,7 +491,8 @@ proptest! {
     }
 
     /// The hand adjoints of the fixed transforms and the costs equal the dual-number
-    /// products: Affine, SaturatingCost (target and weight random, the weight PSD) and
+    /// products: Affine, Trig and Sin (random indices, repeated ones too, and
+    /// amplitudes), SaturatingCost (target and weight random, the weight PSD) and
     /// TrigSaturatingCost on the cart-pole (target and one to three widths random).
     #[test]
     fn transform_and_cost_adjoints_match_dual_numbers(seed in any::<u64>()) {
@@ -503,6 +504,13 @@ proptest! {
         let b = DVector::from_fn(e, |_, _| uniform(&mut rng, -1.0, 1.0));
         let affine = propel::transforms::Affine::new(a, b).expect("affine");
         check_adjoint("Affine", &affine, &g, 1.0, &mut rng)?;
+        let k = rng.random_range(1..4);
+        let indices: Vec<usize> = (0..k).map(|_| rng.random_range(0..d)).collect();
+        let amplitudes: Vec<f64> = (0..k).map(|_| uniform(&mut rng, -2.0, 2.0)).collect();
+        let trig = propel::transforms::Trig::new(d, indices.clone(), amplitudes.clone()).expect("trig");
+        check_adjoint("Trig", &trig, &g, 1.0, &mut rng)?;
+        let sin = propel::transforms::Sin::new(d, indices, amplitudes).expect("sin");
+        check_adjoint("Sin", &sin, &g, 1.0, &mut rng)?;
         let z = DVector::from_fn(d, |_, _| uniform(&mut rng, -1.0, 1.0));
         let sat = SaturatingCost::new(z, spd(&mut rng, d, 1.0)).expect("sat");
         check_adjoint("SaturatingCost", &sat, &g, 1.0, &mut rng)?;

@@ -2,14 +2,12 @@
 
 use super::saturating::{SaturatingAdjoint, saturating_moments};
 use crate::belief::{Gaussian, Moments, append_adjoint, append_moments};
-use crate::derivatives::{
-    InputAdjoint, MomentAdjoint, MomentJacobian, check_adjoint_shape, moment_jacobian_at,
-};
+use crate::derivatives::{InputAdjoint, MomentAdjoint, check_adjoint_shape};
 use crate::error::{Error, Result};
 use crate::linalg::{check_finite, symmetrise};
 use crate::node::{Evaluate, ExactMoments, Node, Prediction, check_input, check_point};
 use crate::scalar::Scalar;
-use crate::transforms::Trig;
+use crate::transforms::{PhaseAdjoint, Trig};
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 
@@ -145,14 +143,14 @@ impl TrigSaturatingCost {
         self.q.map(|x| T::cst(x / (w * w)))
     }
 
-    /// The adjoint: the trig step's dense (dual-number) Jacobian, the append rule's
-    /// adjoint and every width's hand-derived saturating adjoint.
+    /// The adjoint: the trig step's, the append rule's and every width's saturating
+    /// adjoint, all hand-derived.
     fn adjoint(&self, params: Option<&[f64]>, input: &Gaussian) -> Result<TrigSaturatingAdjoint> {
         check_input(self, params, input.mean(), input.cov())?;
         let (m, s) = (input.mean(), input.cov());
-        let trig = moment_jacobian_at(&self.trig()?, m, s, None)?;
+        let trig = self.trig()?.phase_adjoint(None, input)?;
         let idx: Vec<usize> = (0..self.state_dim).collect();
-        let (jm, js) = append_moments(m, s, &idx, &trig.moments);
+        let (jm, js) = append_moments(m, s, &idx, trig.moments());
         let z = self.augmented_target();
         let widths = self
             .widths
@@ -168,7 +166,7 @@ impl TrigSaturatingCost {
             var += c.cov[(0, 0)] * k;
             io6 += c.io.column(0) * k;
         }
-        let moments = self.combine(mean, var, &io6, &trig.moments);
+        let moments = self.combine(mean, var, &io6, trig.moments());
         Ok(TrigSaturatingAdjoint {
             moments,
             cols: s.clone(),
@@ -242,7 +240,7 @@ struct TrigSaturatingAdjoint {
     cols: DMatrix<f64>,
     /// The width-averaged C̃ on the augmented state.
     io6: DVector<f64>,
-    trig: MomentJacobian,
+    trig: PhaseAdjoint,
     widths: Vec<SaturatingAdjoint>,
 }
 
@@ -256,7 +254,7 @@ impl MomentAdjoint for TrigSaturatingAdjoint {
         let d0 = self.cols.nrows();
         let c_bar = bar.io.column(0);
         // C = C̃_x + C_trig C̃_t.
-        let t_io = &self.trig.moments.io;
+        let t_io = &self.trig.moments().io;
         let mut io6_bar = DVector::zeros(d0 + 2);
         io6_bar.rows_mut(0, d0).copy_from(&c_bar);
         io6_bar.rows_mut(d0, 2).copy_from(&t_io.tr_mul(&c_bar));

@@ -671,52 +671,72 @@ impl MomentMatcher {
         if clamped {
             return Ok((sab, DVector::zeros(d), DMatrix::zeros(d, d)));
         }
-        // zsum = Σ r_i ζa_i + Σ c_j ζb_j and Ξ = Σ ω_ij z_ij z_ijᵀ, from contiguous dots:
-        // Ξ_kl = ⟨rζa_k, ζa_l⟩ + ⟨ζa_k, acc_l⟩ + ⟨ζa_l, acc_k⟩ + ⟨cζb_k, ζb_l⟩. On a
-        // diagonal pair acc sums j < i only: with C = Σ_ij ω_ij ζ_i ζ_jᵀ = L + Lᵀ + Dg
-        // (L from that acc, Dg = Σ_i ω_ii ζ_i ζ_iᵀ), the cross terms C_kl + C_lk are
-        // 2(⟨ζ_k, acc_l⟩ + ⟨ζ_l, acc_k⟩ + Dg_kl).
-        let (rz, cz) = (&mut ws.ya[..d * na], &mut ws.yb[..d * nb]);
-        for k in 0..d {
-            for (o, (r, z)) in rz[k * na..(k + 1) * na]
-                .iter_mut()
-                .zip(sums.rsum[..na].iter().zip(&za[k * na..(k + 1) * na]))
-            {
-                *o = r * z;
+        // zsum = Za r + Zb c and Ξ = Σ ω_ij z_ij z_ijᵀ (z_ij = ζa_i + ζb_j, the columns
+        // of Za and Zb the ζ's, of Acc the acc's) from D² + D(D+1)/2 contiguous dots:
+        // Ξ = M + Mᵀ + Zb diag(c) Zbᵀ with M = Za (½ r∘Za + Acc)ᵀ. On a diagonal pair
+        // acc sums j < i only and r = c are the full row sums: with the symmetric
+        // C = Σ_ij ω_ij ζ_i ζ_jᵀ = L + Lᵀ + Dg (L = Za Accᵀ from that acc,
+        // Dg = Za diag(ω_ii) Zaᵀ), Ξ = Za diag(2r) Zaᵀ + 2C = M + Mᵀ with
+        // M = Za ((r + ω_ii)∘Za + 2 Acc)ᵀ.
+        let (p, q, weight) = (
+            &mut ws.ya[..d * na],
+            &mut ws.yb[..d * nb],
+            &mut ws.alpha[..na],
+        );
+        let acc_scale = if a == b {
+            for (w, (r, g)) in weight.iter_mut().zip(sums.rsum.iter().zip(sums.diag)) {
+                *w = r + g;
             }
-            for (o, (c, z)) in cz[k * nb..(k + 1) * nb]
+            2.0
+        } else {
+            for (w, r) in weight.iter_mut().zip(sums.rsum) {
+                *w = 0.5 * r;
+            }
+            1.0
+        };
+        for k in 0..d {
+            let zk = &za[k * na..(k + 1) * na];
+            let acc_k = &sums.acc[k * na..(k + 1) * na];
+            for (o, (w, (z, c))) in p[k * na..(k + 1) * na]
                 .iter_mut()
-                .zip(sums.csum[..nb].iter().zip(&zb[k * nb..(k + 1) * nb]))
+                .zip(weight.iter().zip(zk.iter().zip(acc_k)))
             {
-                *o = c * z;
+                *o = A::mul_add(*w, *z, acc_scale * c);
+            }
+            if a != b {
+                for (o, (c, z)) in q[k * nb..(k + 1) * nb]
+                    .iter_mut()
+                    .zip(sums.csum[..nb].iter().zip(&zb[k * nb..(k + 1) * nb]))
+                {
+                    *o = c * z;
+                }
             }
         }
-        let zsum = DVector::from_fn(d, |k, _| {
-            sum(&rz[k * na..(k + 1) * na]) + sum(&cz[k * nb..(k + 1) * nb])
-        });
+        // Plain loops, not closures: a closure is not compiled with the task's
+        // instruction set, and its fused multiply-adds would become library calls.
         let mut xi = DMatrix::zeros(d, d);
-        let (za_k, acc_k) = (
-            |k: usize| &za[k * na..(k + 1) * na],
-            |k: usize| &sums.acc[k * na..(k + 1) * na],
-        );
+        let mut zsum = DVector::zeros(d);
         for k in 0..d {
-            for l in 0..=k {
-                let mut cross = dot::<A>(za_k(k), acc_k(l)) + dot::<A>(za_k(l), acc_k(k));
-                if a == b {
-                    let dg: f64 = za_k(k)
-                        .iter()
-                        .zip(za_k(l))
-                        .zip(&sums.diag[..na])
-                        .map(|((x, y), w)| x * y * w)
-                        .sum();
-                    cross = 2.0 * (cross + dg);
-                }
-                let x = dot::<A>(&rz[k * na..(k + 1) * na], za_k(l))
-                    + cross
-                    + dot::<A>(&cz[k * nb..(k + 1) * nb], &zb[l * nb..(l + 1) * nb]);
-                xi[(k, l)] = x;
-                xi[(l, k)] = x;
+            let za_k = &za[k * na..(k + 1) * na];
+            for l in 0..d {
+                let v = dot::<A>(za_k, &p[l * na..(l + 1) * na]);
+                xi[(k, l)] += v;
+                xi[(l, k)] += v;
             }
+            zsum[k] = dot::<A>(za_k, &sums.rsum[..na]);
+            if a == b {
+                zsum[k] *= 2.0;
+                continue;
+            }
+            let (q_k, zb) = (&q[k * nb..(k + 1) * nb], &zb[..d * nb]);
+            for l in 0..=k {
+                let v = dot::<A>(q_k, &zb[l * nb..(l + 1) * nb]);
+                xi[(k, l)] += v;
+                if l != k {
+                    xi[(l, k)] += v;
+                }
+            }
+            zsum[k] += dot::<A>(&zb[k * nb..(k + 1) * nb], &sums.csum[..nb]);
         }
         let lt = DMatrix::from_diagonal(&lam) * &t;
         let de_dm = (DMatrix::identity(d, d) - lt) * zsum;

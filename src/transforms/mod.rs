@@ -18,6 +18,7 @@
 //! ```
 
 mod affine;
+mod phase_adjoint;
 mod phases;
 mod sin;
 mod sin_sat;
@@ -25,6 +26,7 @@ mod trig;
 
 pub use affine::Affine;
 pub(crate) use affine::affine_moments;
+pub(crate) use phase_adjoint::PhaseAdjoint;
 pub use phases::Phase;
 pub(crate) use phases::{LANES, SineColumn, SineColumns, SineKernel, padded, sine_moments};
 pub use sin::Sin;

@@ -1,7 +1,9 @@
 //! gSin: y_j = e_j sin(x_{i_j}).
 
+use super::phase_adjoint::PhaseAdjoint;
 use super::phases::{Phase, phase_moments, phase_values};
-use crate::belief::Moments;
+use crate::belief::{Gaussian, Moments};
+use crate::derivatives::MomentAdjoint;
 use crate::error::Result;
 use crate::node::{Evaluate, ExactMoments, Node, Prediction, check_input, check_point};
 use crate::scalar::Scalar;
@@ -26,6 +28,16 @@ impl Sin {
             indices,
             amplitudes,
         })
+    }
+
+    /// The moments at `input` with their adjoint.
+    pub(crate) fn phase_adjoint(
+        &self,
+        params: Option<&[f64]>,
+        input: &Gaussian,
+    ) -> Result<PhaseAdjoint> {
+        check_input(self, params, input.mean(), input.cov())?;
+        Ok(PhaseAdjoint::new(self.phases(), input.mean(), input.cov()))
     }
 
     fn phases(&self) -> Vec<Phase> {
@@ -66,6 +78,18 @@ impl ExactMoments for Sin {
     ) -> Result<Moments<T>> {
         check_input(self, Some(p), m, s)?;
         Ok(phase_moments(&self.phases(), m, s))
+    }
+
+    /// The hand-derived adjoint of the sine kernel (see `PhaseAdjoint`).
+    fn moments_with_adjoint(
+        &self,
+        params: Option<&[f64]>,
+        input: &Gaussian,
+    ) -> Option<Result<Box<dyn MomentAdjoint>>> {
+        Some(
+            self.phase_adjoint(params, input)
+                .map(|a| Box::new(a) as Box<dyn MomentAdjoint>),
+        )
     }
 }
 

@@ -1,7 +1,9 @@
 //! gTrig: [e_j sin x_{i_j}, e_j cos x_{i_j}] interleaved per index.
 
+use super::phase_adjoint::PhaseAdjoint;
 use super::phases::{Phase, phase_moments, phase_values};
-use crate::belief::Moments;
+use crate::belief::{Gaussian, Moments};
+use crate::derivatives::MomentAdjoint;
 use crate::error::Result;
 use crate::node::{Evaluate, ExactMoments, Node, Prediction, check_input, check_point};
 use crate::scalar::Scalar;
@@ -34,6 +36,16 @@ impl Trig {
     pub fn unit(input_dim: usize, indices: Vec<usize>) -> Result<Self> {
         let e = vec![1.0; indices.len()];
         Self::new(input_dim, indices, e)
+    }
+
+    /// The moments at `input` with their adjoint.
+    pub(crate) fn phase_adjoint(
+        &self,
+        params: Option<&[f64]>,
+        input: &Gaussian,
+    ) -> Result<PhaseAdjoint> {
+        check_input(self, params, input.mean(), input.cov())?;
+        Ok(PhaseAdjoint::new(self.phases(), input.mean(), input.cov()))
     }
 
     fn phases(&self) -> Vec<Phase> {
@@ -76,6 +88,18 @@ impl ExactMoments for Trig {
     ) -> Result<Moments<T>> {
         check_input(self, Some(p), m, s)?;
         Ok(phase_moments(&self.phases(), m, s))
+    }
+
+    /// The hand-derived adjoint of the sine kernel (see `PhaseAdjoint`).
+    fn moments_with_adjoint(
+        &self,
+        params: Option<&[f64]>,
+        input: &Gaussian,
+    ) -> Option<Result<Box<dyn MomentAdjoint>>> {
+        Some(
+            self.phase_adjoint(params, input)
+                .map(|a| Box::new(a) as Box<dyn MomentAdjoint>),
+        )
     }
 }
 
