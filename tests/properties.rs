@@ -491,7 +491,7 @@ proptest! {
     }
 
     /// The hand adjoints of the fixed transforms and the costs equal the dual-number
-    /// products: Affine, Trig and Sin (random indices, repeated ones too, and
+    /// products: Affine, Trig, Sin and SinSat (random indices, repeated ones too, and
     /// amplitudes), SaturatingCost (target and weight random, the weight PSD) and
     /// TrigSaturatingCost on the cart-pole (target and one to three widths random).
     #[test]
@@ -509,8 +509,10 @@ proptest! {
         let amplitudes: Vec<f64> = (0..k).map(|_| uniform(&mut rng, -2.0, 2.0)).collect();
         let trig = propel::transforms::Trig::new(d, indices.clone(), amplitudes.clone()).expect("trig");
         check_adjoint("Trig", &trig, &g, 1.0, &mut rng)?;
-        let sin = propel::transforms::Sin::new(d, indices, amplitudes).expect("sin");
+        let sin = propel::transforms::Sin::new(d, indices.clone(), amplitudes.clone()).expect("sin");
         check_adjoint("Sin", &sin, &g, 1.0, &mut rng)?;
+        let sat = propel::transforms::SinSat::new(d, indices, amplitudes).expect("gSat");
+        check_adjoint("SinSat", &sat, &g, 1.0, &mut rng)?;
         let z = DVector::from_fn(d, |_, _| uniform(&mut rng, -1.0, 1.0));
         let sat = SaturatingCost::new(z, spd(&mut rng, d, 1.0)).expect("sat");
         check_adjoint("SaturatingCost", &sat, &g, 1.0, &mut rng)?;

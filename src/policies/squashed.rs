@@ -1,15 +1,13 @@
 //! A policy squashed to its bounds by gSat (pilco's conCat(con, gSat)).
 
 use crate::belief::{Gaussian, Moments};
-use crate::derivatives::{
-    InputAdjoint, MomentAdjoint, MomentJacobian, check_adjoint_shape, moment_jacobian_at,
-};
+use crate::derivatives::{InputAdjoint, MomentAdjoint, check_adjoint_shape, moment_jacobian_at};
 use crate::error::{Error, Result};
 use crate::node::{
     Evaluate, ExactMoments, Node, Prediction, check_input, check_params, check_point,
 };
 use crate::scalar::Scalar;
-use crate::transforms::SinSat;
+use crate::transforms::{SinSat, SinSatAdjoint};
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 
@@ -84,8 +82,8 @@ impl<P: ExactMoments + Sync> ExactMoments for Squashed<P> {
     }
 
     /// The inner policy's adjoint (hand-derived where it has one, dense otherwise)
-    /// composed with the dual-number Jacobian of the squashing step, whose inputs are
-    /// few: the inner moments and the input belief.
+    /// composed with the squashing step's hand adjoint, which reads the inner moments
+    /// only.
     fn moments_with_adjoint(
         &self,
         params: Option<&[f64]>,
@@ -112,9 +110,9 @@ impl<P: ExactMoments + Sync> Squashed<P> {
             )?),
         };
         let v = inner.moments();
-        let sat = moment_jacobian_at(&saturation(&self.max_u)?, &v.mean, &v.cov, None)?;
+        let sat = saturation(&self.max_u)?.adjoint_at(&v.mean, &v.cov)?;
         Ok(Box::new(SquashedAdjoint {
-            moments: combine(sat.moments.clone(), &v.io),
+            moments: combine(sat.moments().clone(), &v.io),
             sat,
             inner,
         }))
@@ -128,13 +126,13 @@ fn saturation(max_u: &[f64]) -> Result<SinSat> {
     SinSat::new(u, (0..u).collect(), max_u.to_vec())
 }
 
-/// The adjoint of [`Squashed`]: gSat's dense Jacobian on the inner output (u + u(u+1)/2
-/// dual directions), then the inner adjoint.
+/// The adjoint of [`Squashed`]: gSat's hand adjoint on the inner output, then the
+/// inner adjoint.
 #[derive(Debug)]
 struct SquashedAdjoint {
     moments: Moments<f64>,
-    /// gSat's moments and Jacobian at N(M_v, S_v).
-    sat: MomentJacobian,
+    /// gSat's moments and adjoint at N(M_v, S_v).
+    sat: SinSatAdjoint,
     inner: Box<dyn MomentAdjoint>,
 }
 
@@ -156,7 +154,7 @@ impl MomentAdjoint for SquashedAdjoint {
         let v_bar = Moments {
             mean: sat.mean,
             cov: sat.cov,
-            io: &bar.io * self.sat.moments.io.transpose(),
+            io: &bar.io * self.sat.moments().io.transpose(),
         };
         self.inner.vjp(&v_bar)
     }

@@ -31,6 +31,7 @@ pub use phases::Phase;
 pub(crate) use phases::{LANES, SineColumn, SineColumns, SineKernel, padded, sine_moments};
 pub use sin::Sin;
 pub use sin_sat::SinSat;
+pub(crate) use sin_sat::SinSatAdjoint;
 pub use trig::Trig;
 
 use crate::error::{Error, Result};

@@ -1,7 +1,9 @@
 //! gSat: y_j = e_j (9 sin x_{i_j} + sin 3x_{i_j}) / 8.
 
+use super::phase_adjoint::PhaseAdjoint;
 use super::phases::{Phase, phase_moments};
-use crate::belief::Moments;
+use crate::belief::{Gaussian, Moments};
+use crate::derivatives::{InputAdjoint, MomentAdjoint, check_adjoint_shape};
 use crate::error::Result;
 use crate::node::{Evaluate, ExactMoments, Node, Prediction, check_input, check_point};
 use crate::scalar::Scalar;
@@ -58,17 +60,10 @@ impl Node for SinSat {
     }
 }
 
-impl ExactMoments for SinSat {
-    fn moments_with<T: Scalar>(
-        &self,
-        p: &[T],
-        m: &DVector<T>,
-        s: &DMatrix<T>,
-    ) -> Result<Moments<T>> {
-        check_input(self, Some(p), m, s)?;
-        // Phases 2j and 2j+1 are the two harmonics of output j; sum them.
-        let phases: Vec<Phase> = self
-            .indices
+impl SinSat {
+    /// The two harmonics of every output: phases 2j and 2j + 1 belong to output j.
+    fn phases(&self) -> Vec<Phase> {
+        self.indices
             .iter()
             .zip(&self.amplitudes)
             .flat_map(|(&index, &e)| {
@@ -79,18 +74,89 @@ impl ExactMoments for SinSat {
                     amplitude,
                 })
             })
-            .collect();
-        let h = phase_moments(&phases, m, s);
+            .collect()
+    }
+
+    /// The map A (k×2k) that sums each output's two harmonics.
+    fn sum<T: Scalar>(&self) -> DMatrix<T> {
         let k = self.indices.len();
-        let sum = DMatrix::from_fn(
+        DMatrix::from_fn(
             k,
             2 * k,
             |j, c| if c / 2 == j { T::one() } else { T::zero() },
-        );
-        Ok(Moments {
-            mean: &sum * &h.mean,
-            cov: &sum * &h.cov * sum.transpose(),
-            io: &h.io * sum.transpose(),
+        )
+    }
+}
+
+/// The moments of A y from those of the harmonics y: A M, A S Aᵀ, C Aᵀ.
+fn summed<T: Scalar>(sum: &DMatrix<T>, h: &Moments<T>) -> Moments<T> {
+    Moments {
+        mean: sum * &h.mean,
+        cov: sum * &h.cov * sum.transpose(),
+        io: &h.io * sum.transpose(),
+    }
+}
+
+impl ExactMoments for SinSat {
+    fn moments_with<T: Scalar>(
+        &self,
+        p: &[T],
+        m: &DVector<T>,
+        s: &DMatrix<T>,
+    ) -> Result<Moments<T>> {
+        check_input(self, Some(p), m, s)?;
+        Ok(summed(&self.sum(), &phase_moments(&self.phases(), m, s)))
+    }
+
+    /// The sine kernel's hand adjoint behind the adjoint of the harmonics' sum.
+    fn moments_with_adjoint(
+        &self,
+        params: Option<&[f64]>,
+        input: &Gaussian,
+    ) -> Option<Result<Box<dyn MomentAdjoint>>> {
+        Some(
+            check_input(self, params, input.mean(), input.cov())
+                .and_then(|()| self.adjoint_at(input.mean(), input.cov()))
+                .map(|a| Box::new(a) as Box<dyn MomentAdjoint>),
+        )
+    }
+}
+
+impl SinSat {
+    /// The moments at N(`m`, `s`) with their adjoint (`s` need only be the covariance
+    /// of some belief: positive semi-definite, as an inner policy's output can be).
+    pub(crate) fn adjoint_at(&self, m: &DVector<f64>, s: &DMatrix<f64>) -> Result<SinSatAdjoint> {
+        check_input::<_, f64>(self, None, m, s)?;
+        let harmonics = PhaseAdjoint::new(self.phases(), m, s);
+        let sum = self.sum();
+        Ok(SinSatAdjoint {
+            moments: summed(&sum, harmonics.moments()),
+            harmonics,
+            sum,
+        })
+    }
+}
+
+/// [`SinSat`]'s adjoint: the harmonics' and the sum A that combines them.
+#[derive(Debug)]
+pub(crate) struct SinSatAdjoint {
+    moments: Moments<f64>,
+    harmonics: PhaseAdjoint,
+    sum: DMatrix<f64>,
+}
+
+impl MomentAdjoint for SinSatAdjoint {
+    fn moments(&self) -> &Moments<f64> {
+        &self.moments
+    }
+
+    fn vjp(&self, bar: &Moments<f64>) -> Result<InputAdjoint> {
+        check_adjoint_shape(&self.moments, bar)?;
+        let a = &self.sum;
+        self.harmonics.vjp(&Moments {
+            mean: a.tr_mul(&bar.mean),
+            cov: a.tr_mul(&(&bar.cov * a)),
+            io: &bar.io * a,
         })
     }
 }
