@@ -22,7 +22,8 @@
 //! * every pair and every output's part is compiled three times, plainly, for AVX2
 //!   and for AVX-512 ([`SimdTask`]), and runs at the workspace's [`SimdLevel`] (the
 //!   widest the processor has unless asked otherwise);
-//! * the pairs are independent and run in parallel (rayon), each on its own scratch;
+//! * the outputs' parts, then the pairs, are independent and run in parallel
+//!   (rayon), each on its own scratch;
 //! * all scratch lives in a reusable [`MomentWorkspace`]: no allocation per step once
 //!   it has grown to the model's size.
 
@@ -57,23 +58,25 @@ pub struct MomentMatcher {
 
 /// Reusable scratch memory for [`MomentMatcher`]; grows to the model's size once.
 ///
-/// One set of per-output buffers and one set of buffers per output pair, so that the
-/// E(E+1)/2 pairs run in parallel (rayon) without sharing mutable state. It also holds
+/// One set of buffers per output and one per output pair, so that the E outputs and
+/// then the E(E+1)/2 pairs run in parallel (rayon) without sharing mutable state. It also holds
 /// the instruction set the pair kernel runs with (the widest the processor has unless
 /// [`with_simd`](Self::with_simd) says otherwise).
 #[derive(Debug, Clone, Default)]
 pub struct MomentWorkspace {
-    out: OutputBuffers,
+    /// One per output, so that the outputs' parts run in parallel too.
+    out: Vec<OutputBuffers>,
     pairs: Vec<PairBuffers>,
     simd: SimdLevel,
 }
 
-/// Per-output scratch: ν, ζ = Λ⁻¹ν and log k per output; w = Pν, β∘q and a temporary.
+/// Scratch of one output: ν, ζ = Λ⁻¹ν and log k (read by the pairs after); w = Pν,
+/// β∘q and a temporary.
 #[derive(Debug, Clone, Default)]
 struct OutputBuffers {
-    nu: Vec<Vec<f64>>,
-    zeta: Vec<Vec<f64>>,
-    logk: Vec<Vec<f64>>,
+    nu: Vec<f64>,
+    zeta: Vec<f64>,
+    logk: Vec<f64>,
     wv: Vec<f64>,
     bq: Vec<f64>,
     tmp: Vec<f64>,
@@ -138,18 +141,15 @@ impl MomentWorkspace {
 
     fn fit(&mut self, e: usize, d: usize, n: &[usize]) {
         let nmax = n.iter().copied().max().unwrap_or(0);
-        let o = &mut self.out;
-        for v in [&mut o.nu, &mut o.zeta, &mut o.logk] {
-            v.resize_with(e, Vec::new);
+        self.out.resize_with(e, OutputBuffers::default);
+        for (o, &na) in self.out.iter_mut().zip(n) {
+            for v in [&mut o.nu, &mut o.zeta, &mut o.wv] {
+                v.resize(d * na, 0.0);
+            }
+            for v in [&mut o.logk, &mut o.bq, &mut o.tmp] {
+                v.resize(na, 0.0);
+            }
         }
-        for (a, &na) in n.iter().enumerate().take(e) {
-            o.nu[a].resize(d * na, 0.0);
-            o.zeta[a].resize(d * na, 0.0);
-            o.logk[a].resize(na, 0.0);
-        }
-        o.wv.resize(d * nmax, 0.0);
-        o.bq.resize(nmax, 0.0);
-        o.tmp.resize(nmax, 0.0);
         self.pairs
             .resize_with(e * (e + 1) / 2, PairBuffers::default);
         for p in &mut self.pairs {
@@ -174,7 +174,7 @@ struct OutputPart {
 struct PairJob<'a> {
     simd: SimdLevel,
     s: &'a DMatrix<f64>,
-    out: &'a OutputBuffers,
+    out: &'a [OutputBuffers],
     parts: &'a [OutputPart],
     derivs: bool,
 }
@@ -300,10 +300,13 @@ impl MomentMatcher {
         let d = self.d;
         let e = self.output_dim();
         ws.fit(e, d, &self.n);
-        let mut parts = Vec::with_capacity(e);
-        for a in 0..e {
-            parts.push(self.output_part(a, m, s, &mut ws.out, derivs, ws.simd)?);
-        }
+        let simd = ws.simd;
+        let parts = ws
+            .out
+            .par_iter_mut()
+            .enumerate()
+            .map(|(a, buf)| self.output_part(a, m, s, buf, derivs, simd))
+            .collect::<Result<Vec<_>>>()?;
         let rows = e + e * e + d * e;
         let (mut dm, mut ds) = if derivs {
             (DMatrix::zeros(rows, d), DMatrix::zeros(rows, d * d))
@@ -415,7 +418,7 @@ impl MomentMatcher {
                 .sum::<f64>();
         let log_c = log_sf2 + 0.5 * (ell2.iter().map(|x| x.ln()).sum::<f64>() - log_det_spl);
         let xt = &self.xt[a];
-        let (nu, zeta, logk) = (&mut ws.nu[a], &mut ws.zeta[a], &mut ws.logk[a]);
+        let (nu, zeta, logk) = (&mut ws.nu, &mut ws.zeta, &mut ws.logk);
         for k in 0..d {
             for i in 0..n {
                 let v = xt[k * n + i] - m[k];
@@ -586,11 +589,11 @@ impl MomentMatcher {
         let mut t = &rinv * s;
         crate::linalg::symmetrise(&mut t);
         // y = T ζ for both outputs, α and γ.
-        let za = &out.zeta[a];
-        let zb = &out.zeta[b];
+        let za = &out[a].zeta;
+        let zb = &out[b].zeta;
         for (y, z, nn, out, lk) in [
-            (&mut ws.ya, za, na, &mut ws.alpha, &out.logk[a]),
-            (&mut ws.yb, zb, nb, &mut ws.gamma, &out.logk[b]),
+            (&mut ws.ya, za, na, &mut ws.alpha, &out[a].logk),
+            (&mut ws.yb, zb, nb, &mut ws.gamma, &out[b].logk),
         ] {
             // y_k = Σ_l T_kl z_l and α = log k + ½ Σ_k z_k y_k, as contiguous axpys.
             let out = &mut out[..nn];
