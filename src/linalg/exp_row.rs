@@ -322,7 +322,8 @@ mod avx512 {
     }
 
     /// Adds `v` (the vectors from j0, lanes in `mask[u]` of vector u) into the column
-    /// sums, and v·z_k into the eight lane partials `lanes[8k..8k + 8]` of every k.
+    /// sums, and v·z_k into the eight lane partials `lanes[8k..8k + 8]` of every k
+    /// (which the `first` block of a row starts instead of adding into).
     ///
     /// # Safety
     /// Every lane in the masks must be in bounds of `csum` and each z_k, and `lanes`
@@ -336,6 +337,7 @@ mod avx512 {
         mask: &[__mmask8; U],
         csum: &mut [f64],
         lanes: &mut [f64],
+        first: bool,
     ) {
         // SAFETY (all accesses): in bounds by the caller's contract; masked-out lanes
         // are neither read nor written (addresses by wrapping_add, as in `lanes`).
@@ -350,7 +352,11 @@ mod avx512 {
             unsafe {
                 let zk = row.z.as_ptr().wrapping_add(k * row.z_stride + j0);
                 let lp = lanes.as_mut_ptr().add(8 * k);
-                let mut acc = _mm512_loadu_pd(lp);
+                let mut acc = if first {
+                    _mm512_setzero_pd()
+                } else {
+                    _mm512_loadu_pd(lp)
+                };
                 for (u, (v, &mask)) in v.iter().zip(mask).enumerate() {
                     acc = _mm512_fmadd_pd(
                         *v,
@@ -376,8 +382,11 @@ mod avx512 {
     ) -> f64 {
         let len = row.len();
         let mut acc = [_mm512_setzero_pd(); U];
-        if let Some((lanes, _, _)) = sums.as_mut() {
-            lanes[..8 * row.d].fill(0.0);
+        if len == 0
+            && let Some((_, _, zdot)) = sums.as_mut()
+        {
+            zdot[..row.d].fill(0.0);
+            return 0.0;
         }
         let mut j0 = 0;
         // SAFETY (every call below): the lanes touched are below len, in bounds of
@@ -398,7 +407,7 @@ mod avx512 {
                 *a = _mm512_add_pd(*a, *v);
             }
             if let Some((lanes, csum, _)) = sums.as_mut() {
-                unsafe { add_sums(row, &v, j0, &mask, csum, lanes) };
+                unsafe { add_sums(row, &v, j0, &mask, csum, lanes, j0 == 0) };
             }
             j0 += 8 * U;
         }
@@ -473,7 +482,8 @@ mod tests {
             // Fused is a correctly rounded fma on any processor, and Fused512 runs the
             // portable loops where AVX-512 is missing: all three run everywhere.
             for level in 0..3u8 {
-                let mut scratch = vec![0.0; len.max(8 * d)];
+                // Dirty scratch: no kernel may rely on its lane partials starting at 0.
+                let mut scratch = vec![3.0; len.max(8 * d)];
                 let mut csum = vec![0.25; len + 2];
                 let mut zdot = vec![7.0; d + 1];
                 let sum_only = {

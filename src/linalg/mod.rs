@@ -6,7 +6,9 @@
 //! * The same factorisation generic over [`Scalar`](crate::scalar::Scalar)
 //!   ([`cholesky_generic`]) serves the dual-number paths (derivatives with respect to
 //!   hyper-parameters and training data).
-//! * Small D×D belief blocks use nalgebra directly; [`check_psd`] and friends validate covariances.
+//! * Small D×D belief blocks use nalgebra directly, except their products in the hot
+//!   moment-matching paths ([`small_mul`]); [`check_psd`] and friends validate
+//!   covariances.
 //! * The n×n exponentials of moment matching run in hand-vectorised kernels
 //!   ([`vexp`]) at the widest instruction set the processor has ([`SimdLevel`]); their
 //!   inner loop, one row of weighted exponentials ([`exp_row`]), has an AVX-512
@@ -17,12 +19,14 @@ mod cholesky;
 pub mod exp_row;
 mod generic;
 mod simd;
+mod small;
 pub mod vexp;
 
 pub use checks::{check_finite, check_psd, check_symmetric, symmetrise};
 pub use cholesky::JitteredCholesky;
 pub use generic::{GenericCholesky, cholesky_generic};
 pub use simd::{SimdLevel, SimdTask, run_at};
+pub use small::small_mul;
 
 /// The jitter schedule shared by the f64 and generic factorisations: relative to the
 /// mean diagonal, tried in order after a plain attempt fails.

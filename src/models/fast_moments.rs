@@ -34,7 +34,7 @@ use crate::derivatives::MomentJacobian;
 use crate::error::{Error, Result};
 use crate::linalg::exp_row::{ExpRow, RowKernel, RowOut};
 use crate::linalg::vexp::{Arith, dot, exp_approx, sum};
-use crate::linalg::{SimdLevel, SimdTask, run_at};
+use crate::linalg::{SimdLevel, SimdTask, run_at, small_mul};
 use nalgebra::{DMatrix, DVector};
 use rayon::prelude::*;
 
@@ -509,7 +509,7 @@ impl MomentMatcher {
                 dv_ds: DMatrix::zeros(0, 0),
             });
         }
-        let pgp = &p * &g * &p;
+        let pgp = small_mul(&small_mul(&p, &g), &p);
         let dv_dm = &pgp - &p * mean;
         let dm_ds = &dv_dm * 0.5;
         let mut dv_ds = DMatrix::zeros(d, d * d);
@@ -574,7 +574,10 @@ impl MomentMatcher {
         let lam = DVector::from_fn(d, |k, _| {
             (-2.0 * self.log_hyp[(k, a)]).exp() + (-2.0 * self.log_hyp[(k, b)]).exp()
         });
-        let r = s * DMatrix::from_diagonal(&lam) + DMatrix::identity(d, d);
+        // R = sΛ_ab + I (a product with a diagonal: no general multiplication).
+        let r = DMatrix::from_fn(d, d, |i, j| {
+            s[(i, j)] * lam[j] + if i == j { 1.0 } else { 0.0 }
+        });
         let singular = || {
             Error::invalid(
                 "input covariance",
@@ -586,7 +589,7 @@ impl MomentMatcher {
         let lu = r.lu();
         let half_log_det = 0.5 * log_det(&lu).ok_or_else(singular)?;
         let rinv = lu.try_inverse().ok_or_else(singular)?;
-        let mut t = &rinv * s;
+        let mut t = small_mul(&rinv, s);
         crate::linalg::symmetrise(&mut t);
         // y = T ζ for both outputs, α and γ.
         let za = &out[a].zeta;
@@ -600,8 +603,11 @@ impl MomentMatcher {
             out.copy_from_slice(&lk[..nn]);
             for k in 0..d {
                 let yk = &mut y[k * nn..(k + 1) * nn];
-                yk.fill(0.0);
-                for l in 0..d {
+                let tk0 = t[(k, 0)];
+                for (yy, zz) in yk.iter_mut().zip(&z[..nn]) {
+                    *yy = tk0 * zz;
+                }
+                for l in 1..d {
                     let tkl = t[(k, l)];
                     for (yy, zz) in yk.iter_mut().zip(&z[l * nn..(l + 1) * nn]) {
                         *yy = A::mul_add(tkl, *zz, *yy);
@@ -741,11 +747,15 @@ impl MomentMatcher {
             }
             zsum[k] += dot::<A>(&zb[k * nb..(k + 1) * nb], &sums.csum[..nb]);
         }
-        let lt = DMatrix::from_diagonal(&lam) * &t;
-        let de_dm = (DMatrix::identity(d, d) - lt) * zsum;
+        // (I − Λ_ab T) zsum and ½ R⁻ᵀ Ξ R⁻¹ − ½ E R⁻ᵀΛ_ab.
+        let i_lt = DMatrix::from_fn(d, d, |i, j| {
+            let delta = if i == j { 1.0 } else { 0.0 };
+            delta - lam[i] * t[(i, j)]
+        });
+        let de_dm = i_lt * zsum;
         let rinv_t = rinv.transpose();
-        let mut de_ds = (&rinv_t * xi * &rinv) * 0.5
-            - (&rinv_t * DMatrix::from_diagonal(&lam)) * (0.5 * sums.total);
+        let mut de_ds = small_mul(&small_mul(&rinv_t, &xi), &rinv) * 0.5
+            - DMatrix::from_fn(d, d, |i, j| rinv_t[(i, j)] * lam[j] * (0.5 * sums.total));
         crate::linalg::symmetrise(&mut de_ds);
         let dsdm = de_dm - &parts[b].dm_dm * ma - &parts[a].dm_dm * mb;
         let dsds = de_ds - &parts[b].dm_ds * ma - &parts[a].dm_ds * mb;
