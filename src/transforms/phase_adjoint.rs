@@ -17,10 +17,11 @@
 //! a_j a_l σ̄_jl.
 
 use super::phases::{Phase, phase_moments};
-use crate::belief::Moments;
+use crate::belief::{Gaussian, Moments};
 use crate::derivatives::{InputAdjoint, MomentAdjoint, check_adjoint_shape};
 use crate::error::Result;
 use crate::linalg::symmetrise;
+use crate::node::{Node, check_input};
 use nalgebra::{DMatrix, DVector};
 
 /// The adjoint of [`phase_moments`] at one input, kept from the forward pass.
@@ -52,6 +53,33 @@ impl PhaseAdjoint {
             mu,
             sig,
         }
+    }
+
+    /// [`new`](Self::new) for the sine kernel of `node` over `phases`, after checking
+    /// `input` (and `params`, when given) against the node.
+    pub(crate) fn checked<N: Node + ?Sized>(
+        node: &N,
+        phases: Vec<Phase>,
+        params: Option<&[f64]>,
+        input: &Gaussian,
+    ) -> Result<Self> {
+        check_input(node, params, input.mean(), input.cov())?;
+        Ok(Self::new(phases, input.mean(), input.cov()))
+    }
+
+    /// [`checked`](Self::checked) as a node's
+    /// [`moments_with_adjoint`](crate::node::ExactMoments::moments_with_adjoint)
+    /// returns it.
+    pub(crate) fn for_node<N: Node + ?Sized>(
+        node: &N,
+        phases: Vec<Phase>,
+        params: Option<&[f64]>,
+        input: &Gaussian,
+    ) -> Option<Result<Box<dyn MomentAdjoint>>> {
+        Some(
+            Self::checked(node, phases, params, input)
+                .map(|a| Box::new(a) as Box<dyn MomentAdjoint>),
+        )
     }
 
     /// μ̄ and the gradient σ̄ with respect to the entries of σ the kernel reads (l ≤ j),

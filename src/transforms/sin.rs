@@ -30,16 +30,7 @@ impl Sin {
         })
     }
 
-    /// The moments at `input` with their adjoint.
-    pub(crate) fn phase_adjoint(
-        &self,
-        params: Option<&[f64]>,
-        input: &Gaussian,
-    ) -> Result<PhaseAdjoint> {
-        check_input(self, params, input.mean(), input.cov())?;
-        Ok(PhaseAdjoint::new(self.phases(), input.mean(), input.cov()))
-    }
-
+    /// One phase per output: sin(x_i) scaled by its amplitude.
     fn phases(&self) -> Vec<Phase> {
         self.indices
             .iter()
@@ -86,10 +77,7 @@ impl ExactMoments for Sin {
         params: Option<&[f64]>,
         input: &Gaussian,
     ) -> Option<Result<Box<dyn MomentAdjoint>>> {
-        Some(
-            self.phase_adjoint(params, input)
-                .map(|a| Box::new(a) as Box<dyn MomentAdjoint>),
-        )
+        PhaseAdjoint::for_node(self, self.phases(), params, input)
     }
 }
 

@@ -44,8 +44,7 @@ impl Trig {
         params: Option<&[f64]>,
         input: &Gaussian,
     ) -> Result<PhaseAdjoint> {
-        check_input(self, params, input.mean(), input.cov())?;
-        Ok(PhaseAdjoint::new(self.phases(), input.mean(), input.cov()))
+        PhaseAdjoint::checked(self, self.phases(), params, input)
     }
 
     fn phases(&self) -> Vec<Phase> {
@@ -96,10 +95,7 @@ impl ExactMoments for Trig {
         params: Option<&[f64]>,
         input: &Gaussian,
     ) -> Option<Result<Box<dyn MomentAdjoint>>> {
-        Some(
-            self.phase_adjoint(params, input)
-                .map(|a| Box::new(a) as Box<dyn MomentAdjoint>),
-        )
+        PhaseAdjoint::for_node(self, self.phases(), params, input)
     }
 }
 
