@@ -59,9 +59,9 @@ pub struct MomentMatcher {
 /// Reusable scratch memory for [`MomentMatcher`]; grows to the model's size once.
 ///
 /// One set of buffers per output and one per output pair, so that the E outputs and
-/// then the E(E+1)/2 pairs run in parallel (rayon) without sharing mutable state. It also holds
-/// the instruction set the pair kernel runs with (the widest the processor has unless
-/// [`with_simd`](Self::with_simd) says otherwise).
+/// then the E(E+1)/2 pairs run in parallel (rayon) without sharing mutable state. It
+/// also holds the instruction set the kernels run with (the widest the processor has
+/// unless [`with_simd`](Self::with_simd) says otherwise).
 #[derive(Debug, Clone, Default)]
 pub struct MomentWorkspace {
     /// One per output, so that the outputs' parts run in parallel too.
