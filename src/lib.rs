@@ -101,6 +101,7 @@
 // The graph! macro names `::propel`, also inside this crate.
 extern crate self as propel;
 
+pub mod bayesopt;
 pub mod belief;
 pub mod costs;
 pub mod derivatives;
@@ -139,6 +140,8 @@ pub mod guide {
         #[cfg(feature = "testing")]
         #[doc = include_str!("../docs/tutorials/property_testing.md")]
         pub mod property_testing {}
+        #[doc = include_str!("../docs/tutorials/bayes_opt.md")]
+        pub mod bayes_opt {}
     }
 }
 

@@ -9,7 +9,9 @@
 //! L-BFGS on a plan's J(θ) ([`PolicySearch`]) and a trial on the system
 //! ([`Scenario::run_episode`], [`Episode`]). [`GpMpc`] is GP-MPC written from the
 //! same parts, with a receding-horizon controller ([`RecedingHorizon`]) instead of a
-//! policy search.
+//! policy search. [`BayesOpt`] tunes a controller from measured episode costs alone
+//! (no dynamics model), with [`RandomSearch`] as its baseline; both run
+//! [`Experiment`]s.
 //!
 //! ```no_run
 //! use propel::learning::{Pilco, PilcoConfig, Runner, Scenario, Silent};
@@ -20,12 +22,15 @@
 //! ```
 
 mod algorithm;
+mod bayes_opt;
 mod dynamics_model;
 mod episode;
+mod experiment;
 mod gp_mpc;
 mod observer;
 mod pilco;
 mod policy_search;
+mod random_search;
 mod rbf_policy_space;
 mod receding_horizon;
 mod report;
@@ -35,12 +40,15 @@ mod state_bound;
 mod transitions;
 
 pub use algorithm::Algorithm;
+pub use bayes_opt::{BayesOpt, BayesOptConfig, BayesOptState};
 pub use dynamics_model::{DynamicsModel, ModelChoice, ModelFamily};
 pub use episode::Episode;
+pub use experiment::{Experiment, Incumbent, Observation, Outcome};
 pub use gp_mpc::{GpMpc, GpMpcConfig, GpMpcState, MpcVariant};
 pub use observer::{Observer, Silent};
 pub use pilco::{Pilco, PilcoConfig, PilcoState};
 pub use policy_search::{PolicySearch, SearchOutcome};
+pub use random_search::{RandomSearch, RandomSearchState};
 pub use rbf_policy_space::RbfPolicySpace;
 pub use receding_horizon::{RESTARTED, RecedingHorizon, shift_blocks};
 pub use report::{RunReport, Trial, TrialSummary};

@@ -57,6 +57,22 @@ impl Scenario<CartPole, TrigSaturatingCost> {
     }
 }
 
+impl Scenario<CartPole, TrigSaturatingCost> {
+    /// The cart-pole's balancing task: [`Scenario::cart_pole`] with the pole started
+    /// upright, x₀ ~ N([0, 0, 0, π], 0.1² I), and everything else unchanged (cost,
+    /// 4 s trials, |u| ≤ 10 N, solved when the cost stays below 0.2 over the last
+    /// second).
+    pub fn cart_pole_balance() -> Result<Self> {
+        let mut task = Self::cart_pole()?;
+        task.name = "cart-pole-balance".into();
+        task.system.initial = crate::belief::Gaussian::new(
+            DVector::from_vec(vec![0.0, 0.0, 0.0, PI]),
+            task.system.initial.cov().clone(),
+        )?;
+        Ok(task)
+    }
+}
+
 impl Scenario<Pendulum, TrigSaturatingCost> {
     /// pilco-matlab's pendulum swing-up (scenarios/pendulum/settings_pendulum.m):
     /// state [θ̇, θ] with θ = 0 hanging down, dt 0.1 s, 4 s trials, x₀ ~ N(0, 0.1² I),

@@ -1,0 +1,54 @@
+//! Experiments for black-box optimisation of controllers: θ in, one measured cost
+//! out.
+
+use super::Episode;
+use crate::error::Result;
+use rand::rngs::StdRng;
+use serde::{Deserialize, Serialize};
+
+/// What one experiment measured.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Outcome {
+    /// The cost to minimise (for a controller: its episode's Σₜ c(xₜ)).
+    pub cost: f64,
+    /// Whether the experiment met the task's goal.
+    pub solved: bool,
+    /// The episode behind the cost, when there is one.
+    pub episode: Option<Episode>,
+}
+
+/// Runs one experiment with parameters θ (in the optimiser's box) and its own random
+/// numbers. Closures `Fn(&[f64], &mut StdRng) -> Result<Outcome>` are experiments.
+pub trait Experiment {
+    /// Measures the cost of θ.
+    fn run(&self, theta: &[f64], rng: &mut StdRng) -> Result<Outcome>;
+}
+
+impl<F: Fn(&[f64], &mut StdRng) -> Result<Outcome>> Experiment for F {
+    fn run(&self, theta: &[f64], rng: &mut StdRng) -> Result<Outcome> {
+        self(theta, rng)
+    }
+}
+
+/// One experiment as an optimiser remembers it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Observation {
+    /// The parameters tried.
+    pub theta: Vec<f64>,
+    /// The cost measured.
+    pub cost: f64,
+    /// Whether it met the goal.
+    pub solved: bool,
+}
+
+/// The optimiser's best guess after an experiment.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Incumbent {
+    /// Experiments so far (1 after the first).
+    pub experiments: usize,
+    /// The parameters believed best.
+    pub theta: Vec<f64>,
+    /// Their cost as the optimiser believes it: Bayesian optimisation's posterior
+    /// mean, random search's measured cost.
+    pub cost: f64,
+}
