@@ -55,6 +55,9 @@ struct Args {
     /// Also run PILCO on the same task (its experiments to solve, for scale).
     #[arg(long)]
     pilco: bool,
+    /// Experiments of the initial design (2 per parameter when absent).
+    #[arg(long)]
+    initial_design: Option<usize>,
     /// The acquisition function.
     #[arg(long, value_enum, default_value = "nei")]
     acquisition: AcquisitionName,
@@ -180,6 +183,7 @@ fn run_task<E: Experiment + Clone>(
     };
     let config = BayesOptConfig {
         acquisition,
+        initial_design: args.initial_design,
         ..BayesOptConfig::default()
     };
     let mut bo = BayesOpt::new(task.space.clone(), task.experiment.clone(), config);
