@@ -196,3 +196,50 @@ fn the_loop_finds_the_branin_minimum_within_one_percent_of_its_range() {
     );
     eprintln!("Branin: evaluations to within 1 % of the range, seeds 1–10 (sorted): {needed:?}");
 }
+
+#[test]
+fn bad_settings_and_data_are_errors_not_panics() {
+    let (s, _) = setup((0.05f64).ln());
+    let mut rng = StdRng::seed_from_u64(0);
+    for bad in [
+        Acquisition::UpperConfidenceBound { kappa: -1.0 },
+        Acquisition::UpperConfidenceBound { kappa: f64::NAN },
+        Acquisition::NoisyExpectedImprovement { samples: 0 },
+    ] {
+        assert!(AcquisitionFunction::new(bad, &s, &mut rng).is_err(), "{bad:?}");
+    }
+    let ei = AcquisitionFunction::new(Acquisition::ExpectedImprovement, &s, &mut rng).unwrap();
+    assert!(ei.value_and_gradient(&[0.1, 0.2]).is_err());
+    assert!(ei.value_and_gradient(&[f64::NAN]).is_err());
+    let opts = propel::models::TrainingOptions::default();
+    assert!(Surrogate::fit(&[], &[], None, &opts).is_err());
+    assert!(Surrogate::fit(&[vec![0.1], vec![0.2]], &[1.0], None, &opts).is_err());
+    assert!(Surrogate::fit(&[vec![0.1], vec![0.2, 0.3]], &[1.0, 2.0], None, &opts).is_err());
+    assert!(Surrogate::fit(&[vec![0.1], vec![0.2]], &[1.0, f64::INFINITY], None, &opts).is_err());
+    assert!(Surrogate::fit(&[vec![0.1], vec![0.2]], &[1.0, 2.0], Some(&[0.0]), &opts).is_err());
+    assert!(ParamBox::new(vec![0.0, 1.0], vec![1.0, f64::NAN]).is_err());
+    assert!(ParamBox::new(vec![], vec![]).is_err());
+}
+
+#[test]
+fn a_resumed_run_continues_exactly() {
+    let space = ParamBox::new(vec![-5.0, 0.0], vec![10.0, 15.0]).unwrap();
+    let noisy = |t: &[f64], rng: &mut StdRng| {
+        let e: f64 = StandardNormal.sample(rng);
+        Ok(Outcome { cost: branin(t) + e, solved: false, episode: None })
+    };
+    let dir = std::env::temp_dir().join(format!("propel-bo-resume-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let mut whole = BayesOpt::new(space.clone(), noisy, BayesOptConfig::default());
+    Runner::new(3, 11).run(&mut whole, &mut Silent).unwrap();
+    let mut first = BayesOpt::new(space.clone(), noisy, BayesOptConfig::default());
+    let mut runner = Runner::new(3, 6);
+    runner.checkpoint_dir = Some(dir.clone());
+    runner.run(&mut first, &mut Silent).unwrap();
+    let saved = Runner::load(&dir).unwrap();
+    let mut rest = BayesOpt::new(space, noisy, BayesOptConfig::default());
+    Runner { trials: 11, ..runner }.resume(&mut rest, &mut Silent, saved).unwrap();
+    assert_eq!(rest.observations(), whole.observations());
+    assert_eq!(rest.incumbents(), whole.incumbents());
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -3,8 +3,7 @@
 use super::{Args, TaskName};
 use propel::bayesopt::ParamBox;
 use propel::learning::{
-    Experiment, Incumbent, Outcome, Pilco, PilcoConfig, RbfPolicySpace, RunReport, Runner,
-    Scenario, Silent, Transitions,
+    Experiment, Incumbent, Pilco, PilcoConfig, RbfPolicySpace, RunReport, Runner, Scenario, Silent,
 };
 use rand::rngs::StdRng;
 use std::error::Error;
@@ -25,8 +24,7 @@ pub fn cart_pole_balance() -> propel::Result<Task<impl Experiment + Clone>> {
     let target = scenario.cost.target().clone();
     let space = ParamBox::symmetric(&[2.0, 10.0, 20.0, 20.0, 100.0])?;
     let experiment = move |theta: &[f64], rng: &mut StdRng| {
-        let mut sink = Transitions::default();
-        let episode = scenario.run_episode(rng, &mut sink, |obs, _| {
+        scenario.experiment(rng, |obs, _| {
             let u: f64 = theta[0]
                 + obs
                     .iter()
@@ -35,12 +33,6 @@ pub fn cart_pole_balance() -> propel::Result<Task<impl Experiment + Clone>> {
                     .map(|((x, t), w)| w * (x - t))
                     .sum::<f64>();
             Ok(vec![u.clamp(-10.0, 10.0)])
-        })?;
-        let solved = scenario.solved(&episode.costs);
-        Ok(Outcome {
-            cost: episode.real_cost(),
-            solved,
-            episode: Some(episode),
         })
     };
     Ok(Task {
@@ -69,14 +61,7 @@ pub fn pendulum_swing_up() -> propel::Result<Task<impl Experiment + Clone>> {
     let experiment = move |theta: &[f64], rng: &mut StdRng| {
         let full: Vec<f64> = fixed.iter().chain(theta).copied().collect();
         let policy = policies.policy(&full)?;
-        let mut sink = Transitions::default();
-        let episode = scenario.run_episode(rng, &mut sink, |obs, _| policies.act(&policy, obs))?;
-        let solved = scenario.solved(&episode.costs);
-        Ok(Outcome {
-            cost: episode.real_cost(),
-            solved,
-            episode: Some(episode),
-        })
+        scenario.experiment(rng, |obs, _| policies.act(&policy, obs))
     };
     Ok(Task {
         name,

@@ -146,24 +146,10 @@ impl<'a> AcquisitionFunction<'a> {
     pub fn value_and_gradient(&self, u: &[f64]) -> Result<(f64, Vec<f64>)> {
         match &self.kind {
             Kind::Improvement { best } => {
-                let p = self.surrogate.predict(u)?;
-                Ok(chain(
-                    &p.mean_gradients[0],
-                    &p.variance_gradient,
-                    with_partials(p.means[0], p.variance, |m, v| {
-                        expected_improvement(m, v, *best)
-                    }),
-                ))
+                self.at_prediction(u, |m, v| expected_improvement(m, v, *best))
             }
             Kind::Bound { kappa } => {
-                let p = self.surrogate.predict(u)?;
-                Ok(chain(
-                    &p.mean_gradients[0],
-                    &p.variance_gradient,
-                    with_partials(p.means[0], p.variance, |m, v| {
-                        upper_confidence_bound(m, v, *kappa)
-                    }),
-                ))
+                self.at_prediction(u, |m, v| upper_confidence_bound(m, v, *kappa))
             }
             Kind::Noisy(noisy) => {
                 let p = noisy.predict(self.surrogate, u)?;
@@ -185,6 +171,21 @@ impl<'a> AcquisitionFunction<'a> {
                 Ok((value, gradient))
             }
         }
+    }
+
+    /// f(μ(u), σ²(u)) and its gradient in u, for a closed form f of the surrogate's
+    /// prediction.
+    fn at_prediction(
+        &self,
+        u: &[f64],
+        f: impl Fn(DualSVec64<2>, DualSVec64<2>) -> DualSVec64<2>,
+    ) -> Result<(f64, Vec<f64>)> {
+        let p = self.surrogate.predict(u)?;
+        Ok(chain(
+            &p.mean_gradients[0],
+            &p.variance_gradient,
+            with_partials(p.means[0], p.variance, f),
+        ))
     }
 
     /// The acquisition's value alone.

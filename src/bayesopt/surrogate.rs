@@ -45,16 +45,7 @@ impl Surrogate {
     ) -> Result<(Surrogate, FitReport)> {
         let (inputs, targets, offset, scale) = standardise(u, y)?;
         let init = match warm {
-            Some(h) => {
-                if h.len() != inputs.ncols() + 2 {
-                    return Err(Error::dims(
-                        "surrogate log hyper-parameters (D + 2)",
-                        inputs.ncols() + 2,
-                        h.len(),
-                    ));
-                }
-                DMatrix::from_column_slice(h.len(), 1, h)
-            }
+            Some(h) => hyp_column(h, inputs.ncols())?,
             None => initial_log_hyp(&inputs, &targets),
         };
         let (gp, report) = Gp::fit_from(inputs, targets, &init, options)?;
@@ -93,14 +84,7 @@ impl Surrogate {
     /// these observations under them.
     pub fn with_log_hyp(u: &[Vec<f64>], y: &[f64], log_hyp: &[f64]) -> Result<Surrogate> {
         let (inputs, targets, offset, scale) = standardise(u, y)?;
-        if log_hyp.len() != inputs.ncols() + 2 {
-            return Err(Error::dims(
-                "surrogate log hyper-parameters (D + 2)",
-                inputs.ncols() + 2,
-                log_hyp.len(),
-            ));
-        }
-        let hyp = DMatrix::from_column_slice(log_hyp.len(), 1, log_hyp);
+        let hyp = hyp_column(log_hyp, inputs.ncols())?;
         Ok(Surrogate {
             gp: Gp::new(inputs, targets, hyp)?,
             offset,
@@ -195,6 +179,18 @@ impl Surrogate {
             .ok_or_else(|| Error::invalid("surrogate", "has no output"))?;
         Ok((self.noisy_w()?, beta))
     }
+}
+
+/// Log hyper-parameters of a D-dimensional surrogate as the GP's (D+2)×1 column.
+fn hyp_column(h: &[f64], d: usize) -> Result<DMatrix<f64>> {
+    if h.len() != d + 2 {
+        return Err(Error::dims(
+            "surrogate log hyper-parameters (D + 2)",
+            d + 2,
+            h.len(),
+        ));
+    }
+    Ok(DMatrix::from_column_slice(h.len(), 1, h))
 }
 
 /// Unit-cube points as an n×D matrix, costs standardised into an n×1 one.

@@ -2,6 +2,7 @@
 //! experiment per trial, chosen by an acquisition function on a GP surrogate of the
 //! map θ ↦ measured cost.
 
+use super::experiment::check_observations;
 use super::{Algorithm, Experiment, Incumbent, Observation, Observer, Trial, TrialSummary};
 use crate::bayesopt::{
     Acquisition, AcquisitionFunction, AcquisitionSearch, ParamBox, Surrogate, latin_hypercube,
@@ -165,29 +166,6 @@ impl<E: Experiment> BayesOpt<E> {
     }
 }
 
-/// A trial record of one experiment (shared with random search).
-pub(crate) fn experiment_trial(
-    trial: usize,
-    summary: TrialSummary,
-    episode: Option<super::Episode>,
-) -> Trial {
-    let episode = episode.unwrap_or(super::Episode {
-        states: Vec::new(),
-        actions: Vec::new(),
-        costs: Vec::new(),
-    });
-    Trial {
-        summary: TrialSummary { trial, ..summary },
-        predicted: Vec::new(),
-        states: episode.states,
-        actions: episode.actions,
-        costs: episode.costs,
-        notes: Vec::new(),
-        replan_seconds: Vec::new(),
-        predicted_costs: Vec::new(),
-    }
-}
-
 /// Runs `experiment` at θ and checks that its cost is a number.
 pub(crate) fn measure<E: Experiment>(
     experiment: &E,
@@ -283,7 +261,10 @@ impl<E: Experiment> Algorithm for BayesOpt<E> {
         self.state.incumbents.push(incumbent);
         summary.real_cost = outcome.cost;
         summary.solved = outcome.solved;
-        Ok(experiment_trial(trial, summary, outcome.episode))
+        Ok(Trial::measured(
+            summary,
+            outcome.episode.unwrap_or_default(),
+        ))
     }
 
     fn state(&self) -> BayesOptState {
@@ -291,9 +272,7 @@ impl<E: Experiment> Algorithm for BayesOpt<E> {
     }
 
     fn restore(&mut self, state: BayesOptState) -> Result<()> {
-        for o in &state.observations {
-            self.space.to_unit(&o.theta)?;
-        }
+        check_observations(&self.space, &state.observations)?;
         if let Some(h) = &state.log_hyp
             && h.len() != self.space.dim() + 2
         {

@@ -9,7 +9,7 @@ use nalgebra::DVector;
 use rand::Rng;
 
 /// The real states, actions and step costs of one trial.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, Default, PartialEq)]
 pub struct Episode {
     /// x₀ … x_H (true states).
     pub states: Vec<Vec<f64>>,

@@ -1,8 +1,11 @@
 //! Experiments for black-box optimisation of controllers: θ in, one measured cost
 //! out.
 
-use super::Episode;
+use super::{Episode, Scenario, Transitions};
+use crate::bayesopt::ParamBox;
+use crate::env::Dynamics;
 use crate::error::Result;
+use crate::node::Evaluate;
 use rand::rngs::StdRng;
 use serde::{Deserialize, Serialize};
 
@@ -51,4 +54,31 @@ pub struct Incumbent {
     /// Their cost as the optimiser believes it: Bayesian optimisation's posterior
     /// mean, random search's measured cost.
     pub cost: f64,
+}
+
+/// Checks that saved observations fit `space` (a checkpoint of another box is an
+/// error, not a run continued from misread state).
+pub(crate) fn check_observations(space: &ParamBox, observations: &[Observation]) -> Result<()> {
+    for o in observations {
+        space.to_unit(&o.theta)?;
+    }
+    Ok(())
+}
+
+impl<D: Dynamics + Clone, C: Evaluate> Scenario<D, C> {
+    /// One experiment on this task: an episode of the controller `act` (its
+    /// transitions discarded), scored by its real cost Σₜ c(xₜ) and the task's solved
+    /// rule.
+    pub fn experiment(
+        &self,
+        rng: &mut StdRng,
+        act: impl FnMut(&[f64], &mut StdRng) -> Result<Vec<f64>>,
+    ) -> Result<Outcome> {
+        let episode = self.run_episode(rng, &mut Transitions::default(), act)?;
+        Ok(Outcome {
+            cost: episode.real_cost(),
+            solved: self.solved(&episode.costs),
+            episode: Some(episode),
+        })
+    }
 }

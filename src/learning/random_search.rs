@@ -1,6 +1,7 @@
 //! Random search over a box, the baseline Bayesian optimisation is measured against.
 
-use super::bayes_opt::{experiment_trial, measure};
+use super::bayes_opt::measure;
+use super::experiment::check_observations;
 use super::{Algorithm, Experiment, Incumbent, Observation, Observer, Trial, TrialSummary};
 use crate::bayesopt::ParamBox;
 use crate::error::Result;
@@ -99,7 +100,10 @@ impl<E: Experiment> Algorithm for RandomSearch<E> {
             real_cost: outcome.cost,
             solved: outcome.solved,
         };
-        Ok(experiment_trial(trial, summary, outcome.episode))
+        Ok(Trial::measured(
+            summary,
+            outcome.episode.unwrap_or_default(),
+        ))
     }
 
     fn state(&self) -> RandomSearchState {
@@ -107,9 +111,7 @@ impl<E: Experiment> Algorithm for RandomSearch<E> {
     }
 
     fn restore(&mut self, state: RandomSearchState) -> Result<()> {
-        for o in &state.observations {
-            self.space.to_unit(&o.theta)?;
-        }
+        check_observations(&self.space, &state.observations)?;
         self.state = state;
         Ok(())
     }

@@ -55,20 +55,11 @@ pub struct Trial {
 }
 
 impl Trial {
-    /// The exploration trial: an episode without a model or a prediction.
-    pub fn exploration(trial: usize, episode: Episode, solved: bool) -> Self {
+    /// A trial that measured an episode without predicting it (the exploration
+    /// trial, black-box optimisation's experiments).
+    pub fn measured(summary: TrialSummary, episode: Episode) -> Self {
         Trial {
-            summary: TrialSummary {
-                trial,
-                data_points: 0,
-                gp_seconds: 0.0,
-                policy_seconds: 0.0,
-                policy_iterations: 0,
-                predicted_cost: None,
-                predicted_cost_std: None,
-                real_cost: episode.real_cost(),
-                solved,
-            },
+            summary,
             predicted: Vec::new(),
             states: episode.states,
             actions: episode.actions,
@@ -77,6 +68,22 @@ impl Trial {
             replan_seconds: Vec::new(),
             predicted_costs: Vec::new(),
         }
+    }
+
+    /// The exploration trial: an episode without a model or a prediction.
+    pub fn exploration(trial: usize, episode: Episode, solved: bool) -> Self {
+        let summary = TrialSummary {
+            trial,
+            data_points: 0,
+            gp_seconds: 0.0,
+            policy_seconds: 0.0,
+            policy_iterations: 0,
+            predicted_cost: None,
+            predicted_cost_std: None,
+            real_cost: episode.real_cost(),
+            solved,
+        };
+        Trial::measured(summary, episode)
     }
 
     /// A learning trial: a model fitted on `data_points` transitions in
