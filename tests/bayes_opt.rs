@@ -206,7 +206,10 @@ fn bad_settings_and_data_are_errors_not_panics() {
         Acquisition::UpperConfidenceBound { kappa: f64::NAN },
         Acquisition::NoisyExpectedImprovement { samples: 0 },
     ] {
-        assert!(AcquisitionFunction::new(bad, &s, &mut rng).is_err(), "{bad:?}");
+        assert!(
+            AcquisitionFunction::new(bad, &s, &mut rng).is_err(),
+            "{bad:?}"
+        );
     }
     let ei = AcquisitionFunction::new(Acquisition::ExpectedImprovement, &s, &mut rng).unwrap();
     assert!(ei.value_and_gradient(&[0.1, 0.2]).is_err());
@@ -226,7 +229,11 @@ fn a_resumed_run_continues_exactly() {
     let space = ParamBox::new(vec![-5.0, 0.0], vec![10.0, 15.0]).unwrap();
     let noisy = |t: &[f64], rng: &mut StdRng| {
         let e: f64 = StandardNormal.sample(rng);
-        Ok(Outcome { cost: branin(t) + e, solved: false, episode: None })
+        Ok(Outcome {
+            cost: branin(t) + e,
+            solved: false,
+            episode: None,
+        })
     };
     let dir = std::env::temp_dir().join(format!("propel-bo-resume-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
@@ -238,7 +245,12 @@ fn a_resumed_run_continues_exactly() {
     runner.run(&mut first, &mut Silent).unwrap();
     let saved = Runner::load(&dir).unwrap();
     let mut rest = BayesOpt::new(space, noisy, BayesOptConfig::default());
-    Runner { trials: 11, ..runner }.resume(&mut rest, &mut Silent, saved).unwrap();
+    Runner {
+        trials: 11,
+        ..runner
+    }
+    .resume(&mut rest, &mut Silent, saved)
+    .unwrap();
     assert_eq!(rest.observations(), whole.observations());
     assert_eq!(rest.incumbents(), whole.incumbents());
     let _ = std::fs::remove_dir_all(&dir);
