@@ -2,7 +2,7 @@
 //! experiment per trial, chosen by an acquisition function on a GP surrogate of the
 //! map θ ↦ measured cost.
 
-use super::experiment::check_observations;
+use super::experiment::{check_observations, measure};
 use super::{Algorithm, Experiment, Incumbent, Observation, Observer, Trial, TrialSummary};
 use crate::bayesopt::{
     Acquisition, AcquisitionFunction, AcquisitionSearch, ParamBox, Surrogate, latin_hypercube,
@@ -164,23 +164,6 @@ impl<E: Experiment> BayesOpt<E> {
             cost: surrogate.to_cost(m),
         })
     }
-}
-
-/// Runs `experiment` at θ and checks that its cost is a number.
-pub(crate) fn measure<E: Experiment>(
-    experiment: &E,
-    theta: &[f64],
-    rng: &mut StdRng,
-) -> Result<super::Outcome> {
-    let outcome = experiment.run(theta, rng)?;
-    if !outcome.cost.is_finite() {
-        return Err(Error::NonFinite {
-            context: format!("the cost of the experiment at θ = {theta:?}"),
-            index: 0,
-            value: outcome.cost,
-        });
-    }
-    Ok(outcome)
 }
 
 impl<E: Experiment> Algorithm for BayesOpt<E> {

@@ -4,7 +4,7 @@
 use super::{Episode, Scenario, Transitions};
 use crate::bayesopt::ParamBox;
 use crate::env::Dynamics;
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::node::Evaluate;
 use rand::rngs::StdRng;
 use serde::{Deserialize, Serialize};
@@ -81,4 +81,21 @@ impl<D: Dynamics + Clone, C: Evaluate> Scenario<D, C> {
             episode: Some(episode),
         })
     }
+}
+
+/// Runs `experiment` at θ and checks that its cost is a number.
+pub(crate) fn measure<E: Experiment>(
+    experiment: &E,
+    theta: &[f64],
+    rng: &mut StdRng,
+) -> Result<Outcome> {
+    let outcome = experiment.run(theta, rng)?;
+    if !outcome.cost.is_finite() {
+        return Err(Error::NonFinite {
+            context: format!("the cost of the experiment at θ = {theta:?}"),
+            index: 0,
+            value: outcome.cost,
+        });
+    }
+    Ok(outcome)
 }

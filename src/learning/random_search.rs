@@ -1,7 +1,6 @@
 //! Random search over a box, the baseline Bayesian optimisation is measured against.
 
-use super::bayes_opt::measure;
-use super::experiment::check_observations;
+use super::experiment::{check_observations, measure};
 use super::{Algorithm, Experiment, Incumbent, Observation, Observer, Trial, TrialSummary};
 use crate::bayesopt::ParamBox;
 use crate::error::Result;
