@@ -142,6 +142,10 @@ pub mod guide {
         pub mod property_testing {}
         #[doc = include_str!("../docs/tutorials/bayes_opt.md")]
         pub mod bayes_opt {}
+        #[doc = include_str!("../docs/tutorials/pilco_from_parts.md")]
+        pub mod pilco_from_parts {}
+        #[doc = include_str!("../docs/tutorials/choosing_strategies.md")]
+        pub mod choosing_strategies {}
     }
 }
 
