@@ -114,6 +114,7 @@ pub mod linalg;
 pub mod models;
 pub mod node;
 pub mod optim;
+pub mod planners;
 pub mod policies;
 pub mod propagation;
 pub mod scalar;
