@@ -1,13 +1,20 @@
 //! The sampling planners against problems whose optimum is known: a linear-quadratic
 //! system (the optimal open-loop sequence from the normal equations, which is the
-//! finite-horizon LQR's), MPPI's update against its closed form on a one-step
-//! problem, and their errors on bad input.
+//! finite-horizon LQR's), also through particle rollouts of a compiled plan, MPPI's
+//! update against its closed form on a one-step problem, and their errors on bad
+//! input.
 
 use nalgebra::{DMatrix, DVector};
 use propel::Error;
+use propel::belief::Gaussian;
+use propel::costs::QuadraticCost;
+use propel::graph::{GraphBuilder, Plan, Strategy};
 use propel::planners::{
-    ActionBox, BatchCost, Cem, CemConfig, Mppi, MppiConfig, Planner, RandomShooting, mppi_update,
+    ActionBox, BatchCost, Cem, CemConfig, Mppi, MppiConfig, ParticleCost, Planner, RandomShooting,
+    mppi_update,
 };
+use propel::policies::OpenLoop;
+use propel::transforms::Affine;
 use rand::SeedableRng;
 use rand::rngs::StdRng;
 use rand_distr::{Distribution, Normal};
@@ -60,6 +67,32 @@ impl Lq {
         }
         let u = lhs.cholesky().expect("positive definite").solve(&rhs);
         u.as_slice().to_vec()
+    }
+
+    /// The same problem as a graph over `steps` steps: an open-loop action node
+    /// marked per step, the linear step, the state's and the action's quadratic
+    /// costs.
+    fn plan(&self, steps: usize) -> Plan {
+        let mut g = GraphBuilder::new(2);
+        let x = g.state();
+        let u = g
+            .node("actions", OpenLoop::new(2, DVector::zeros(1)).unwrap(), &x)
+            .unwrap();
+        let xu = g.concat(&[&x, &u]);
+        let mut ab = DMatrix::zeros(2, 3);
+        ab.view_mut((0, 0), (2, 2)).copy_from(&self.a);
+        ab.set_column(2, &self.b);
+        let next = g
+            .node("dynamics", Affine::new(ab, DVector::zeros(2)).unwrap(), &xu)
+            .unwrap();
+        g.set_next_state(&next).unwrap();
+        let state_cost = QuadraticCost::new(DVector::zeros(2), DMatrix::identity(2, 2)).unwrap();
+        g.cost("state", state_cost, &next).unwrap();
+        let effort =
+            QuadraticCost::new(DVector::zeros(1), DMatrix::identity(1, 1) * self.r).unwrap();
+        g.cost("effort", effort, &u).unwrap();
+        g.mark_per_step("actions", steps).unwrap();
+        g.compile(&[Strategy::Exact]).unwrap()
     }
 
     fn batch(&self) -> impl Fn(&[Vec<f64>]) -> propel::Result<Vec<f64>> + '_ {
@@ -217,4 +250,62 @@ fn bad_settings_and_bad_costs_are_typed_errors() {
     // a failed re-plan leaves the warm start as it was
     assert!(cem.plan(&not_a_number, &mut rng).is_err());
     assert_eq!(cem.mean(), &[0.0, 0.0]);
+}
+
+/// The double integrator as a graph ([`Lq::plan`]) planned by CEM through particle
+/// rollouts from a narrow x₀: the LQ optimum again.
+#[test]
+fn cem_through_particle_rollouts_of_a_plan() {
+    let lq = Lq::new();
+    let plan = lq.plan(lq.horizon);
+    let x0 = Gaussian::new(lq.x0.clone(), DMatrix::identity(2, 2) * 1e-6).unwrap();
+
+    let cost = ParticleCost {
+        plan: &plan,
+        x0: &x0,
+        horizon: lq.horizon,
+        particles: 20,
+        seed: 9,
+    };
+    // the effort cost is read at step t from u_t, the state cost from x_{t+1}: the
+    // same J as the closed-form problem, up to the particles' spread around x₀
+    let one = plan
+        .rollout_candidates(&[lq.optimum()], &x0, lq.horizon, 20, 9)
+        .unwrap();
+    assert!((one[0].value - lq.cost(&lq.optimum())).abs() < 1e-2 * lq.cost(&lq.optimum()));
+    let mean_of_trajectories =
+        one[0].trajectory_costs.iter().sum::<f64>() / one[0].trajectory_costs.len() as f64;
+    assert!((mean_of_trajectories - one[0].value).abs() < 1e-12 * one[0].value);
+
+    let space = ActionBox::symmetric(lq.horizon, &[10.0]).unwrap();
+    let config = CemConfig {
+        iterations: 30,
+        ..CemConfig::default()
+    };
+    let mut cem = Cem::new(space, config).unwrap();
+    let plan_out = cem.plan(&cost, &mut StdRng::seed_from_u64(10)).unwrap();
+    let optimum = lq.optimum();
+    assert!(
+        (plan_out.actions[0] - optimum[0]).abs() < 0.02 * optimum[0].abs(),
+        "first action {} against the LQR's {}",
+        plan_out.actions[0],
+        optimum[0]
+    );
+}
+
+#[test]
+fn candidates_roll_out_as_each_alone() {
+    let lq = Lq::new();
+    let mut plan = lq.plan(3);
+    let x0 = Gaussian::new(lq.x0.clone(), DMatrix::identity(2, 2) * 0.1).unwrap();
+    let thetas = vec![vec![0.5, -1.0, 2.0], vec![-3.0, 0.0, 1.0]];
+    let all = plan.rollout_candidates(&thetas, &x0, 3, 50, 1).unwrap();
+    for (theta, r) in thetas.iter().zip(&all) {
+        plan.set_params(theta).unwrap();
+        assert_eq!(&plan.rollout_particles(&x0, 3, 50, 1).unwrap(), r);
+    }
+    assert!(matches!(
+        plan.rollout_candidates(&[vec![0.0; 2]], &x0, 3, 50, 1),
+        Err(Error::DimensionMismatch { .. })
+    ));
 }

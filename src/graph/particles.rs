@@ -30,6 +30,10 @@ pub struct ParticleRollout {
     pub value: f64,
     /// Number of particles.
     pub particles: usize,
+    /// Every particle's own discounted cost Σₜ γᵗ cₜ (their mean is `value`): what
+    /// MPPI weights and what a risk-sensitive planner ranks by.
+    #[serde(default)]
+    pub trajectory_costs: Vec<f64>,
 }
 
 /// Running sums of a step's particles.
@@ -58,6 +62,21 @@ impl Plan {
         particles: usize,
         seed: u64,
     ) -> Result<ParticleRollout> {
+        self.rollout_particles_at(self.params(), x0, horizon, particles, seed)
+    }
+
+    /// [`rollout_particles`](Self::rollout_particles) at the marked parameters
+    /// `theta` ([`params`](Self::params) layout), through `&self`: candidates can be
+    /// rolled out in parallel on one plan.
+    pub fn rollout_particles_at(
+        &self,
+        theta: &[f64],
+        x0: &Gaussian,
+        horizon: usize,
+        particles: usize,
+        seed: u64,
+    ) -> Result<ParticleRollout> {
+        self.check_theta(theta)?;
         if particles < 2 {
             return Err(Error::invalid("particles", "need at least two particles"));
         }
@@ -78,18 +97,21 @@ impl Plan {
         let batches: Vec<(u64, usize)> = (0..particles.div_ceil(BATCH))
             .map(|k| (k as u64, BATCH.min(particles - k * BATCH)))
             .collect();
-        let partial: Vec<Vec<Sums>> = batches
+        let partial: Vec<(Vec<Sums>, Vec<f64>)> = batches
             .par_iter()
             .map(|&(k, b)| {
                 let mut rng =
                     StdRng::seed_from_u64(seed.wrapping_add(k.wrapping_mul(0x9E37_79B9_7F4A_7C15)));
                 let mut sums = vec![empty.clone(); horizon];
-                self.batch(x0, &l0, b, horizon, &mut rng, &mut sums)?;
-                Ok(sums)
+                let mut costs = vec![0.0; b];
+                self.batch(theta, x0, &l0, horizon, &mut rng, &mut sums, &mut costs)?;
+                Ok((sums, costs))
             })
             .collect::<Result<_>>()?;
         let mut sums = vec![empty; horizon];
-        for part in partial {
+        let mut trajectory_costs = Vec::with_capacity(particles);
+        for (part, costs) in partial {
+            trajectory_costs.extend(costs);
             for (s, p) in sums.iter_mut().zip(part) {
                 s.n += p.n;
                 s.x += p.x;
@@ -118,18 +140,42 @@ impl Plan {
             cost_var,
             value,
             particles,
+            trajectory_costs,
         })
     }
 
+    /// Rolls every candidate θ of `thetas` out on `particles` particles of `x0`, in
+    /// parallel, all with the same random numbers from `seed` (common random numbers:
+    /// candidates are compared on the same initial states and model draws, so the
+    /// comparison's noise is far below each estimate's).
+    pub fn rollout_candidates(
+        &self,
+        thetas: &[Vec<f64>],
+        x0: &Gaussian,
+        horizon: usize,
+        particles: usize,
+        seed: u64,
+    ) -> Result<Vec<ParticleRollout>> {
+        thetas
+            .par_iter()
+            .map(|theta| self.rollout_particles_at(theta, x0, horizon, particles, seed))
+            .collect()
+    }
+
+    /// One batch of particles (`costs.len()` of them) at `theta`: their moments' sums
+    /// per step into `sums`, each particle's discounted cost into `costs`.
+    #[allow(clippy::too_many_arguments)]
     fn batch(
         &self,
+        theta: &[f64],
         x0: &Gaussian,
         l0: &DMatrix<f64>,
-        b: usize,
         horizon: usize,
         rng: &mut StdRng,
         sums: &mut [Sums],
+        costs: &mut [f64],
     ) -> Result<()> {
+        let b = costs.len();
         let d0 = self.state_dim();
         let z0 = DMatrix::from_fn(d0, b, |_, _| rng.sample::<f64, _>(StandardNormal));
         let mut state = (l0 * z0).transpose();
@@ -175,7 +221,7 @@ impl Plan {
                 let ys = match sampler {
                     Some(s) => s.draw(&xs, &z).map_err(wrap)?,
                     None => {
-                        let params = n.binding.values(self.params(), t + 1);
+                        let params = n.binding.values(theta, t + 1);
                         let (mean, var) = n
                             .node
                             .evaluate_batch(params.as_deref(), &xs)
@@ -197,7 +243,8 @@ impl Plan {
             }
             state = DMatrix::from_fn(b, d0, |p, k| joint[(p, self.next_state[k])]);
             sum.n += b as f64;
-            for p in 0..b {
+            let weight = self.discount().powi(t as i32 + 1);
+            for (p, trajectory) in costs.iter_mut().enumerate() {
                 let x = state.row(p).transpose();
                 sum.x += &x;
                 sum.xx += &x * x.transpose();
@@ -209,6 +256,7 @@ impl Plan {
                     .sum();
                 sum.c += c;
                 sum.cc += c * c;
+                *trajectory += weight * c;
             }
         }
         Ok(())

@@ -11,6 +11,8 @@
 //!
 //! * [`ActionBox`]: the horizon and the bounds of each action.
 //! * [`RandomShooting`], [`Cem`], [`Mppi`]: the planners, one file each.
+//! * [`ParticleCost`]: candidates rolled out through a compiled plan on particles,
+//!   in parallel, with common random numbers.
 //!
 //! CEM on a one-dimensional quadratic: the best constant action is 0.3.
 //!
@@ -31,11 +33,13 @@
 mod action_box;
 mod cem;
 mod mppi;
+mod particle_cost;
 mod random_shooting;
 
 pub use action_box::ActionBox;
 pub use cem::{Cem, CemConfig};
 pub use mppi::{Mppi, MppiConfig, mppi_update};
+pub use particle_cost::ParticleCost;
 pub use random_shooting::RandomShooting;
 
 use crate::error::{Error, Result};
