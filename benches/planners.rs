@@ -56,7 +56,7 @@ fn random_pnn(d: usize, e: usize, width: usize, hidden: usize, rng: &mut StdRng)
 
 /// The learned model of the step.
 enum Model {
-    Gp(Gp),
+    Gp(Box<Gp>),
     Ensemble(Ensemble<Pnn>),
 }
 
@@ -79,7 +79,7 @@ fn plan(model: Model) -> Plan {
     let seen = g.select(&aug, &[0, 1, 2, 4, 5]).expect("select");
     let model_in = g.concat(&[&seen, &u]);
     let delta = match model {
-        Model::Gp(gp) => g.node("dynamics", gp, &model_in),
+        Model::Gp(gp) => g.node("dynamics", *gp, &model_in),
         Model::Ensemble(e) => g.point_node("dynamics", e, &model_in),
     }
     .expect("node");
@@ -112,7 +112,10 @@ fn bench(c: &mut Criterion) {
         .with_sampling(TrajectorySampling::TsInf);
     let plans = [
         ("pnn-ensemble", plan(Model::Ensemble(ensemble))),
-        ("gp", plan(Model::Gp(support::cart_pole_gp(250, &mut rng)))),
+        (
+            "gp",
+            plan(Model::Gp(Box::new(support::cart_pole_gp(250, &mut rng)))),
+        ),
     ];
     let mut group = c.benchmark_group("planners");
     group.sample_size(10);
