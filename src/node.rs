@@ -142,6 +142,28 @@ pub trait Evaluate: Node {
         self.evaluate_with(&p, x)
     }
 
+    /// The predictions at the rows of `xs` (n × input dim) with the node's own
+    /// parameters, in f64: the means and, for a stochastic node, the variances, each
+    /// n × output dim. One [`evaluate`](Self::evaluate) per row unless the node has a
+    /// faster batch form (a network's layers as matrix products), which must give the
+    /// same numbers up to rounding.
+    fn evaluate_rows(&self, xs: &DMatrix<f64>) -> Result<(DMatrix<f64>, Option<DMatrix<f64>>)> {
+        let (n, e) = (xs.nrows(), self.output_dim());
+        let mut mean = DMatrix::zeros(n, e);
+        let mut variance: Option<DMatrix<f64>> = None;
+        for i in 0..n {
+            let p = self.evaluate(&xs.row(i).transpose())?;
+            mean.row_mut(i).copy_from(&p.mean.transpose());
+            if let Some(v) = p.variance {
+                variance
+                    .get_or_insert_with(|| DMatrix::zeros(n, e))
+                    .row_mut(i)
+                    .copy_from(&v.transpose());
+            }
+        }
+        Ok((mean, variance))
+    }
+
     /// For stochastic nodes that can draw function-consistent samples (a GP with
     /// fantasy data): a sampler for `particles` particles at the node's own
     /// parameters, its own random choices (an ensemble's member per particle) fixed by

@@ -331,6 +331,48 @@ impl Evaluate for Pnn {
         self.evaluate(x)
     }
 
+    /// The forward pass of all rows at once, each layer one matrix product: the
+    /// numbers of [`evaluate`](Evaluate::evaluate) row by row, up to rounding (a test
+    /// compares them).
+    fn evaluate_rows(&self, xs: &DMatrix<f64>) -> Result<(DMatrix<f64>, Option<DMatrix<f64>>)> {
+        let d = &self.data;
+        if xs.ncols() != self.input_dim() {
+            return Err(Error::dims(
+                "network inputs (columns of the rows)",
+                self.input_dim(),
+                xs.ncols(),
+            ));
+        }
+        check_finite("network inputs", xs.as_slice())?;
+        let n = xs.nrows();
+        let mut h = DMatrix::from_fn(n, xs.ncols(), |i, k| {
+            (xs[(i, k)] - d.input_mean[k]) / d.input_scale[k]
+        });
+        let last = d.layers.len().saturating_sub(1);
+        for (l, layer) in d.layers.iter().enumerate() {
+            let mut z = &h * &layer.weights;
+            for (o, mut column) in z.column_iter_mut().enumerate() {
+                let b = layer.bias[o];
+                if l < last {
+                    column.apply(|v| *v = swish(*v + b));
+                } else {
+                    column.apply(|v| *v += b);
+                }
+            }
+            h = z;
+        }
+        let e = self.output_dim();
+        let mean = DMatrix::from_fn(n, e, |i, a| {
+            h[(i, a)] * d.output_scale[a] + d.output_mean[a]
+        });
+        let variance = DMatrix::from_fn(n, e, |i, a| {
+            let (u, lo) = (d.max_log_var[a], d.min_log_var[a]);
+            let v = u - softplus(u - h[(i, e + a)]);
+            (lo + softplus(v - lo)).exp() * d.output_scale[a].powi(2)
+        });
+        Ok((mean, Some(variance)))
+    }
+
     /// The predictive mean and the aleatoric variance σ²_a(x) per output.
     fn evaluate<T: Scalar>(&self, x: &DVector<T>) -> Result<Prediction<T>> {
         check_point(self, x)?;
@@ -379,6 +421,21 @@ mod tests {
     }
 
     /// The forward pass against the formula written out by hand.
+    #[test]
+    fn batch_forward_equals_the_forward_pass_row_by_row() {
+        let net = Pnn::new(tiny()).expect("net");
+        let xs = DMatrix::from_fn(7, 2, |i, k| ((3 * i + k) as f64 * 0.7).sin() * 3.0);
+        let (mean, var) = net.evaluate_rows(&xs).expect("rows");
+        let var = var.expect("a network has a variance");
+        for i in 0..xs.nrows() {
+            let p = net.evaluate(&xs.row(i).transpose()).expect("point");
+            let v = p.variance.expect("variance");
+            assert!((mean[(i, 0)] - p.mean[0]).abs() < 1e-13 * (1.0 + p.mean[0].abs()));
+            assert!((var[(i, 0)] - v[0]).abs() < 1e-13 * v[0]);
+        }
+        assert!(net.evaluate_rows(&DMatrix::zeros(3, 5)).is_err());
+    }
+
     #[test]
     fn forward_pass_is_the_formula() {
         let net = Pnn::new(tiny()).expect("net");

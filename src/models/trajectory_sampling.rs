@@ -155,6 +155,23 @@ where
                         out.row_mut(p).copy_from(&ys.row(r));
                     }
                 }
+                (None, _) if real_rows(xs).is_some() => {
+                    let rows = real_rows(xs)
+                        .map(|x| x.select_rows(group))
+                        .unwrap_or_default();
+                    let (mean, var) = member.evaluate_rows(&rows)?;
+                    for (r, &p) in group.iter().enumerate() {
+                        for a in 0..e {
+                            let mut y = mean[(r, a)];
+                            if let Some(v) = &var
+                                && v[(r, a)] > 0.0
+                            {
+                                y += v[(r, a)].sqrt() * z[(p, a)];
+                            }
+                            out[(p, a)] = T::cst(y);
+                        }
+                    }
+                }
                 (None, _) => {
                     for &p in group {
                         let pred = member.evaluate(&xs.row(p).transpose())?;
@@ -173,6 +190,12 @@ where
         }
         Ok(out)
     }
+}
+
+/// `xs` as an f64 matrix when the scalar is f64 (the rows then go through the
+/// members' batch forms, [`Evaluate::evaluate_rows`]); `None` for dual numbers.
+fn real_rows<T: Scalar>(xs: &DMatrix<T>) -> Option<&DMatrix<f64>> {
+    (xs as &dyn std::any::Any).downcast_ref::<DMatrix<f64>>()
 }
 
 #[cfg(test)]
