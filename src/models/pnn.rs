@@ -266,6 +266,12 @@ pub(crate) fn swish<T: Scalar>(z: T) -> T {
     z / (T::one() + (-z).exp())
 }
 
+/// A raw log-variance r between the soft bounds: l + softplus(u − softplus(u − r) − l).
+pub(crate) fn soft_bounded<T: Scalar>(raw: T, upper: T, lower: T) -> T {
+    let v = upper - softplus(upper - raw);
+    lower + softplus(v - lower)
+}
+
 /// softplus(z) = ln(1 + eᶻ), without overflow.
 pub(crate) fn softplus<T: Scalar>(z: T) -> T {
     if z.re() > 0.0 {
@@ -301,11 +307,7 @@ pub(crate) fn network<T: Scalar, W: Coefficient<T>>(
     let log_var = raw
         .iter()
         .zip(net.max_log_var.iter().zip(net.min_log_var))
-        .map(|(r, (u, l))| {
-            let (u, l): (T, T) = (u.lift(), l.lift());
-            let v = u - softplus(u - *r);
-            l + softplus(v - l)
-        })
+        .map(|(r, (u, l))| soft_bounded(*r, u.lift(), l.lift()))
         .collect();
     (h, log_var)
 }
@@ -366,9 +368,8 @@ impl Evaluate for Pnn {
             h[(i, a)] * d.output_scale[a] + d.output_mean[a]
         });
         let variance = DMatrix::from_fn(n, e, |i, a| {
-            let (u, lo) = (d.max_log_var[a], d.min_log_var[a]);
-            let v = u - softplus(u - h[(i, e + a)]);
-            (lo + softplus(v - lo)).exp() * d.output_scale[a].powi(2)
+            let log_var = soft_bounded(h[(i, e + a)], d.max_log_var[a], d.min_log_var[a]);
+            log_var.exp() * d.output_scale[a].powi(2)
         });
         Ok((mean, Some(variance)))
     }

@@ -132,6 +132,7 @@ where
         if self.mode == TrajectorySampling::Ts1 {
             self.groups = balanced_groups(n, self.members.len(), &mut self.rng);
         }
+        let real = real_rows(xs);
         let mut out = DMatrix::zeros(n, e);
         for ((member, group), sampler) in self
             .members
@@ -139,14 +140,14 @@ where
             .zip(&self.groups)
             .zip(self.samplers.iter_mut())
         {
-            match (sampler, self.mode) {
-                (Some(s), TrajectorySampling::Ts1) => {
+            match (sampler, self.mode, real) {
+                (Some(s), TrajectorySampling::Ts1, _) => {
                     let all = s.draw(xs, z)?;
                     for &p in group {
                         out.row_mut(p).copy_from(&all.row(p));
                     }
                 }
-                (Some(s), TrajectorySampling::TsInf) => {
+                (Some(s), TrajectorySampling::TsInf, _) => {
                     if group.is_empty() {
                         continue;
                     }
@@ -155,11 +156,8 @@ where
                         out.row_mut(p).copy_from(&ys.row(r));
                     }
                 }
-                (None, _) if real_rows(xs).is_some() => {
-                    let rows = real_rows(xs)
-                        .map(|x| x.select_rows(group))
-                        .unwrap_or_default();
-                    let (mean, var) = member.evaluate_rows(&rows)?;
+                (None, _, Some(real)) => {
+                    let (mean, var) = member.evaluate_rows(&real.select_rows(group))?;
                     for (r, &p) in group.iter().enumerate() {
                         for a in 0..e {
                             let mut y = mean[(r, a)];
@@ -172,7 +170,7 @@ where
                         }
                     }
                 }
-                (None, _) => {
+                (None, _, None) => {
                     for &p in group {
                         let pred = member.evaluate(&xs.row(p).transpose())?;
                         for a in 0..e {
