@@ -10,6 +10,8 @@
 //! Run: `cargo run --release --example pilco_pendulum [-- --seed 2 --report run.json]`.
 
 mod common;
+#[path = "common/pilco_settings.rs"]
+mod pilco_settings;
 
 use propel::learning::{Pilco, Scenario};
 
@@ -18,7 +20,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     args.settings = settings;
     let scenario = Scenario::pendulum()?;
     let plots = common::Plots::of(&scenario, None);
-    let mut pilco = Pilco::new(scenario, common::config(&args));
+    let mut pilco = Pilco::new(scenario, pilco_settings::config(&args)?);
     common::run(&args, "pendulum", &mut pilco, plots)?;
     Ok(())
 }

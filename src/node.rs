@@ -193,6 +193,20 @@ pub fn check_params<N: Node + ?Sized, T>(node: &N, params: &[T]) -> Result<()> {
 }
 
 /// Checks the dimension of a point.
+/// Checks that the rows of `xs` are points of the node's input dimension (what a
+/// node's [`Evaluate::evaluate_rows`] checks first).
+pub fn check_rows<N: Node + ?Sized>(node: &N, xs: &DMatrix<f64>) -> Result<()> {
+    if xs.ncols() != node.input_dim() {
+        return Err(Error::dims(
+            format!("{} input rows (columns)", node.name()),
+            node.input_dim(),
+            xs.ncols(),
+        ));
+    }
+    Ok(())
+}
+
+/// Checks that `x` is a point of the node's input dimension.
 pub fn check_point<N: Node + ?Sized, T: Scalar>(node: &N, x: &DVector<T>) -> Result<()> {
     if x.len() != node.input_dim() {
         return Err(Error::dims(

@@ -163,3 +163,59 @@ proptest::proptest! {
         proptest::prop_assert!(!propel::testing::check_kalman(&graph, &x0, 5, 1e-11)?.passed());
     }
 }
+
+/// The batch forms the crate's nodes override (matrix products, one residual buffer)
+/// agree with their point forms, and a batch form that is off is caught.
+#[test]
+fn batch_forms_agree_with_point_forms_and_a_wrong_one_is_caught() -> Result<()> {
+    use propel::costs::TrigSaturatingCost;
+    use propel::node::{Evaluate, Prediction};
+    use propel::testing::check_batch_form;
+    use propel::transforms::{Affine, Trig};
+    let xs = DMatrix::from_fn(9, 4, |i, k| ((5 * i + 3 * k) as f64 * 0.37).sin() * 4.0);
+    let affine = Affine::new(
+        DMatrix::from_fn(3, 4, |i, k| (i as f64 - k as f64) * 0.4),
+        dvector![0.1, -2.0, 3.0],
+    )?;
+    check_batch_form("Affine", &affine, &xs, 1e-14)?.ensure()?;
+    check_batch_form(
+        "Trig",
+        &Trig::new(4, vec![3, 1], vec![1.0, 0.5])?,
+        &xs,
+        1e-14,
+    )?
+    .ensure()?;
+    let target = dvector![0.0, 0.0, 0.0, std::f64::consts::PI];
+    let cost = TrigSaturatingCost::cart_pole(0.5, target, vec![0.25, 1.0])?;
+    check_batch_form("TrigSaturatingCost", &cost, &xs, 1e-13)?.ensure()?;
+
+    /// An affine map whose batch form forgets the offset.
+    #[derive(Debug)]
+    struct NoOffset(Affine);
+    impl Node for NoOffset {
+        fn name(&self) -> &'static str {
+            "NoOffset"
+        }
+        fn input_dim(&self) -> usize {
+            self.0.input_dim()
+        }
+        fn output_dim(&self) -> usize {
+            self.0.output_dim()
+        }
+        fn params(&self) -> Vec<f64> {
+            Vec::new()
+        }
+    }
+    impl Evaluate for NoOffset {
+        fn evaluate_with<T: Scalar>(&self, p: &[T], x: &DVector<T>) -> Result<Prediction<T>> {
+            self.0.evaluate_with(p, x)
+        }
+        fn evaluate_rows(&self, xs: &DMatrix<f64>) -> Result<(DMatrix<f64>, Option<DMatrix<f64>>)> {
+            let (y, v) = self.0.evaluate_rows(xs)?;
+            Ok((y.add_scalar(-0.1), v))
+        }
+    }
+    let report = check_batch_form("NoOffset", &NoOffset(affine), &xs, 1e-10)?;
+    assert!(!report.passed(), "{report:?}");
+    Ok(())
+}

@@ -9,7 +9,7 @@ pub use settings::parse_args;
 
 use clap::{Parser, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
-use propel::learning::{Algorithm, ModelFamily, Observer, PilcoConfig, RunReport, Runner, Trial};
+use propel::learning::{Algorithm, Observer, RunReport, Runner, Trial};
 use std::error::Error;
 use std::path::{Path, PathBuf};
 
@@ -34,9 +34,9 @@ pub struct Args {
     /// A small budget for CI: the whole pipeline, checked for degenerate results.
     #[arg(long)]
     pub smoke: bool,
-    /// The dynamics model.
-    #[arg(long, value_enum, default_value = "gp")]
-    pub model: Model,
+    /// The dynamics model (default: the example's own, a GP but for PETS).
+    #[arg(long, value_enum)]
+    pub model: Option<Model>,
     /// What the run keeps in its checkpoints to be resumed with ([`parse_args`]).
     #[arg(skip)]
     pub settings: serde_json::Value,
@@ -46,6 +46,9 @@ pub struct Args {
     /// BLRs in the ensemble (`--model blr-ensemble`).
     #[arg(long, default_value_t = 5)]
     pub members: usize,
+    /// End the run at the first solved trial (a sweep's figure is that trial).
+    #[arg(long)]
+    pub stop_when_solved: bool,
     /// RBF basis functions of the policy (the default's, 20, when absent).
     #[arg(long)]
     pub basis: Option<usize>,
@@ -60,6 +63,8 @@ pub enum Model {
     Blr,
     /// A bootstrap ensemble of them, planned on by mixture moments.
     BlrEnsemble,
+    /// A bootstrap ensemble of probabilistic networks, on particles only (PETS).
+    PnnEnsemble,
 }
 
 impl Args {
@@ -84,6 +89,7 @@ pub fn run<A: Algorithm>(
     let mut runner = Runner::new(args.seed, if args.smoke { 2 } else { args.trials });
     runner.checkpoint_dir = Some(out.clone());
     runner.settings = args.settings.clone();
+    runner.stop_when_solved = args.stop_when_solved;
     let mut screen = Screen::new(&out, plots);
     let report = match &args.resume {
         Some(dir) => {
@@ -115,39 +121,6 @@ pub fn state_labels(name: &str) -> Vec<&'static str> {
             "angle θ (rad)",
         ],
     }
-}
-
-/// PILCO's settings: the defaults ([`PilcoConfig::default`] says why each), or the
-/// smoke budget under `--smoke`.
-pub fn config(args: &Args) -> PilcoConfig {
-    let mut config = if args.smoke {
-        smoke_config(PilcoConfig::default())
-    } else {
-        PilcoConfig::default()
-    };
-    if let Some(basis) = args.basis {
-        config.basis_functions = basis;
-    }
-    config.model = match args.model {
-        Model::Gp => ModelFamily::Gp,
-        Model::Blr => ModelFamily::BlrRff {
-            features: args.features,
-        },
-        Model::BlrEnsemble => ModelFamily::BlrEnsemble {
-            members: args.members,
-            features: args.features,
-        },
-    };
-    config
-}
-
-/// The smoke budget: a small policy and few iterations, two learning trials.
-fn smoke_config(mut config: PilcoConfig) -> PilcoConfig {
-    config.basis_functions = 5;
-    config.restarts = 0;
-    config.policy_optimizer.max_iterations = 8;
-    config.model_training.optimizer.max_iterations = 30;
-    config
 }
 
 /// The table, the progress bar and the plots.

@@ -6,6 +6,8 @@
 
 #[path = "../common/mod.rs"]
 mod common;
+#[path = "../common/pilco_settings.rs"]
+mod pilco_settings;
 mod user_pilco;
 
 use propel::learning::{PilcoState, RbfPolicySpace, Scenario};
@@ -16,7 +18,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     args.settings = settings;
     let scenario = Scenario::cart_pole()?;
     let plots = common::Plots::of(&scenario, None);
-    let config = common::config(&args);
+    let config = pilco_settings::config(&args)?;
     let mut pilco = UserPilco {
         space: RbfPolicySpace::new(&scenario, config.basis_functions),
         scenario,

@@ -5,7 +5,7 @@ use crate::belief::{Gaussian, Moments, append_adjoint, append_moments};
 use crate::derivatives::{InputAdjoint, MomentAdjoint, check_adjoint_shape};
 use crate::error::{Error, Result};
 use crate::linalg::{check_finite, symmetrise};
-use crate::node::{Evaluate, ExactMoments, Node, Prediction, check_input, check_point};
+use crate::node::{Evaluate, ExactMoments, Node, Prediction, check_input, check_point, check_rows};
 use crate::scalar::Scalar;
 use crate::transforms::{PhaseAdjoint, Trig};
 use nalgebra::{DMatrix, DVector};
@@ -282,25 +282,48 @@ impl MomentAdjoint for TrigSaturatingAdjoint {
     }
 }
 
-impl Evaluate for TrigSaturatingCost {
-    fn evaluate_with<T: Scalar>(&self, _p: &[T], x: &DVector<T>) -> Result<Prediction<T>> {
-        check_point(self, x)?;
+impl TrigSaturatingCost {
+    /// The cost at the state whose entry k is `x(k)`; `r` (length D₀ + 2) is
+    /// scratch for the residual [x − x*; sin θ − sin θ*; cos θ − cos θ*].
+    fn cost_at<T: Scalar>(&self, x: impl Fn(usize) -> T, r: &mut [T]) -> T {
         let d0 = self.state_dim;
         let th = self.target[self.angle];
-        let mut r = DVector::zeros(d0 + 2);
-        for k in 0..d0 {
-            r[k] = x[k] - T::cst(self.target[k]);
+        for (k, rk) in r.iter_mut().enumerate().take(d0) {
+            *rk = x(k) - T::cst(self.target[k]);
         }
-        r[d0] = x[self.angle].sin() - T::cst(th.sin());
-        r[d0 + 1] = x[self.angle].cos() - T::cst(th.cos());
-        let q = r.dot(&(self.q.map(T::cst) * &r));
+        r[d0] = x(self.angle).sin() - T::cst(th.sin());
+        r[d0 + 1] = x(self.angle).cos() - T::cst(th.cos());
+        let mut q = T::zero();
+        for (j, &rj) in r.iter().enumerate() {
+            let mut qr = T::zero();
+            for (i, &ri) in r.iter().enumerate() {
+                qr += ri * T::cst(self.q[(i, j)]);
+            }
+            q += qr * rj;
+        }
         let mut c = T::zero();
         for &w in &self.widths {
             c += T::one() - (-q * T::cst(0.5 / (w * w))).exp();
         }
-        Ok(Prediction::point(DVector::from_element(
-            1,
-            c * T::cst(1.0 / self.widths.len() as f64),
-        )))
+        c * T::cst(1.0 / self.widths.len() as f64)
+    }
+}
+
+impl Evaluate for TrigSaturatingCost {
+    fn evaluate_with<T: Scalar>(&self, _p: &[T], x: &DVector<T>) -> Result<Prediction<T>> {
+        check_point(self, x)?;
+        let mut r = vec![T::zero(); self.state_dim + 2];
+        let c = self.cost_at(|k| x[k], &mut r);
+        Ok(Prediction::point(DVector::from_element(1, c)))
+    }
+
+    fn evaluate_rows(&self, xs: &DMatrix<f64>) -> Result<(DMatrix<f64>, Option<DMatrix<f64>>)> {
+        check_rows(self, xs)?;
+        let mut r = vec![0.0; self.state_dim + 2];
+        let mut c = DMatrix::zeros(xs.nrows(), 1);
+        for i in 0..xs.nrows() {
+            c[(i, 0)] = self.cost_at(|k| xs[(i, k)], &mut r);
+        }
+        Ok((c, None))
     }
 }

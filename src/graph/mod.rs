@@ -95,7 +95,7 @@ mod strategy;
 pub use builder::GraphBuilder;
 pub use objective::BeliefObjective;
 pub use particles::ParticleRollout;
-pub use pilco::{PilcoLayout, pilco_graph};
+pub use pilco::{PilcoLayout, pilco_graph, pilco_graph_with};
 pub use plan::Plan;
 pub use port::Port;
 pub use rollout::{ObjectiveRollout, Rollout, StepJacobian};

@@ -327,9 +327,13 @@ impl Plan {
                 sum.n += per as f64;
                 for (q, trajectory) in gathered.costs.iter_mut().enumerate() {
                     let p = g * per + q;
-                    let x = state.row(p).transpose();
-                    sum.x += &x;
-                    sum.xx += &x * x.transpose();
+                    for i in 0..d0 {
+                        let xi = state[(p, i)];
+                        sum.x[i] += xi;
+                        for j in 0..d0 {
+                            sum.xx[(i, j)] += xi * state[(p, j)];
+                        }
+                    }
                     let c: f64 = self
                         .nodes
                         .iter()

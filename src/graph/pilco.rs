@@ -1,6 +1,6 @@
 //! pilco-matlab's one-step graph, written in the graph language.
 
-use super::GraphBuilder;
+use super::{GraphBuilder, Port};
 use crate::error::Result;
 use crate::node::{Evaluate, ExactMoments};
 use crate::transforms::{Affine, Trig};
@@ -186,6 +186,44 @@ where
     G: ExactMoments + Evaluate + Send + Sync + std::fmt::Debug + 'static,
     C: ExactMoments + Evaluate + Send + Sync + std::fmt::Debug + 'static,
 {
+    pilco_graph_with(layout, policy, cost, |g, input| {
+        g.node("dynamics", dynamics, input)
+    })
+}
+
+/// [`pilco_graph`] with the dynamics node added by `dynamics` (given the builder and
+/// the model's input port [aug\[dynamics_inputs\]; u], it returns the node's output
+/// port Δ): a model without exact moments goes in as a
+/// [`point_node`](GraphBuilder::point_node), for particle rollouts only.
+///
+/// ```
+/// use nalgebra::{DMatrix, DVector};
+/// use propel::costs::TrigSaturatingCost;
+/// use propel::graph::{PilcoLayout, pilco_graph_with};
+/// use propel::policies::OpenLoop;
+/// use propel::transforms::Affine;
+/// use std::f64::consts::PI;
+/// let layout = PilcoLayout::pendulum();
+/// let cost = TrigSaturatingCost::pendulum(1.0, DVector::from_vec(vec![0.0, PI]), vec![0.5])?;
+/// let policy = OpenLoop::new(layout.policy_inputs.len(), DVector::zeros(1))?;
+/// // A "model" that predicts no change, as a point node.
+/// let still = Affine::new(DMatrix::zeros(2, 4), DVector::zeros(2))?;
+/// let g = pilco_graph_with(&layout, policy, cost, |g, input| {
+///     g.point_node("dynamics", still, input)
+/// })?;
+/// assert!(g.compile(&[propel::graph::Strategy::Linearize]).is_ok());
+/// # Ok::<(), propel::Error>(())
+/// ```
+pub fn pilco_graph_with<P, C>(
+    layout: &PilcoLayout,
+    policy: P,
+    cost: C,
+    dynamics: impl FnOnce(&mut GraphBuilder, &Port) -> Result<Port>,
+) -> Result<GraphBuilder>
+where
+    P: ExactMoments + Evaluate + Send + Sync + std::fmt::Debug + 'static,
+    C: ExactMoments + Evaluate + Send + Sync + std::fmt::Debug + 'static,
+{
     layout.check()?;
     let d0 = layout.state_dim;
     let mut g = GraphBuilder::new(d0);
@@ -195,7 +233,7 @@ where
     let policy_in = g.select(&aug, &layout.policy_inputs)?;
     let u = g.node("policy", policy, &policy_in)?;
     let model_in = g.concat(&[&g.select(&aug, &layout.dynamics_inputs)?, &u]);
-    let delta = g.node("dynamics", dynamics, &model_in)?;
+    let delta = dynamics(&mut g, &model_in)?;
     let mut p = DMatrix::zeros(d0, 2 * d0);
     for k in 0..d0 {
         p[(k, d0 + k)] = 1.0;

@@ -204,7 +204,11 @@ macro_rules! shape_methods {
 macro_rules! point_methods {
     () => {
         fn evaluate_batch(&self, params: Option<&[f64]>, xs: &DMatrix<f64>) -> Result<Batch<f64>> {
-            batch(&self.0, params, xs)
+            match params {
+                // The node's own batch form where it has one (matrix products).
+                None => self.0.evaluate_rows(xs),
+                Some(_) => batch(&self.0, params, xs),
+            }
         }
         fn evaluate_batch_dual(
             &self,

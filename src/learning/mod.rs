@@ -9,7 +9,9 @@
 //! L-BFGS on a plan's J(θ) ([`PolicySearch`]) and a trial on the system
 //! ([`Scenario::run_episode`], [`Episode`]). [`GpMpc`] is GP-MPC written from the
 //! same parts, with a receding-horizon controller ([`RecedingHorizon`]) instead of a
-//! policy search. [`BayesOpt`] tunes a controller from measured episode costs alone
+//! policy search. [`Pets`] plans with sampling planners
+//! ([`crate::planners`]) on particle rollouts of a network ensemble or the GP.
+//! [`BayesOpt`] tunes a controller from measured episode costs alone
 //! (no dynamics model), with [`RandomSearch`] as its baseline; both run
 //! [`Experiment`]s.
 //!
@@ -28,6 +30,7 @@ mod episode;
 mod experiment;
 mod gp_mpc;
 mod observer;
+mod pets;
 mod pilco;
 mod policy_search;
 mod random_search;
@@ -46,6 +49,7 @@ pub use episode::Episode;
 pub use experiment::{Experiment, Incumbent, Observation, Outcome};
 pub use gp_mpc::{GpMpc, GpMpcConfig, GpMpcState, MpcVariant};
 pub use observer::{Observer, Silent};
+pub use pets::{Pets, PetsConfig, PetsModel, PetsState, PlannerChoice};
 pub use pilco::{Pilco, PilcoConfig, PilcoState};
 pub use policy_search::{PolicySearch, SearchOutcome};
 pub use random_search::{RandomSearch, RandomSearchState};

@@ -33,8 +33,9 @@
 
 use crate::derivatives::Chunk;
 use crate::error::{Error, Result};
-use crate::linalg::check_finite;
-use crate::node::{Evaluate, Node, Prediction, check_params, check_point};
+use crate::linalg::vexp::{Arith, exp_approx};
+use crate::linalg::{SimdLevel, SimdTask, check_finite, run_at};
+use crate::node::{Evaluate, Node, Prediction, check_params, check_point, check_rows};
 use crate::scalar::Scalar;
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
@@ -266,6 +267,26 @@ pub(crate) fn swish<T: Scalar>(z: T) -> T {
     z / (T::one() + (-z).exp())
 }
 
+/// z ← swish(z + b) over a column of pre-activations, with the exponential that
+/// vectorises ([`exp_approx`]: a few ulp from `f64::exp`, so the same function as
+/// [`swish`] on f64): the activations of [`Pnn::evaluate_rows`], where libm's scalar
+/// exp took a third of a CEM iteration.
+struct SwishColumn<'a> {
+    z: &'a mut [f64],
+    bias: f64,
+}
+
+impl SimdTask for SwishColumn<'_> {
+    type Output = ();
+    #[inline(always)]
+    fn run<A: Arith>(self) {
+        for v in self.z.iter_mut() {
+            let x = *v + self.bias;
+            *v = x / (1.0 + exp_approx::<A>(-x));
+        }
+    }
+}
+
 /// A raw log-variance r between the soft bounds: l + softplus(u − softplus(u − r) − l).
 pub(crate) fn soft_bounded<T: Scalar>(raw: T, upper: T, lower: T) -> T {
     let v = upper - softplus(upper - raw);
@@ -338,25 +359,26 @@ impl Evaluate for Pnn {
     /// compares them).
     fn evaluate_rows(&self, xs: &DMatrix<f64>) -> Result<(DMatrix<f64>, Option<DMatrix<f64>>)> {
         let d = &self.data;
-        if xs.ncols() != self.input_dim() {
-            return Err(Error::dims(
-                "network inputs (columns of the rows)",
-                self.input_dim(),
-                xs.ncols(),
-            ));
-        }
+        check_rows(self, xs)?;
         check_finite("network inputs", xs.as_slice())?;
         let n = xs.nrows();
         let mut h = DMatrix::from_fn(n, xs.ncols(), |i, k| {
             (xs[(i, k)] - d.input_mean[k]) / d.input_scale[k]
         });
         let last = d.layers.len().saturating_sub(1);
+        let simd = SimdLevel::detected();
         for (l, layer) in d.layers.iter().enumerate() {
             let mut z = &h * &layer.weights;
             for (o, mut column) in z.column_iter_mut().enumerate() {
                 let b = layer.bias[o];
                 if l < last {
-                    column.apply(|v| *v = swish(*v + b));
+                    run_at(
+                        simd,
+                        SwishColumn {
+                            z: column.as_mut_slice(),
+                            bias: b,
+                        },
+                    );
                 } else {
                     column.apply(|v| *v += b);
                 }
@@ -421,19 +443,13 @@ mod tests {
         }
     }
 
-    /// The forward pass against the formula written out by hand.
     #[test]
     fn batch_forward_equals_the_forward_pass_row_by_row() {
         let net = Pnn::new(tiny()).expect("net");
         let xs = DMatrix::from_fn(7, 2, |i, k| ((3 * i + k) as f64 * 0.7).sin() * 3.0);
-        let (mean, var) = net.evaluate_rows(&xs).expect("rows");
-        let var = var.expect("a network has a variance");
-        for i in 0..xs.nrows() {
-            let p = net.evaluate(&xs.row(i).transpose()).expect("point");
-            let v = p.variance.expect("variance");
-            assert!((mean[(i, 0)] - p.mean[0]).abs() < 1e-13 * (1.0 + p.mean[0].abs()));
-            assert!((var[(i, 0)] - v[0]).abs() < 1e-13 * v[0]);
-        }
+        crate::testing::check_batch_form("Pnn", &net, &xs, 1e-13)
+            .and_then(|r| r.ensure())
+            .expect("batch form");
         assert!(net.evaluate_rows(&DMatrix::zeros(3, 5)).is_err());
     }
 

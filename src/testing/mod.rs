@@ -13,6 +13,8 @@
 //!   [`check_strategy_derivatives`] the same under any strategy (a point node's
 //!   linearisation or sigma points);
 //! * [`check_adjoint`]: a hand-derived adjoint against the dual-number Jacobian;
+//! * [`check_batch_form`]: a node's batch form (`Evaluate::evaluate_rows`) against
+//!   its point form, row by row;
 //! * [`check_gradient`]: a plan's dJ/dθ against finite differences of J (particle
 //!   plans included: their random numbers are fixed);
 //! * [`check_covariance`], [`check_rollout`]: symmetry and PSD of every belief;
@@ -39,6 +41,7 @@
 //! ```
 
 mod adjoint;
+mod batch_form;
 mod beliefs;
 mod finite_differences;
 mod linear_gaussian;
@@ -47,6 +50,7 @@ mod report;
 pub mod strategies;
 
 pub use adjoint::{check_adjoint, random_output_adjoint};
+pub use batch_form::check_batch_form;
 pub use beliefs::{check_covariance, check_rollout};
 pub use finite_differences::{
     check_derivatives, check_gradient, check_strategy_derivatives, moment_differences,

@@ -4,7 +4,7 @@ use crate::belief::{Gaussian, Moments};
 use crate::derivatives::{InputAdjoint, MomentAdjoint, check_adjoint_shape};
 use crate::error::{Error, Result};
 use crate::linalg::{check_finite, symmetrise};
-use crate::node::{Evaluate, ExactMoments, Node, Prediction, check_input, check_point};
+use crate::node::{Evaluate, ExactMoments, Node, Prediction, check_input, check_point, check_rows};
 use crate::scalar::Scalar;
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
@@ -135,5 +135,15 @@ impl Evaluate for Affine {
         Ok(Prediction::point(
             self.a.map(T::cst) * x + self.b.map(T::cst),
         ))
+    }
+
+    /// One matrix product, XAᵀ + 1bᵀ.
+    fn evaluate_rows(&self, xs: &DMatrix<f64>) -> Result<(DMatrix<f64>, Option<DMatrix<f64>>)> {
+        check_rows(self, xs)?;
+        let mut y = xs * self.a.transpose();
+        for (o, mut column) in y.column_iter_mut().enumerate() {
+            column.add_scalar_mut(self.b[o]);
+        }
+        Ok((y, None))
     }
 }

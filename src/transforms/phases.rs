@@ -282,10 +282,22 @@ impl<C: SineColumns> SimdTask for SineCov<'_, '_, C> {
 
 /// The values (e_k sin u_k)_k at a point x.
 pub fn phase_values<T: Scalar>(phases: &[Phase], x: &DVector<T>) -> DVector<T> {
-    DVector::from_fn(phases.len(), |k, _| {
-        let p = &phases[k];
-        (x[p.index] * T::cst(p.scale) + T::cst(p.shift)).sin() * T::cst(p.amplitude)
+    DVector::from_fn(phases.len(), |k, _| phases[k].value(x[phases[k].index]))
+}
+
+/// The values of [`phase_values`] at every row of `xs`, one row each.
+pub fn phase_rows(phases: &[Phase], xs: &DMatrix<f64>) -> DMatrix<f64> {
+    DMatrix::from_fn(xs.nrows(), phases.len(), |r, k| {
+        phases[k].value(xs[(r, phases[k].index)])
     })
+}
+
+impl Phase {
+    /// e sin(s x + φ) at the phase's input value x.
+    #[inline]
+    fn value<T: Scalar>(&self, x: T) -> T {
+        (x * T::cst(self.scale) + T::cst(self.shift)).sin() * T::cst(self.amplitude)
+    }
 }
 
 #[cfg(test)]

@@ -1,11 +1,11 @@
 //! gTrig: [e_j sin x_{i_j}, e_j cos x_{i_j}] interleaved per index.
 
 use super::phase_adjoint::PhaseAdjoint;
-use super::phases::{Phase, phase_moments, phase_values};
+use super::phases::{Phase, phase_moments, phase_rows, phase_values};
 use crate::belief::{Gaussian, Moments};
 use crate::derivatives::MomentAdjoint;
 use crate::error::Result;
-use crate::node::{Evaluate, ExactMoments, Node, Prediction, check_input, check_point};
+use crate::node::{Evaluate, ExactMoments, Node, Prediction, check_input, check_point, check_rows};
 use crate::scalar::Scalar;
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
@@ -103,5 +103,10 @@ impl Evaluate for Trig {
     fn evaluate_with<T: Scalar>(&self, _p: &[T], x: &DVector<T>) -> Result<Prediction<T>> {
         check_point(self, x)?;
         Ok(Prediction::point(phase_values(&self.phases(), x)))
+    }
+
+    fn evaluate_rows(&self, xs: &DMatrix<f64>) -> Result<(DMatrix<f64>, Option<DMatrix<f64>>)> {
+        check_rows(self, xs)?;
+        Ok((phase_rows(&self.phases(), xs), None))
     }
 }
