@@ -196,15 +196,13 @@ where
     /// The planning belief at an observation: N(obs, measurement noise), or exact
     /// under `ZeroVar`.
     fn belief(&self, obs: &[f64]) -> Result<Gaussian> {
-        let noise = &self.scenario.system.noise_std;
-        let var = match self.config.variant {
-            MpcVariant::ZeroVar => DVector::zeros(obs.len()),
-            _ => DVector::from_iterator(noise.len(), noise.iter().map(|s| s * s)),
-        };
-        Gaussian::new(
-            DVector::from_column_slice(obs),
-            DMatrix::from_diagonal(&var),
-        )
+        match self.config.variant {
+            MpcVariant::ZeroVar => Gaussian::new(
+                DVector::from_column_slice(obs),
+                DMatrix::zeros(obs.len(), obs.len()),
+            ),
+            _ => self.scenario.measured_belief(obs),
+        }
     }
 }
 

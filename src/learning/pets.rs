@@ -235,16 +235,6 @@ where
         g.mark_per_step("policy", self.config.horizon)?;
         g.compile(&[Strategy::Exact, Strategy::Linearize])
     }
-
-    /// The belief the particles start from: N(obs, measurement noise).
-    fn belief(&self, obs: &[f64]) -> Result<Gaussian> {
-        let noise = &self.scenario.system.noise_std;
-        let var = DVector::from_iterator(noise.len(), noise.iter().map(|s| s * s));
-        Gaussian::new(
-            DVector::from_column_slice(obs),
-            DMatrix::from_diagonal(&var),
-        )
-    }
 }
 
 impl<D, C> Algorithm for Pets<D, C>
@@ -286,7 +276,7 @@ where
         let this = &*self;
         let episode = this.scenario.run_episode(rng, &mut data, |obs, rng| {
             let clock = Instant::now();
-            let x0 = this.belief(obs)?;
+            let x0 = this.scenario.measured_belief(obs)?;
             let cost = ParticleCost {
                 plan: &plan,
                 x0: &x0,

@@ -1,11 +1,12 @@
 //! A learning task: a simulated system, how PILCO sees its state, the cost, the
 //! horizon and the action bound.
 
+use crate::belief::Gaussian;
 use crate::costs::TrigSaturatingCost;
 use crate::env::{CartPole, OdeSystem, Pendulum};
 use crate::error::Result;
 use crate::graph::PilcoLayout;
-use nalgebra::DVector;
+use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 
@@ -29,6 +30,19 @@ pub struct Scenario<D, C> {
     pub solved_below: f64,
     /// … at every one of the trial's last `solved_steps` steps.
     pub solved_steps: usize,
+}
+
+impl<D, C> Scenario<D, C> {
+    /// What an observation says of the state: N(obs, the measurement noise's
+    /// variance), the belief a re-plan starts from.
+    pub fn measured_belief(&self, obs: &[f64]) -> Result<Gaussian> {
+        let noise = &self.system.noise_std;
+        let var = DVector::from_iterator(noise.len(), noise.iter().map(|s| s * s));
+        Gaussian::new(
+            DVector::from_column_slice(obs),
+            DMatrix::from_diagonal(&var),
+        )
+    }
 }
 
 impl Scenario<CartPole, TrigSaturatingCost> {
