@@ -83,20 +83,16 @@ fn main() -> Result<(), Box<dyn Error>> {
 /// PETS's settings from the command line; under `--smoke` a small budget.
 fn config(args: &Args) -> Result<PetsConfig, Box<dyn Error>> {
     let mut config = PetsConfig::default();
-    let hidden = match (&args.hidden, args.common.smoke) {
-        (Some(h), _) => h.clone(),
-        (None, true) => vec![16, 16],
-        (None, false) => match &config.model {
-            PetsModel::PnnEnsemble { network, .. } => network.hidden.clone(),
-            PetsModel::Gp { .. } => Vec::new(),
-        },
-    };
+    let smoke = args.common.smoke;
+    let hidden = args.hidden.clone().or(smoke.then(|| vec![16, 16]));
     config.model = match args.common.model.unwrap_or(common::Model::PnnEnsemble) {
-        common::Model::PnnEnsemble => PetsModel::pnn_ensemble(hidden),
+        common::Model::PnnEnsemble => match hidden {
+            Some(h) => PetsModel::pnn_ensemble(h),
+            None => config.model,
+        },
         common::Model::Gp => PetsModel::gp(),
         other => return Err(format!("PETS plans on pnn-ensemble or gp, not {other:?}").into()),
     };
-    let smoke = args.common.smoke;
     let population = args.population.or(smoke.then_some(16));
     config.planner = match args.planner.as_str() {
         "cem" => {

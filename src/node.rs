@@ -192,7 +192,6 @@ pub fn check_params<N: Node + ?Sized, T>(node: &N, params: &[T]) -> Result<()> {
     Ok(())
 }
 
-/// Checks the dimension of a point.
 /// Checks that the rows of `xs` are points of the node's input dimension (what a
 /// node's [`Evaluate::evaluate_rows`] checks first).
 pub fn check_rows<N: Node + ?Sized>(node: &N, xs: &DMatrix<f64>) -> Result<()> {
