@@ -46,7 +46,7 @@ fn config(arm: &str, smoke: bool) -> Result<PilcoConfig, Box<dyn Error>> {
         ..PilcoConfig::default()
     };
     if smoke {
-        c.basis_functions = 5;
+        c.basis_functions = Some(5);
         c.restarts = 0;
         c.policy_optimizer.max_iterations = 8;
         c.model_training.optimizer.max_iterations = 30;

@@ -65,7 +65,7 @@ fn main() -> Result<(), Box<dyn Error>> {
     run_args.report = None;
     if args.common.smoke {
         run_args.smoke = false;
-        run_args.trials = 2;
+        run_args.trials = Some(2);
     }
     let mut pets = Pets::new(scenario, config);
     let report = common::run(&run_args, &format!("pets-{method}"), &mut pets, plots)?;

@@ -553,7 +553,7 @@ fn constructors(c: &Case, pool: &mut Pool) -> propel::Result<()> {
     let input = pool.gaussian(d, true)?;
     let moments = match ch[0] % 5 {
         0 => TrigSaturatingCost::new(
-            s[1],
+            vec![s[1]],
             pool.matrix(d + 1, s[2]),
             pool.vector(d),
             vec![pool.take(); s[3]],

@@ -10,6 +10,7 @@ use nalgebra::{DMatrix, DVector};
 use propel::belief::Gaussian;
 use propel::costs::{QuadraticCost, SaturatingCost, TrigSaturatingCost};
 use propel::derivatives::{MomentJacobian, moment_jacobian};
+use propel::env::{CartDoublePendulum, DoublePendulum, Dynamics};
 use propel::fixtures::{Fixture, decode_array, decode_matrix, encode_matrix};
 use propel::graph::{PilcoLayout, Plan, Strategy, pilco_graph};
 use propel::models::{Blr, Features, Gp, GpMean, MomentWorkspace, SparseGp};
@@ -250,23 +251,43 @@ fn run_cost<C: ExactMoments + Sync>(c: &C, case: &Value) -> Res<Outputs> {
     Ok(o)
 }
 
-fn run_scenario_cost(case: &Value, cartpole: bool) -> Res<Outputs> {
-    let l = number(case, "inputs.cost.p")?;
+/// A scenario cost case: loss_cp and loss_pendulum (one link length `p`), loss_dp and
+/// loss_cdp (`p` = the two link lengths), with the scenario's angle indices.
+fn run_scenario_cost(case: &Value, function: &str) -> Res<Outputs> {
     let widths = mat(case, "inputs.cost.width")?.as_slice().to_vec();
     let target = vector(case, "inputs.cost.target")?;
     if number(case, "inputs.cost.expl")? != 0.0 {
         return Err("exploration bonus (cost.expl ≠ 0) is not supported".into());
     }
-    let angle = indices(case, "inputs.cost.angle")?;
-    let cost = if cartpole {
-        TrigSaturatingCost::cart_pole(l, target, widths)
-    } else {
-        TrigSaturatingCost::pendulum(l, target, widths)
-    }
-    .map_err(err)?;
-    let expected_angle = if cartpole { 3 } else { 1 };
-    if angle != [expected_angle] {
-        return Err(format!("cost.angle {angle:?} differs from the scenario's"));
+    let links = || -> Res<[f64; 2]> {
+        match mat(case, "inputs.cost.p")?.as_slice() {
+            &[l1, l2] => Ok([l1, l2]),
+            other => Err(format!("cost.p {other:?}: two link lengths expected")),
+        }
+    };
+    let (cost, expected_angles) = match function {
+        "loss_cp" => (
+            TrigSaturatingCost::cart_pole(number(case, "inputs.cost.p")?, target, widths),
+            vec![3],
+        ),
+        "loss_pendulum" => (
+            TrigSaturatingCost::pendulum(number(case, "inputs.cost.p")?, target, widths),
+            vec![1],
+        ),
+        "loss_dp" => (
+            TrigSaturatingCost::double_pendulum(links()?, target, widths),
+            vec![2, 3],
+        ),
+        "loss_cdp" => (
+            TrigSaturatingCost::cart_double_pendulum(links()?, target, widths),
+            vec![4, 5],
+        ),
+        other => return Err(format!("no scenario cost {other}")),
+    };
+    let cost = cost.map_err(err)?;
+    let angles = indices(case, "inputs.cost.angle")?;
+    if angles != expected_angles {
+        return Err(format!("cost.angle {angles:?} differs from the scenario's"));
     }
     let g = gaussian(case, "inputs.m", "inputs.s")?;
     let j = moment_jacobian(&cost, &g, false).map_err(err)?;
@@ -276,6 +297,25 @@ fn run_scenario_cost(case: &Value, cartpole: bool) -> Res<Outputs> {
     o.insert("dLds".into(), row_block(&j, &j.ds, 0));
     o.insert("S2".into(), j.moments.cov.clone());
     Ok(o)
+}
+
+/// An ODE case: the time derivative of the scenario's system (its default physical
+/// parameters, which the case checks) at state z under a constant action u.
+fn run_ode(system: &impl Dynamics, case: &Value) -> Res<Outputs> {
+    let (z, u) = (vector(case, "inputs.z")?, vector(case, "inputs.u")?);
+    if z.len() != system.state_dim() || u.len() != system.action_dim() {
+        return Err(format!(
+            "z {} / u {} do not fit the system",
+            z.len(),
+            u.len()
+        ));
+    }
+    let mut dz = DVector::zeros(z.len());
+    system.derivative(z.as_slice(), u.as_slice(), dz.as_mut_slice());
+    Ok(Outputs::from([(
+        "dz".to_string(),
+        DMatrix::from_column_slice(z.len(), 1, dz.as_slice()),
+    )]))
 }
 
 // ---------------------------------------------------------------- PILCO step graph
@@ -486,11 +526,12 @@ fn run(function: &str, case: &Value) -> Res<Outputs> {
                 .map_err(err)?,
             case,
         ),
-        "loss_cp" => run_scenario_cost(case, true),
-        "loss_pendulum" => run_scenario_cost(case, false),
+        "loss_cp" | "loss_pendulum" | "loss_dp" | "loss_cdp" => run_scenario_cost(case, function),
         "propagated" => run_propagated(case),
         "value" => run_value(case),
         "blr" => run_blr(case),
+        "dynamics_dp" => run_ode(&DoublePendulum::default(), case),
+        "dynamics_cdp" => run_ode(&CartDoublePendulum::default(), case),
         other => Err(format!("unknown function {other}")),
     }
 }
@@ -562,6 +603,7 @@ fn compare(
     want: &DMatrix<f64>,
     d: Option<usize>,
     tol: f64,
+    floor: f64,
 ) -> Res<(f64, f64)> {
     if ours.shape() != want.shape() {
         return Err(format!(
@@ -578,7 +620,7 @@ fn compare(
         return Err(format!("{name}: non-finite output"));
     }
     let diff = (a - &b).amax();
-    let scale = b.amax();
+    let scale = b.amax().max(floor);
     // A fixture array that is zero up to its oracle's rounding (BLR's dVds for linear
     // features: V = s⁻¹·s·μ does not depend on s, and the oracle's entries are 1e-15)
     // is compared absolutely, as README §7 does for arrays that are exactly zero.
@@ -587,6 +629,22 @@ fn compare(
     } else {
         (diff / scale, tol)
     })
+}
+
+/// The scale below which an output is compared absolutely because it is computed as
+/// a difference of larger terms: a saturating cost's variance is E[e²] − E[e]² with
+/// e = exp(−½ (x − z)ᵀ W (x − z)) and E[e] = 1 − L, so when it is small beside
+/// (1 − L)² (a belief tight around the target) one rounding of either term moves it
+/// relatively by ε (1 − L)² / Var, in pilco-matlab as here (a near-target loss_dp
+/// case: Var = 7.4e-9, the oracle's own relative rounding 1.3e-8). Those outputs are
+/// compared relative to (1 − L)²; every other output has no floor.
+fn cancellation_floor(function: &str, output: &str, case: &Value) -> Res<f64> {
+    let mean = match (function, output) {
+        ("lossSat", "S") | ("loss_cp" | "loss_pendulum" | "loss_dp" | "loss_cdp", "S2") => "L",
+        _ => return Ok(0.0),
+    };
+    let l = matrix(reference(case, mean).ok_or("missing reference")?)?;
+    Ok((1.0 - l[(0, 0)]).powi(2))
 }
 
 /// The output names of a case; nested objects (value's `dJdp_struct`) give dotted
@@ -695,7 +753,8 @@ fn check_file(path: &Path) -> Summary {
                     .get(key)
                     .ok_or(format!("output {key} is not computed"))?;
                 let want = matrix(reference(case, key).ok_or("missing reference")?)?;
-                let (e, limit) = compare(key, computed, &want, d, tolerance_of(key))?;
+                let floor = cancellation_floor(&s.function, key, case)?;
+                let (e, limit) = compare(key, computed, &want, d, tolerance_of(key), floor)?;
                 worst = worst.max(e);
                 if e.is_nan() || e > limit {
                     bad.push(format!("{key} err {e:.3e}"));

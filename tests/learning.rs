@@ -26,7 +26,7 @@ fn temp_dir(name: &str) -> PathBuf {
 
 fn tiny() -> PilcoConfig {
     let mut c = PilcoConfig {
-        basis_functions: 4,
+        basis_functions: Some(4),
         restarts: 0,
         ..PilcoConfig::default()
     };
@@ -119,7 +119,7 @@ fn pilco_from_parts_gives_the_same_trials_as_learning_pilco() {
     let config = tiny();
     let scenario = Scenario::cart_pole().expect("scenario");
     let mut user = user_pilco::UserPilco {
-        space: RbfPolicySpace::new(&scenario, config.basis_functions),
+        space: RbfPolicySpace::new(&scenario, config.basis(&scenario)),
         scenario,
         config: config.clone(),
         state: PilcoState::default(),

@@ -219,3 +219,40 @@ fn batch_forms_agree_with_point_forms_and_a_wrong_one_is_caught() -> Result<()> 
     assert!(!report.passed(), "{report:?}");
     Ok(())
 }
+
+/// The double pendulums' costs (two angles, pilco-matlab's loss_dp and loss_cdp): the
+/// point cost, which scores real trials, is the moments' limit for a belief shrinking
+/// to a point, and the moments' derivatives agree with finite differences at a wide
+/// belief. (The moments are pilco-matlab's to 1e-11 in the conformance fixtures.)
+/// Monte Carlo of the point cost is no check of them: the cost is exact for a Gaussian
+/// [x; sin θ; cos θ], which the trig augmentation moment-matches, so at σ ≈ 0.1 rad
+/// loss_dp's variance is 3 % below the sampled one (σ ≈ 0.55: 0.042 against 0.051),
+/// in pilco-matlab as here.
+#[test]
+fn double_pendulum_costs_are_their_point_cost_in_the_limit() -> Result<()> {
+    use propel::costs::TrigSaturatingCost;
+    use propel::node::Evaluate;
+    let dp = TrigSaturatingCost::double_pendulum([0.5, 0.5], DVector::zeros(4), vec![0.5])?;
+    let cdp =
+        TrigSaturatingCost::cart_double_pendulum([1.0, 1.0], DVector::zeros(6), vec![0.5, 1.5])?;
+    for (name, cost, mean) in [
+        ("loss_dp", dp, dvector![0.5, -1.0, 0.6, -0.4]),
+        ("loss_cdp", cdp, dvector![0.2, 0.1, 0.5, -1.0, 0.4, -0.3]),
+    ] {
+        let d = mean.len();
+        let tight = Gaussian::new(mean.clone(), DMatrix::identity(d, d) * 1e-14)?;
+        let (limit, point) = (
+            cost.propagate(&tight)?.mean[0],
+            cost.evaluate(&mean)?.mean[0],
+        );
+        if (limit - point).abs() > 1e-10 {
+            return Err(Error::invalid(
+                name,
+                format!("moments {limit} at a point, cost {point}"),
+            ));
+        }
+        let wide = DMatrix::from_fn(d, d, |i, k| if i == k { 0.3 } else { 0.05 });
+        check_derivatives(name, &cost, &Gaussian::new(mean, wide)?, false, 1e-6)?.ensure()?;
+    }
+    Ok(())
+}

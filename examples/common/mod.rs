@@ -19,9 +19,10 @@ pub struct Args {
     /// Seed of the run.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// Learning trials after the initial random one.
-    #[arg(long, default_value_t = 15)]
-    pub trials: usize,
+    /// Learning trials after the initial random one (the example's default when
+    /// absent: 15; pilco-matlab's 20 and 40 policy searches for the double pendulums).
+    #[arg(long)]
+    pub trials: Option<usize>,
     /// Folder for the plots and the checkpoint.
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -49,7 +50,8 @@ pub struct Args {
     /// End the run at the first solved trial (a sweep's figure is that trial).
     #[arg(long)]
     pub stop_when_solved: bool,
-    /// RBF basis functions of the policy (the default's, 20, when absent).
+    /// RBF basis functions of the policy (the scenario's when absent: 20 for the
+    /// cart-pole and the pendulum, pilco-matlab's 100 and 200 for the double pendulums).
     #[arg(long)]
     pub basis: Option<usize>,
 }
@@ -86,7 +88,8 @@ pub fn run<A: Algorithm>(
     plots: Plots,
 ) -> Result<RunReport, Box<dyn Error>> {
     let out = args.out_dir(name);
-    let mut runner = Runner::new(args.seed, if args.smoke { 2 } else { args.trials });
+    let trials = args.trials.unwrap_or(15);
+    let mut runner = Runner::new(args.seed, if args.smoke { 2 } else { trials });
     runner.checkpoint_dir = Some(out.clone());
     runner.settings = args.settings.clone();
     runner.stop_when_solved = args.stop_when_solved;
@@ -109,11 +112,25 @@ pub fn run<A: Algorithm>(
     Ok(report)
 }
 
-/// The state variables of the scenario `name` (`"cart-pole"` or `"pendulum"`), for
-/// the plots.
+/// The state variables of the scenario `name` (`"cart-pole"`, `"pendulum"`,
+/// `"double-pendulum"` or `"cart-double-pendulum"`), for the plots.
 pub fn state_labels(name: &str) -> Vec<&'static str> {
     match name {
         "pendulum" => vec!["angular velocity (rad/s)", "angle θ (rad)"],
+        "double-pendulum" => vec![
+            "inner angular velocity (rad/s)",
+            "outer angular velocity (rad/s)",
+            "inner angle θ₁ (rad)",
+            "outer angle θ₂ (rad)",
+        ],
+        "cart-double-pendulum" => vec![
+            "cart position x (m)",
+            "cart velocity (m/s)",
+            "inner angular velocity (rad/s)",
+            "outer angular velocity (rad/s)",
+            "inner angle θ₂ (rad)",
+            "outer angle θ₃ (rad)",
+        ],
         _ => vec![
             "cart position x (m)",
             "cart velocity (m/s)",

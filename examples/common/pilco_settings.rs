@@ -14,7 +14,7 @@ pub fn config(args: &Args) -> Result<PilcoConfig, Box<dyn Error>> {
         PilcoConfig::default()
     };
     if let Some(basis) = args.basis {
-        config.basis_functions = basis;
+        config.basis_functions = Some(basis);
     }
     config.model = match args.model.unwrap_or(Model::Gp) {
         Model::Gp => ModelFamily::Gp,
@@ -38,7 +38,7 @@ pub fn config(args: &Args) -> Result<PilcoConfig, Box<dyn Error>> {
 
 /// The smoke budget: a small policy and few iterations, two learning trials.
 fn smoke_config(mut config: PilcoConfig) -> PilcoConfig {
-    config.basis_functions = 5;
+    config.basis_functions = Some(5);
     config.restarts = 0;
     config.policy_optimizer.max_iterations = 8;
     config.model_training.optimizer.max_iterations = 30;

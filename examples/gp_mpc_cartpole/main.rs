@@ -1,7 +1,8 @@
 //! GP-MPC (Kamthe & Deisenroth 2018) learns the cart-pole swing-up, optionally with a
 //! track bound |x| ≤ x_max: one trial of random actions, then per trial a GP dynamics
 //! model and a 4 s trial in which the H-step action sequence is re-planned on the
-//! model at every control step.
+//! model at every control step. `--system double-pendulum` learns pilco-matlab's
+//! double-pendulum swing-up instead (3 s trials, two torques; no track).
 //!
 //! `--method gp-mpc-var|gp-mpc-mean|zero-var|pilco` picks the variant (PILCO for the
 //! comparison, with a cost of 0.1 for every step off the track added to its cost). Prints the per-trial table (policy s:
@@ -16,7 +17,9 @@
 //! number (`compare.rs`).
 //!
 //! Run: `cargo run --release --example gp_mpc_cartpole [-- --x-max 0.75 --seed 2]`;
-//! `cargo run --release --example gp_mpc_cartpole -- --compare --x-max 0.75 --out cmp`.
+//! `cargo run --release --example gp_mpc_cartpole -- --compare --x-max 0.75 --out cmp`;
+//! `cargo run --release --example gp_mpc_cartpole -- --system double-pendulum --compare
+//! --out cmp-dp`.
 
 #[path = "../common/mod.rs"]
 mod common;
@@ -26,14 +29,28 @@ mod mpc;
 #[path = "../common/pilco_settings.rs"]
 mod pilco_settings;
 
+use propel::costs::TrigSaturatingCost;
+use propel::env::Dynamics;
 use propel::learning::{BoundPenalty, GpMpc, GpMpcConfig, MpcVariant, Pilco, Scenario, StateBound};
 use std::error::Error;
+
+/// The systems the example learns.
+#[derive(clap::ValueEnum, Clone, Copy, Debug)]
+enum System {
+    /// pilco-matlab's cart-pole swing-up.
+    CartPole,
+    /// pilco-matlab's double-pendulum swing-up.
+    DoublePendulum,
+}
 
 /// Options: the PILCO examples' plus the method and the bound.
 #[derive(clap::Parser, Debug, Clone)]
 struct Args {
     #[command(flatten)]
     common: common::Args,
+    /// The system to swing up.
+    #[arg(long, value_enum, default_value = "cart-pole")]
+    system: System,
     /// gp-mpc-var, gp-mpc-mean, zero-var or pilco.
     #[arg(long, default_value = "gp-mpc-var")]
     method: String,
@@ -77,6 +94,10 @@ struct Args {
 fn main() -> Result<(), Box<dyn Error>> {
     let (mut args, settings) = common::parse_args::<Args>("gp_mpc_cartpole")?;
     args.common.settings = settings;
+    if let System::DoublePendulum = args.system {
+        // pilco-matlab's 20 policy searches.
+        args.common.trials.get_or_insert(20);
+    }
     if !args.compare {
         let summary = run(&args)?;
         if let Some(path) = &args.common.report {
@@ -120,12 +141,29 @@ fn main() -> Result<(), Box<dyn Error>> {
 
 /// One run of `args.method` on `args.common.seed`: its JSON summary.
 fn run(args: &Args) -> Result<serde_json::Value, Box<dyn Error>> {
-    let scenario = Scenario::cart_pole()?;
+    match args.system {
+        System::CartPole => run_on(args, Scenario::cart_pole()?, "gp-mpc"),
+        System::DoublePendulum if args.x_max.is_some() => {
+            Err("--x-max bounds the cart-pole's track: the double pendulum has none".into())
+        }
+        System::DoublePendulum => {
+            run_on(args, Scenario::double_pendulum()?, "gp-mpc-double-pendulum")
+        }
+    }
+}
+
+/// One run of `args.method` on `scenario`, its plots and checkpoints in
+/// `<prefix>-<method>-seed<seed>` unless `--out` says where.
+fn run_on<D: Dynamics + Clone>(
+    args: &Args,
+    scenario: Scenario<D, TrigSaturatingCost>,
+    prefix: &str,
+) -> Result<serde_json::Value, Box<dyn Error>> {
     let bound = args.x_max.map(|b| StateBound { index: 0, bound: b });
     let drawn = bound.map(|b| (b.index, b.bound));
     let dt = scenario.system.dt * scenario.horizon as f64;
     let plots = common::Plots::of(&scenario, drawn);
-    let name = format!("gp-mpc-{}", args.method);
+    let name = format!("{prefix}-{}", args.method);
     // The report is written here, with the constraint's figures.
     let mut run_args = args.common.clone();
     run_args.report = None;
@@ -170,7 +208,7 @@ fn run(args: &Args) -> Result<serde_json::Value, Box<dyn Error>> {
                 // The PILCO smoke check asks the optimiser to improve J; a re-plan
                 // is checked below instead.
                 run_args.smoke = false;
-                run_args.trials = 2;
+                run_args.trials = Some(2);
             }
             let mut mpc = GpMpc::new(scenario, config);
             let report = common::run(&run_args, &name, &mut mpc, plots)?;

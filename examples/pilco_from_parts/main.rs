@@ -20,7 +20,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let plots = common::Plots::of(&scenario, None);
     let config = pilco_settings::config(&args)?;
     let mut pilco = UserPilco {
-        space: RbfPolicySpace::new(&scenario, config.basis_functions),
+        space: RbfPolicySpace::new(&scenario, config.basis(&scenario)),
         scenario,
         config,
         state: PilcoState::default(),

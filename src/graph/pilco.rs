@@ -162,6 +162,33 @@ impl PilcoLayout {
             differences: vec![0, 1],
         }
     }
+
+    /// pilco-matlab's double pendulum (settings_dp.m): state [θ̇₁, θ̇₂, θ₁, θ₂]; the
+    /// policy and the model read [θ̇₁, θ̇₂, sin θ₁, cos θ₁, sin θ₂, cos θ₂] (poli = dyni
+    /// = [1 2 5 6 7 8]), all four predicted as differences.
+    pub fn double_pendulum() -> Self {
+        PilcoLayout {
+            state_dim: 4,
+            angles: vec![2, 3],
+            policy_inputs: vec![0, 1, 4, 5, 6, 7],
+            dynamics_inputs: vec![0, 1, 4, 5, 6, 7],
+            differences: vec![0, 1, 2, 3],
+        }
+    }
+
+    /// pilco-matlab's cart-double-pendulum (settings_cdp.m): state
+    /// [x, ẋ, θ̇₂, θ̇₃, θ₂, θ₃]; the policy and the model read [x, ẋ, θ̇₂, θ̇₃, sin θ₂,
+    /// cos θ₂, sin θ₃, cos θ₃] (poli = dyni = [1 2 3 4 7 8 9 10]), all six predicted
+    /// as differences.
+    pub fn cart_double_pendulum() -> Self {
+        PilcoLayout {
+            state_dim: 6,
+            angles: vec![4, 5],
+            policy_inputs: vec![0, 1, 2, 3, 6, 7, 8, 9],
+            dynamics_inputs: vec![0, 1, 2, 3, 6, 7, 8, 9],
+            differences: vec![0, 1, 2, 3, 4, 5],
+        }
+    }
 }
 
 /// The PILCO step as a graph (conformance README §5.8):

@@ -25,8 +25,10 @@ use std::time::Instant;
 /// PILCO's settings.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PilcoConfig {
-    /// RBF basis functions of the policy.
-    pub basis_functions: usize,
+    /// RBF basis functions of the policy; `None` (the default): the scenario's
+    /// ([`Scenario::basis_functions`]).
+    #[serde(default)]
+    pub basis_functions: Option<usize>,
     /// Past this many transitions the model is a sparse GP (FITC) …
     pub sparse_above: usize,
     /// … with this many inducing inputs.
@@ -74,12 +76,8 @@ pub struct PilcoConfig {
 }
 
 impl Default for PilcoConfig {
-    /// The settings that learn the cart-pole swing-up: 20 basis functions (with 10,
-    /// pilco-matlab's cart-pole setting, the policy search stalled at J ≈ 33 of 40 for
-    /// nine trials; pilco-matlab's 50 solved seeds 1–5 at the same median trial, 4,
-    /// but took 1.9× the time to the first solve, median 193 s against 101 s, and 303 s
-    /// against 190 s for the whole run: the same learning per trial at more cost per
-    /// minute); L-BFGS for at most 150
+    /// The settings that learn the cart-pole swing-up: the scenario's policy size;
+    /// L-BFGS for at most 150
     /// iterations per start while unsolved (50 once solved: `refine_iterations`),
     /// stopping when an iteration gains less than 1e-4, restarted from the best point
     /// after a failed line search or a run that ended above its best point; one
@@ -103,7 +101,7 @@ impl Default for PilcoConfig {
     /// behaviour.
     fn default() -> Self {
         PilcoConfig {
-            basis_functions: 20,
+            basis_functions: None,
             sparse_above: 700,
             inducing: 300,
             model_training: {
@@ -124,6 +122,13 @@ impl Default for PilcoConfig {
             mean_only_dynamics: false,
             model: ModelFamily::Gp,
         }
+    }
+}
+
+impl PilcoConfig {
+    /// The policy's basis functions on `scenario`: these settings' or the scenario's.
+    pub fn basis<D, C>(&self, scenario: &Scenario<D, C>) -> usize {
+        self.basis_functions.unwrap_or(scenario.basis_functions)
     }
 }
 
@@ -284,7 +289,7 @@ where
     /// PILCO with empty data.
     pub fn new(scenario: Scenario<D, C>, config: PilcoConfig) -> Self {
         Pilco {
-            space: RbfPolicySpace::new(&scenario, config.basis_functions),
+            space: RbfPolicySpace::new(&scenario, config.basis(&scenario)),
             scenario,
             config,
             state: PilcoState::default(),

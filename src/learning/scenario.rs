@@ -3,7 +3,7 @@
 
 use crate::belief::Gaussian;
 use crate::costs::TrigSaturatingCost;
-use crate::env::{CartPole, OdeSystem, Pendulum};
+use crate::env::{CartDoublePendulum, CartPole, DoublePendulum, OdeSystem, Pendulum};
 use crate::error::Result;
 use crate::graph::PilcoLayout;
 use nalgebra::{DMatrix, DVector};
@@ -30,6 +30,16 @@ pub struct Scenario<D, C> {
     pub solved_below: f64,
     /// … at every one of the trial's last `solved_steps` steps.
     pub solved_steps: usize,
+    /// The size of the RBF policy PILCO learns this task with unless its settings say
+    /// otherwise ([`PilcoConfig::basis_functions`](super::PilcoConfig::basis_functions)).
+    #[serde(default = "default_basis_functions")]
+    pub basis_functions: usize,
+}
+
+/// 20, the cart-pole's ([`Scenario::cart_pole`]), for scenarios written before the
+/// field.
+fn default_basis_functions() -> usize {
+    20
 }
 
 impl<D, C> Scenario<D, C> {
@@ -51,6 +61,12 @@ impl Scenario<CartPole, TrigSaturatingCost> {
     /// measurement noise 0.01, target upright with the cart at 0, saturating cost of
     /// width 0.25 on the distance of the pole tip (pole length 0.5 m) to its target,
     /// |u| ≤ 10 N. Solved: cost below 0.2 over the last second.
+    ///
+    /// The policy has 20 basis functions: with 10, pilco-matlab's cart-pole setting,
+    /// the policy search stalled at J ≈ 33 of 40 for nine trials; pilco-matlab's 50
+    /// solved seeds 1–5 at the same median trial, 4, but took 1.9× the time to the
+    /// first solve, median 193 s against 101 s, and 303 s against 190 s for the whole
+    /// run: the same learning per trial at more cost per minute.
     pub fn cart_pole() -> Result<Self> {
         let system = CartPole::pilco_system()?;
         let cost = TrigSaturatingCost::cart_pole(
@@ -67,6 +83,7 @@ impl Scenario<CartPole, TrigSaturatingCost> {
             max_u: vec![10.0],
             solved_below: 0.2,
             solved_steps: 10,
+            basis_functions: 20,
         })
     }
 }
@@ -104,6 +121,61 @@ impl Scenario<Pendulum, TrigSaturatingCost> {
             max_u: vec![2.5],
             solved_below: 0.2,
             solved_steps: 10,
+            basis_functions: 20,
+        })
+    }
+}
+
+impl Scenario<DoublePendulum, TrigSaturatingCost> {
+    /// pilco-matlab's double-pendulum swing-up (scenarios/doublePendulum/settings_dp.m):
+    /// state [θ̇₁, θ̇₂, θ₁, θ₂] with absolute angles, θ = 0 upright, x₀ ~ N([0, 0, π, π],
+    /// diag(0.1², 0.1², 0.01², 0.01²)) hanging at rest, dt 0.1 s, 3 s trials (H = 30),
+    /// measurement noise 0.01, a torque at each joint, |u| ≤ 2 N m each; saturating
+    /// cost of width 0.5 on the distance of the outer tip (links 0.5 m) to the upright
+    /// target; a policy of 100 basis functions. Solved: cost below 0.2 over the last
+    /// second.
+    pub fn double_pendulum() -> Result<Self> {
+        let system = DoublePendulum::pilco_system()?;
+        let cost = TrigSaturatingCost::double_pendulum([0.5, 0.5], DVector::zeros(4), vec![0.5])?;
+        Ok(Scenario {
+            name: "double-pendulum".into(),
+            system,
+            layout: PilcoLayout::double_pendulum(),
+            cost,
+            horizon: 30,
+            max_u: vec![2.0, 2.0],
+            solved_below: 0.2,
+            solved_steps: 10,
+            basis_functions: 100,
+        })
+    }
+}
+
+impl Scenario<CartDoublePendulum, TrigSaturatingCost> {
+    /// pilco-matlab's cart-double-pendulum swing-up
+    /// (scenarios/cartDoublePendulum/settings_cdp.m): state [x, ẋ, θ̇₂, θ̇₃, θ₂, θ₃]
+    /// with absolute angles, θ = 0 upright, x₀ ~ N([0, 0, 0, 0, π, π],
+    /// diag(0.1², 0.1², 0.1², 0.1², 0.01², 0.01²)), dt 0.05 s, 5 s trials (H = 100),
+    /// measurement noise 0.01, |u| ≤ 20 N on the cart; saturating cost of width 0.5 on
+    /// the distance of the outer tip to the target above the cart's origin, with
+    /// pilco-matlab's cost link lengths of 1 m (`cost.p = [1 1]`, the rods themselves
+    /// are 0.6 m: the cost's tip lies further out than the real one, which widens
+    /// the cost's basin); a policy of 200 basis functions. Solved: cost below 0.2
+    /// over the last second.
+    pub fn cart_double_pendulum() -> Result<Self> {
+        let system = CartDoublePendulum::pilco_system()?;
+        let cost =
+            TrigSaturatingCost::cart_double_pendulum([1.0, 1.0], DVector::zeros(6), vec![0.5])?;
+        Ok(Scenario {
+            name: "cart-double-pendulum".into(),
+            system,
+            layout: PilcoLayout::cart_double_pendulum(),
+            cost,
+            horizon: 100,
+            max_u: vec![20.0],
+            solved_below: 0.2,
+            solved_steps: 20,
+            basis_functions: 200,
         })
     }
 }
