@@ -6,8 +6,10 @@
 //! exact, linearize, unscented and particles (100 particles on every node)
 //! strategies, and `exact_J_grad_forward/<n>` (the exact gradient by forward
 //! sensitivities instead of reverse chaining), n ∈ {100, 250}; and
-//! `policy_basis/exact_J_grad/<N>`, the exact gradient at n = 100 with N ∈ {10, 20, 50}
-//! basis functions (the cost of the policy's parameter adjoint).
+//! `policy_basis/exact_J/<N>` and `policy_basis/exact_J_grad/<N>`, J and its exact
+//! gradient at n = 100 with N ∈ {10, 20, 50, 100, 200} basis functions (the cost of
+//! the policy's moments and parameter adjoint; 100 and 200 are pilco-matlab's sizes
+//! for the double pendulums).
 
 #[path = "support/mod.rs"]
 mod support;
@@ -107,10 +109,13 @@ fn bench(c: &mut Criterion) {
     group.finish();
     let mut group = c.benchmark_group("policy_basis");
     group.sample_size(10);
-    for basis in [10, 20, 50] {
+    for basis in [10, 20, 50, 100, 200] {
         let parts = setup(100, basis);
         let plan = compile(&parts, Strategy::Exact);
         let x0 = parts.3;
+        group.bench_with_input(BenchmarkId::new("exact_J", basis), &basis, |b, _| {
+            b.iter(|| black_box(plan.rollout(black_box(&x0), H).expect("rollout").value))
+        });
         group.bench_with_input(BenchmarkId::new("exact_J_grad", basis), &basis, |b, _| {
             b.iter(|| black_box(j_grad(&plan, &x0)))
         });

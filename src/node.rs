@@ -9,11 +9,12 @@
 //! every derivative from dual numbers.
 
 use crate::belief::{Gaussian, Moments};
-use crate::derivatives::{MomentAdjoint, MomentJacobian};
+use crate::derivatives::{MomentAdjoint, MomentJacobian, PreparedMoments};
 use crate::error::{Error, Result};
 use crate::models::fantasy::FunctionSampler;
 use crate::scalar::Scalar;
 use nalgebra::{DMatrix, DVector};
+use std::sync::Arc;
 
 /// Shape and parameters of a node.
 pub trait Node {
@@ -69,6 +70,15 @@ pub trait ExactMoments: Node {
         _params: Option<&[f64]>,
         _input: &Gaussian,
     ) -> Option<Result<Box<dyn MomentAdjoint>>> {
+        None
+    }
+
+    /// What depends on `params` alone, computed once for the steps of a rollout that
+    /// all use these parameters (an RBF policy's Gram factor and weights β), with the
+    /// moments and adjoints read from it, for nodes that have such a part; `None`
+    /// means "evaluate every step from the parameters". A property test checks the
+    /// prepared moments and adjoints against the per-step ones.
+    fn prepare(&self, _params: &[f64]) -> Option<Result<Arc<dyn PreparedMoments>>> {
         None
     }
 }

@@ -23,7 +23,7 @@ use propel::node::{Evaluate, ExactMoments, Node};
 use propel::policies::{LinearPolicy, RbfPolicy, Squashed};
 use propel::testing::{
     MonteCarlo, check_adjoint as adjoint_against_duals, check_covariance, check_derivatives,
-    check_monte_carlo,
+    check_monte_carlo, check_prepared,
 };
 use propel::transforms::{Sin, SinSat, Trig};
 use proptest::prelude::*;
@@ -240,6 +240,25 @@ fn check_adjoint_cases<N: ExactMoments + Sync>(
     for params in cases {
         adjoint_against_duals(name, node, g, params, rng.random::<u64>(), tol)?.ensure()?;
     }
+    Ok(())
+}
+
+/// A node prepared once at perturbed parameters for several inputs (the testing kit's
+/// [`check_prepared`]), at the tolerance of [`check_adjoint`].
+fn check_preparation<N: ExactMoments + Sync>(
+    name: &str,
+    node: &N,
+    inputs: &[Gaussian],
+    kappa: f64,
+    rng: &mut StdRng,
+) -> Result<(), TestCaseError> {
+    let tol = 1e-9 * (kappa / 1e3).max(1.0);
+    let theta: Vec<f64> = node
+        .params()
+        .iter()
+        .map(|p| p + uniform(rng, -0.1, 0.1))
+        .collect();
+    check_prepared(name, node, inputs, &theta, rng.random::<u64>(), tol)?.ensure()?;
     Ok(())
 }
 
@@ -488,6 +507,12 @@ proptest! {
         check_adjoint("GpMean", &mean_gp, &g, gram_condition(&mean_gp, None), &mut rng)?;
         check_adjoint("RbfPolicy", &policy, &g, k_pol, &mut rng)?;
         check_adjoint("Squashed<RbfPolicy>", &squashed, &g, k_sq, &mut rng)?;
+        // Prepared once for three inputs (three steps of a rollout), at perturbed θ.
+        let inputs: Vec<Gaussian> = (0..3).map(|_| gaussian(&mut rng, d, 0.5)).collect();
+        let k_gp = gram_condition(&mean_gp, None);
+        check_preparation("GpMean", &mean_gp, &inputs, k_gp, &mut rng)?;
+        check_preparation("RbfPolicy", &policy, &inputs, k_pol, &mut rng)?;
+        check_preparation("Squashed<RbfPolicy>", &squashed, &inputs, k_sq, &mut rng)?;
     }
 
     /// The hand adjoints of the fixed transforms and the costs equal the dual-number

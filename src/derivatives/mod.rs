@@ -9,10 +9,13 @@
 //! pilco-matlab's flattened layout. [`MomentAdjoint`] is what the reverse pass asks of
 //! a node instead: the vector–Jacobian product of its moments, which a dense
 //! [`MomentJacobian`] provides for every node and hand-derived adjoints provide faster.
+//! [`PreparedMoments`] splits it for a node whose parameters stay fixed over a rollout:
+//! what depends on them alone is computed, and differentiated, once.
 
 mod adjoint;
 mod jacobian;
 mod moment_jacobian;
+mod prepared;
 
 pub use adjoint::{InputAdjoint, MomentAdjoint, adjoint_rel_diff, check_adjoint_shape};
 pub use jacobian::{CHUNK, Chunk, VectorFn, jacobian};
@@ -20,3 +23,4 @@ pub use moment_jacobian::{
     GaussianMap, MomentJacobian, gaussian_map_jacobian, moment_jacobian, moment_jacobian_at,
     pack_lower, packed_to_full_columns, unpack_lower,
 };
+pub use prepared::{PreparedMoments, PulledBack, check_intermediates};

@@ -5,11 +5,17 @@ use super::binding::Binding;
 use super::particle_node::{ParticleNoise, ParticleStates, particle_moments};
 use super::step_node::StepNode;
 use crate::belief::{Gaussian, append_moments};
-use crate::derivatives::MomentAdjoint;
+use crate::derivatives::{MomentAdjoint, PreparedMoments};
 use crate::error::{Error, Result};
 use nalgebra::DMatrix;
 use std::fmt::Write;
 use std::ops::Range;
+use std::sync::Arc;
+
+/// Per node of a plan, what it prepared from θ for every step of a rollout
+/// ([`StepNode::prepare`]); `None` for nodes evaluated from their parameters in each
+/// step.
+pub(crate) type Preparations = Vec<Option<Arc<dyn PreparedMoments>>>;
 
 /// A node of a compiled plan.
 #[derive(Debug)]
@@ -201,11 +207,37 @@ impl Plan {
         Ok(())
     }
 
+    /// What the nodes whose marked parameters are shared by every step (a feedback
+    /// policy) and whose strategy allows it compute from θ once per rollout.
+    pub(crate) fn prepare(&self, theta: &[f64]) -> Result<Preparations> {
+        self.nodes
+            .iter()
+            .map(|n| match n.binding {
+                Binding::Shared { .. } => {
+                    let Some(params) = n.binding.values(theta, 1) else {
+                        return Ok(None);
+                    };
+                    n.node
+                        .prepare(n.strategy, &params)
+                        .transpose()
+                        .map_err(|e| Error::Rollout {
+                            node: n.name.clone(),
+                            step: 1,
+                            source: Box::new(e),
+                        })
+                }
+                _ => Ok(None),
+            })
+            .collect()
+    }
+
     /// One step from xₜ at parameters θ: the joint is built node by node with the
     /// append rule; with `record` every node's adjoint is kept for the backward pass.
+    /// A node with a preparation (`prepared`, per node) is evaluated from it.
     pub(crate) fn step(
         &self,
         theta: &[f64],
+        prepared: &[Option<Arc<dyn PreparedMoments>>],
         x: &Gaussian,
         t: usize,
         record: bool,
@@ -227,6 +259,7 @@ impl Plan {
             );
             let params = n.binding.values(theta, t);
             let params = params.as_deref();
+            let prep = prepared.get(index).and_then(Option::as_ref);
             let wrap = |e: Error| Error::Rollout {
                 node: n.name.clone(),
                 step: t,
@@ -255,13 +288,18 @@ impl Plan {
                 .map_err(wrap)?;
                 (m, None)
             } else if record {
-                let a = n.node.adjoint(n.strategy, params, &input).map_err(wrap)?;
+                let a = match prep {
+                    Some(p) => p.adjoint(&input),
+                    None => n.node.adjoint(n.strategy, params, &input),
+                }
+                .map_err(wrap)?;
                 (a.moments().clone(), Some(a))
             } else {
-                (
-                    n.node.moments(n.strategy, params, &input).map_err(wrap)?,
-                    None,
-                )
+                let m = match prep {
+                    Some(p) => p.moments(&input),
+                    None => n.node.moments(n.strategy, params, &input),
+                };
+                (m.map_err(wrap)?, None)
             };
             if let Some(i) = moments.flatten().iter().position(|v| !v.is_finite()) {
                 return Err(wrap(Error::NonFinite {

@@ -4,7 +4,7 @@
 use super::Plan;
 use super::objective::{BeliefObjective, NoObjective, objective_term};
 use super::particle_node::ParticleStates;
-use super::plan::StepRecord;
+use super::plan::{Preparations, StepRecord};
 use crate::belief::{Gaussian, append_adjoint};
 use crate::error::{Error, Result};
 use crate::linalg::symmetrise;
@@ -31,7 +31,7 @@ impl Plan {
         x0: &Gaussian,
         horizon: usize,
         record: bool,
-    ) -> Result<(Rollout, Vec<StepRecord>)> {
+    ) -> Result<(Rollout, Vec<StepRecord>, Preparations)> {
         self.check_theta(theta)?;
         self.check_horizon(horizon)?;
         // The steps run on a worker of rayon's pool (at once when already on one): the
@@ -39,12 +39,17 @@ impl Plan {
         // start from inside the pool, without the hand-off to it and back (a futex
         // wake and wait each, tens of µs on a virtual machine) that every loop
         // started from outside costs.
-        rayon::scope(|_| self.forward_steps(theta, x0, horizon, record))
+        rayon::scope(|_| {
+            let prepared = self.prepare(theta)?;
+            let (rollout, records) = self.forward_steps(theta, &prepared, x0, horizon, record)?;
+            Ok((rollout, records, prepared))
+        })
     }
 
     fn forward_steps(
         &self,
         theta: &[f64],
+        prepared: &Preparations,
         x0: &Gaussian,
         horizon: usize,
         record: bool,
@@ -57,7 +62,7 @@ impl Plan {
         let mut value = 0.0;
         let mut particles = ParticleStates::new(self)?;
         for t in 1..=horizon {
-            let mut r = self.step(theta, &beliefs[t - 1], t, record, &mut particles)?;
+            let mut r = self.step(theta, prepared, &beliefs[t - 1], t, record, &mut particles)?;
             value += self.discount().powi(t as i32) * r.cost_mean;
             cost_mean.push(r.cost_mean);
             cost_var.push(r.cost_var);
@@ -154,8 +159,9 @@ impl Plan {
         horizon: usize,
         objective: Option<&O>,
     ) -> Result<(Rollout, Vec<f64>, Vec<f64>)> {
-        let (rollout, records) = self.forward(theta, x0, horizon, true)?;
+        let (rollout, records, prepared) = self.forward(theta, x0, horizon, true)?;
         let mut grad = vec![0.0; theta.len()];
+        let mut z_bar = intermediate_adjoints(&prepared);
         let mut terms = vec![0.0; if objective.is_some() { horizon } else { 0 }];
         let d0 = self.state_dim();
         let mut m_bar = DVector::zeros(d0);
@@ -169,8 +175,10 @@ impl Plan {
                 s_bar += gs;
             }
             let weight = self.discount().powi(t as i32);
-            (m_bar, s_bar) = self.backward_step(rec, t, &m_bar, &s_bar, weight, &mut grad)?;
+            (m_bar, s_bar) =
+                self.backward_step(rec, t, &m_bar, &s_bar, weight, &mut grad, &mut z_bar)?;
         }
+        self.pull_back(&prepared, &z_bar, &mut grad)?;
         Ok((rollout, terms, grad))
     }
 
@@ -178,7 +186,16 @@ impl Plan {
     /// to the state's mean and covariance and to θ (pilco's `propagated` layout:
     /// rows vec(·), covariance columns in the symmetric-split convention).
     pub fn step_jacobian(&self, x: &Gaussian) -> Result<StepJacobian> {
-        let rec = self.step(self.params(), x, 1, true, &mut ParticleStates::new(self)?)?;
+        let theta = self.params();
+        let prepared = self.prepare(theta)?;
+        let rec = self.step(
+            theta,
+            &prepared,
+            x,
+            1,
+            true,
+            &mut ParticleStates::new(self)?,
+        )?;
         let d = self.state_dim();
         let np = self.params().len();
         let rows = d + d * d;
@@ -196,7 +213,9 @@ impl Plan {
                 s_bar[((r - d) % d, (r - d) / d)] = 1.0;
             }
             let mut g = vec![0.0; np];
-            let (gm, gs) = self.backward_step(&rec, 1, &m_bar, &s_bar, 0.0, &mut g)?;
+            let mut z_bar = intermediate_adjoints(&prepared);
+            let (gm, gs) = self.backward_step(&rec, 1, &m_bar, &s_bar, 0.0, &mut g, &mut z_bar)?;
+            self.pull_back(&prepared, &z_bar, &mut g)?;
             dm.row_mut(r).copy_from(&gm.transpose());
             ds.row_mut(r)
                 .copy_from(&DVector::from_column_slice(gs.as_slice()).transpose());
@@ -212,7 +231,10 @@ impl Plan {
 
     /// The adjoint of one step: from the adjoints of the next state's mean and
     /// covariance (and the weight of this step's cost in J) to those of the state
-    /// entering the step t, adding dJ/dθ contributions to `grad`.
+    /// entering the step t, adding dJ/dθ contributions to `grad` — or, for a node
+    /// evaluated from a preparation, the adjoint of its intermediates to its entry of
+    /// `z_bar` ([`pull_back`](Self::pull_back) maps them to θ once all steps are in).
+    #[allow(clippy::too_many_arguments)]
     fn backward_step(
         &self,
         rec: &StepRecord,
@@ -221,6 +243,7 @@ impl Plan {
         s_next: &DMatrix<f64>,
         cost_weight: f64,
         grad: &mut [f64],
+        z_bar: &mut [Option<DVector<f64>>],
     ) -> Result<(DVector<f64>, DMatrix<f64>)> {
         let d0 = self.state_dim();
         let joint = rec
@@ -239,7 +262,7 @@ impl Plan {
         for n in self.nodes.iter().filter(|n| n.is_cost) {
             mu[n.output_start] += cost_weight;
         }
-        for (n, r) in self.nodes.iter().zip(&rec.nodes).rev() {
+        for ((n, r), z) in self.nodes.iter().zip(&rec.nodes).zip(z_bar).rev() {
             let moments = r.adjoint.moments();
             // Adjoints of the node's outputs: M, S and C (through Cov[z, y] = Σ[:, I] C).
             // (mu and sig are the joint up to this node's outputs: d_old + e entries.)
@@ -252,7 +275,16 @@ impl Plan {
                 append_adjoint(&r.cross, &moments.io, &n.input, &mu, &sig).map_err(wrap)?;
             let adj = r.adjoint.vjp(&bar).map_err(wrap)?;
             let (m_in, s_in) = (&adj.mean, &adj.cov);
-            if let Some(range) = n.binding.range(t) {
+            if let Some(z) = z {
+                if adj.params.len() != z.len() {
+                    return Err(wrap(Error::dims(
+                        "adjoint of the prepared intermediates",
+                        z.len(),
+                        adj.params.len(),
+                    )));
+                }
+                *z += &adj.params;
+            } else if let Some(range) = n.binding.range(t) {
                 // An adjoint without the marked parameters' entries would otherwise
                 // give a zero gradient without a word.
                 if adj.params.len() != range.len() {
@@ -281,6 +313,51 @@ impl Plan {
         }
         Ok((mu, sig))
     }
+}
+
+impl Plan {
+    /// Adds to `grad` the pullbacks of the prepared nodes' summed intermediate
+    /// adjoints `z_bar` (one per rollout: the part of dJ/dθ that goes through what the
+    /// node prepared from θ alone).
+    fn pull_back(
+        &self,
+        prepared: &Preparations,
+        z_bar: &[Option<DVector<f64>>],
+        grad: &mut [f64],
+    ) -> Result<()> {
+        for ((n, p), z) in self.nodes.iter().zip(prepared).zip(z_bar) {
+            let (Some(p), Some(z), Some(range)) = (p, z, n.binding.block()) else {
+                continue;
+            };
+            let wrap = |e: Error| Error::Rollout {
+                node: n.name.clone(),
+                step: 1,
+                source: Box::new(e),
+            };
+            let theta_bar = p.pullback(z).map_err(wrap)?;
+            if theta_bar.len() != range.len() {
+                return Err(wrap(Error::dims(
+                    "parameter adjoint (the node's marked parameters)",
+                    range.len(),
+                    theta_bar.len(),
+                )));
+            }
+            if let Some(g) = grad.get_mut(range) {
+                for (g, pi) in g.iter_mut().zip(theta_bar.iter()) {
+                    *g += pi;
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Zeroed accumulators for the prepared nodes' intermediate adjoints.
+fn intermediate_adjoints(prepared: &Preparations) -> Vec<Option<DVector<f64>>> {
+    prepared
+        .iter()
+        .map(|p| p.as_ref().map(|p| DVector::zeros(p.intermediate_len())))
+        .collect()
 }
 
 /// The outcome of [`Plan::rollout_with_objective_at`].

@@ -3,7 +3,9 @@
 
 use super::Strategy;
 use crate::belief::{Gaussian, Moments};
-use crate::derivatives::{Chunk, MomentAdjoint, MomentJacobian, moment_jacobian_at};
+use crate::derivatives::{
+    Chunk, MomentAdjoint, MomentJacobian, PreparedMoments, moment_jacobian_at,
+};
 use crate::error::{Error, Result};
 use crate::models::fantasy::FunctionSampler;
 use crate::node::{Evaluate, ExactMoments};
@@ -12,6 +14,7 @@ use crate::propagation::{
 };
 use crate::scalar::Scalar;
 use nalgebra::DMatrix;
+use std::sync::Arc;
 
 /// A node as the engine sees it: shape, parameters, capabilities, and its moments and
 /// local Jacobian under a strategy. Object safe, so that a graph holds nodes of any
@@ -54,6 +57,16 @@ pub trait StepNode: Send + Sync + std::fmt::Debug {
         input: &Gaussian,
     ) -> Result<Box<dyn MomentAdjoint>> {
         Ok(Box::new(self.jacobian(strategy, params, input)?))
+    }
+    /// What depends on `params` alone under `strategy`, computed once for every step
+    /// of a rollout that uses them ([`ExactMoments::prepare`]); `None` when the node
+    /// has nothing to prepare (then every step evaluates from the parameters).
+    fn prepare(
+        &self,
+        _strategy: Strategy,
+        _params: &[f64],
+    ) -> Option<Result<Arc<dyn PreparedMoments>>> {
+        None
     }
     /// Point predictions for the rows of `xs` (N×D): means (N×E) and, for stochastic
     /// nodes, predictive variances (N×E). Needs point evaluation.
@@ -277,6 +290,16 @@ impl<N: ExactMoments + Send + Sync + std::fmt::Debug> StepNode for ExactNode<N> 
             .map_err(|m| unsupported(self.kind(), strategy, &m))?;
         exact_adjoint(&self.0, params, input)
     }
+    fn prepare(
+        &self,
+        strategy: Strategy,
+        params: &[f64],
+    ) -> Option<Result<Arc<dyn PreparedMoments>>> {
+        match strategy {
+            Strategy::Exact => self.0.prepare(params),
+            _ => None,
+        }
+    }
     fn evaluate_batch(&self, _params: Option<&[f64]>, _xs: &DMatrix<f64>) -> Result<Batch<f64>> {
         Err(unsupported(
             self.kind(),
@@ -383,6 +406,16 @@ impl<N: ExactMoments + Evaluate + Send + Sync + std::fmt::Debug> StepNode for Fu
         match strategy {
             Strategy::Exact => exact_adjoint(&self.0, params, input),
             _ => Ok(Box::new(point_jacobian(&self.0, strategy, params, input)?)),
+        }
+    }
+    fn prepare(
+        &self,
+        strategy: Strategy,
+        params: &[f64],
+    ) -> Option<Result<Arc<dyn PreparedMoments>>> {
+        match strategy {
+            Strategy::Exact => self.0.prepare(params),
+            _ => None,
         }
     }
     point_methods!();

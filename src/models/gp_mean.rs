@@ -2,12 +2,12 @@
 //! core of the RBF-network policy.
 
 use super::fast_moments::MomentMatcher;
-use super::moment_adjoint::MeanGpAdjoint;
+use super::mean_gp_prepared::MeanGpPrepared;
 use super::moment_matching::{GpSummary, gp_moments, predict_summary};
 use super::posterior::mean_posterior;
 use super::workspace_pool::WorkspacePool;
 use crate::belief::{Gaussian, Moments};
-use crate::derivatives::MomentAdjoint;
+use crate::derivatives::{MomentAdjoint, PreparedMoments, PulledBack};
 use crate::error::{Error, Result};
 use crate::linalg::check_finite;
 use crate::node::{
@@ -16,7 +16,7 @@ use crate::node::{
 use crate::scalar::Scalar;
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
-use std::sync::OnceLock;
+use std::sync::{Arc, OnceLock};
 
 /// pilco's fixed diagonal jitter on the covariance of the mean-only GP.
 pub const MEAN_ONLY_JITTER: f64 = 1e-6;
@@ -204,8 +204,11 @@ impl ExactMoments for GpMean {
         params: Option<&[f64]>,
         input: &Gaussian,
     ) -> Option<Result<Box<dyn MomentAdjoint>>> {
-        if params.is_some() {
-            return Some(mean_gp_adjoint(self, params, input, |_| {}, Vec::new()));
+        if let Some(p) = params {
+            return Some(
+                check_input(self, params, input.mean(), input.cov())
+                    .and_then(|_| mean_gp_adjoint(self.prepared(p)?, true, input)),
+            );
         }
         // At its own parameters: the fast path's hand-derived input Jacobian, as the
         // full GP's.
@@ -220,6 +223,13 @@ impl ExactMoments for GpMean {
             .input_adjoint(None, |ws| matcher.jacobian(input.mean(), input.cov(), ws))
     }
 
+    fn prepare(&self, params: &[f64]) -> Option<Result<Arc<dyn PreparedMoments>>> {
+        Some(
+            self.prepared(params)
+                .map(|p| Arc::new(p) as Arc<dyn PreparedMoments>),
+        )
+    }
+
     /// At its own parameters by the fast path ([`MomentMatcher`]).
     fn propagate(&self, input: &Gaussian) -> Result<Moments<f64>> {
         check_input(self, None, input.mean(), input.cov())?;
@@ -229,32 +239,28 @@ impl ExactMoments for GpMean {
     }
 }
 
-/// The hand adjoint of a mean-only GP node at `params` (else its own), with `force`
-/// applied to the split log hyper-parameters and their `fixed_rows` held constant.
-pub(crate) fn mean_gp_adjoint<N: Node>(
-    node: &N,
-    params: Option<&[f64]>,
+/// The hand adjoint of a mean-only GP at `prepared` parameters: with respect to them
+/// (pulled back through β on the spot) when `with_params`, else to the input alone.
+pub(crate) fn mean_gp_adjoint(
+    prepared: MeanGpPrepared,
+    with_params: bool,
     input: &Gaussian,
-    force: impl Fn(&mut DMatrix<f64>),
-    fixed_rows: Vec<usize>,
 ) -> Result<Box<dyn MomentAdjoint>> {
-    let own = node.params();
-    let p = params.unwrap_or(&own);
-    check_input(node, Some(p), input.mean(), input.cov())?;
-    let (d, e) = (node.input_dim(), node.output_dim());
-    let n = (p.len() - (d + 2) * e) / (d + e);
-    let (mut hyp, inputs, targets) = split_params(p, d, n, e);
-    force(&mut hyp);
-    Ok(Box::new(MeanGpAdjoint::new(
-        &inputs,
-        &targets,
-        &hyp,
-        MEAN_ONLY_JITTER,
-        input.mean(),
-        input.cov(),
-        fixed_rows,
-        params.is_some(),
-    )?))
+    if with_params {
+        Ok(Box::new(PulledBack::new(Arc::new(prepared), input)?))
+    } else {
+        prepared.input_adjoint(input)
+    }
+}
+
+impl GpMean {
+    /// The node prepared at `params` ([`Node::params`] layout).
+    fn prepared(&self, params: &[f64]) -> Result<MeanGpPrepared> {
+        check_params(self, params)?;
+        let (n, d) = self.inputs.shape();
+        let (hyp, inputs, targets) = split_params(params, d, n, self.targets.ncols());
+        MeanGpPrepared::new(&inputs, &targets, &hyp, MEAN_ONLY_JITTER, Vec::new())
+    }
 }
 
 impl Evaluate for GpMean {

@@ -18,6 +18,7 @@ pub mod fast_moments;
 pub mod features;
 pub mod fitc_training;
 pub mod kernel;
+pub mod mean_gp_prepared;
 pub mod moment_adjoint;
 pub mod moment_matching;
 pub mod pnn;

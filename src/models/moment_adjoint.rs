@@ -1,11 +1,12 @@
 //! The hand-derived adjoint (reverse mode) of the mean-only GP's exact moments
 //! (pilco's gp2, the RBF-network policy), with respect to the input mean and
-//! covariance and to every parameter: log hyper-parameters, centres and targets.
+//! covariance and to what the moments read of the parameters: the log
+//! hyper-parameters, the centres and the weights β.
 //!
 //! The dual-number Jacobian of these moments costs ⌈(D + D(D+1)/2 + P)/8⌉ forward
 //! passes with P = (D+2)E + nD + nE parameters, each refactorising the n×n Gram
 //! matrix in duals: O(n³) per step in all. The reverse pass below costs one forward
-//! evaluation plus O(n²D) per output pair and one solve with the Gram factor.
+//! evaluation plus O(n²D) per output pair.
 //!
 //! With νᵢ = xᵢ − m, R_a = s + Λ_a, P_a = R_a⁻¹ and qᵢ = σ_f² |R_aΛ_a⁻¹|^{-½}
 //! exp(−½ νᵢᵀP_aνᵢ), the forward quantities are M_a = Σβᵢqᵢ, C_a = P_a Σβᵢqᵢνᵢ and
@@ -18,21 +19,21 @@
 //! * T̄ = ½ (Z_aᵀdiag(r)Z_a + Z_bᵀdiag(c)Z_b + Z_aᵀGZ_b + Z_bᵀGᵀZ_a), then
 //!   s̄ += R⁻ᵀT̄ and R̄ = −R⁻ᵀT̄Tᵀ − ½ΣG R⁻ᵀ, s̄ += R̄Λ_ab, Λ̄_ab = diag(sᵀR̄);
 //! * the mean part: w = Σβᵢqᵢνᵢ, w̄ = P C̄, q̄ᵢ = βᵢ(M̄ + νᵢᵀw̄), gᵢ = q̄ᵢqᵢ,
-//!   ν̄ᵢ += βᵢqᵢw̄ − gᵢPνᵢ, P̄ = C̄wᵀ − ½Σgᵢνᵢνᵢᵀ, R̄ = −P P̄ P − ½(Σg) P;
-//! * β = (K + σ_n²I)⁻¹y: ȳ = (K + σ_n²I)⁻¹β̄ and K̄ = −ȳβᵀ, chained to the centres and
-//!   the length-scales through K_ij = σ_f² exp(−½ Σ_k (x_ik − x_jk)²/ℓ_k²).
+//!   ν̄ᵢ += βᵢqᵢw̄ − gᵢPνᵢ, P̄ = C̄wᵀ − ½Σgᵢνᵢνᵢᵀ, R̄ = −P P̄ P − ½(Σg) P.
+//!
+//! β̄ is where this adjoint stops: β's own adjoint (through the Gram matrix, to the
+//! centres, targets and length-scales) depends on the parameters alone and runs once
+//! per rollout in [`MeanGpPrepared`](super::mean_gp_prepared::MeanGpPrepared).
 //!
 //! The clamps of the forward pass (log Q at its bound, a negative variance set to 0)
 //! have the derivatives the generic code's duals give them. A property test checks
 //! the whole adjoint against the dual-number Jacobian.
 
-use super::kernel::se_ard_cross;
-use super::moment_matching::{GpSummary, VarianceTerm, gp_moments};
+use super::moment_matching::{GpSummary, VarianceTerm};
 use super::se_expectations::log_det;
 use crate::belief::Moments;
 use crate::derivatives::{InputAdjoint, MomentAdjoint, check_adjoint_shape};
 use crate::error::{Error, Result};
-use crate::linalg::GenericCholesky;
 use nalgebra::{DMatrix, DVector};
 
 /// What the reverse pass keeps of one evaluation of the mean-only GP's moments.
@@ -46,68 +47,28 @@ pub struct MeanGpAdjoint {
     /// (D+2)×E log hyper-parameters.
     log_hyp: DMatrix<f64>,
     beta: Vec<DVector<f64>>,
-    /// Per output, the factor of K_a + σ_n²I.
-    factors: Vec<GenericCholesky<f64>>,
-    /// Rows of log_hyp whose derivatives are forced to zero (fixed hyper-parameters).
-    fixed_rows: Vec<usize>,
     /// The diagonal jitter added to the variances.
     jitter: f64,
-    /// Whether the parameter adjoint is wanted (else only m̄ and s̄).
-    with_params: bool,
+    /// Whether the adjoint of the log hyper-parameters, centres and β is wanted (else
+    /// only m̄ and s̄).
+    intermediates: bool,
 }
 
 impl MeanGpAdjoint {
-    /// Evaluates the moments of the mean-only GP with `inputs` (n×D), `targets` (n×E)
-    /// and `log_hyp` ((D+2)×E) at N(`m`, `s`) and keeps what the adjoint needs; the
-    /// adjoint's parameters are `[vec(log_hyp); vec(inputs); vec(targets)]`, with the
-    /// derivatives of the log_hyp rows in `fixed_rows` set to zero. Without
-    /// `with_params` the adjoint has no parameter part (and skips its cost).
-    #[allow(clippy::too_many_arguments)]
-    pub fn new(
-        inputs: &DMatrix<f64>,
-        targets: &DMatrix<f64>,
-        log_hyp: &DMatrix<f64>,
-        jitter: f64,
+    /// Keeps what the adjoint of the mean-only GP `post` (shared centres, weights β
+    /// already solved) at N(`m`, `s`) needs, given its `moments` there (from the fast
+    /// path, [`MomentMatcher`](super::MomentMatcher)); with `intermediates` the
+    /// adjoint's parameter part is with respect to
+    /// `[vec(log_hyp); vec(centres); vec(β)]` (the moments' direct dependencies, which
+    /// [`MeanGpPrepared`](super::mean_gp_prepared::MeanGpPrepared)'s pullback maps to
+    /// the parameters), else it is empty.
+    pub fn at_posterior(
+        post: &GpSummary<f64>,
         m: &DVector<f64>,
         s: &DMatrix<f64>,
-        fixed_rows: Vec<usize>,
-        with_params: bool,
+        moments: Moments<f64>,
+        intermediates: bool,
     ) -> Result<Self> {
-        let (n, d) = inputs.shape();
-        let e = targets.ncols();
-        if targets.nrows() != n || log_hyp.nrows() != d + 2 || log_hyp.ncols() != e {
-            return Err(Error::dims(
-                "mean-only GP parameters",
-                d + 2,
-                log_hyp.nrows(),
-            ));
-        }
-        let mut factors = Vec::with_capacity(e);
-        let mut beta = Vec::with_capacity(e);
-        for a in 0..e {
-            let f = super::posterior::noisy_gram_factor(inputs, log_hyp, a)?;
-            beta.push(f.solve_vec(&targets.column(a).into_owned()));
-            factors.push(f);
-        }
-        let summary = GpSummary {
-            centres: vec![inputs.clone(); e],
-            beta,
-            log_hyp: log_hyp.clone(),
-            variance: VarianceTerm::MeanOnly(jitter),
-        };
-        let mut adjoint = Self::at_posterior(&summary, m, s)?;
-        if with_params {
-            adjoint.factors = factors;
-            adjoint.fixed_rows = fixed_rows;
-            adjoint.with_params = true;
-        }
-        Ok(adjoint)
-    }
-
-    /// As [`new`](Self::new) without the parameter part, at a mean-only posterior
-    /// `post` already solved (shared centres, weights β): the adjoint with respect to
-    /// the input mean and covariance only, without refactorising the Gram matrices.
-    pub fn at_posterior(post: &GpSummary<f64>, m: &DVector<f64>, s: &DMatrix<f64>) -> Result<Self> {
         let VarianceTerm::MeanOnly(jitter) = post.variance else {
             return Err(Error::invalid(
                 "mean-only GP posterior",
@@ -130,17 +91,22 @@ impl MeanGpAdjoint {
         if let Some(b) = post.beta.iter().find(|b| b.len() != n) {
             return Err(Error::dims("mean-only GP weights", n, b.len()));
         }
+        if moments.cov.shape() != (e, e) || moments.io.shape() != (d, e) || m.len() != d {
+            return Err(Error::dims(
+                "mean-only GP moments (entries of [M; vec(S); vec(C)])",
+                e + e * e + d * e,
+                moments.flatten().len(),
+            ));
+        }
         Ok(MeanGpAdjoint {
-            moments: gp_moments(post, m, s)?,
+            moments,
             m: m.clone(),
             s: s.clone(),
             inputs: inputs.clone(),
             log_hyp: post.log_hyp.clone(),
             beta: post.beta.clone(),
-            factors: Vec::new(),
-            fixed_rows: Vec::new(),
             jitter,
-            with_params: false,
+            intermediates,
         })
     }
 }
@@ -211,30 +177,15 @@ impl MomentAdjoint for MeanGpAdjoint {
             }
         }
         let cov = (&bars.s + bars.s.transpose()) * 0.5;
-        if !self.with_params {
-            return Ok(InputAdjoint {
-                mean: bars.m,
-                cov,
-                params: DVector::zeros(0),
-            });
-        }
-        // β = (K + σ_n²I)⁻¹ y.
-        let mut y_bar = DMatrix::zeros(n, e);
-        for a in 0..e {
-            let yb = self.factors[a].solve_vec(&bars.beta[a]);
-            let kbar = -(&yb * self.beta[a].transpose());
-            self.gram_adjoint(a, &kbar, &mut x_bar, &mut bars.log_hyp);
-            y_bar.column_mut(a).copy_from(&yb);
-        }
-        for &r in &self.fixed_rows {
-            if r < d + 2 {
-                bars.log_hyp.row_mut(r).fill(0.0);
+        let mut params = Vec::new();
+        if self.intermediates {
+            params.reserve((d + 2) * e + n * d + n * e);
+            params.extend_from_slice(bars.log_hyp.as_slice());
+            params.extend_from_slice(x_bar.as_slice());
+            for b in &bars.beta {
+                params.extend_from_slice(b.as_slice());
             }
         }
-        let mut params = Vec::with_capacity((d + 2) * e + n * d + n * e);
-        params.extend_from_slice(bars.log_hyp.as_slice());
-        params.extend_from_slice(x_bar.as_slice());
-        params.extend_from_slice(y_bar.as_slice());
         Ok(InputAdjoint {
             mean: bars.m,
             cov,
@@ -411,37 +362,6 @@ impl MeanGpAdjoint {
             bars.log_hyp[(k, a)] += r_bar[(k, k)] * 2.0 / o.inv_l2[k];
         }
         Ok(())
-    }
-
-    /// K̄ (of K_a + σ_n²I) into the centres and the log hyper-parameters.
-    fn gram_adjoint(
-        &self,
-        a: usize,
-        kbar: &DMatrix<f64>,
-        x_bar: &mut DMatrix<f64>,
-        lh: &mut DMatrix<f64>,
-    ) {
-        let (n, d) = self.inputs.shape();
-        let k = se_ard_cross(&self.inputs, &self.inputs, self.log_hyp.column(a));
-        let inv_l2: Vec<f64> = (0..d)
-            .map(|kk| (-2.0 * self.log_hyp[(kk, a)]).exp())
-            .collect();
-        let g = kbar.component_mul(&k);
-        lh[(d, a)] += 2.0 * g.sum();
-        lh[(d + 1, a)] += 2.0 * (2.0 * self.log_hyp[(d + 1, a)]).exp() * kbar.trace();
-        for kk in 0..d {
-            let mut lsum = 0.0;
-            for j in 0..n {
-                for i in 0..n {
-                    let diff = self.inputs[(i, kk)] - self.inputs[(j, kk)];
-                    let gij = g[(i, j)];
-                    lsum += gij * diff * diff;
-                    x_bar[(i, kk)] -= gij * diff * inv_l2[kk];
-                    x_bar[(j, kk)] += gij * diff * inv_l2[kk];
-                }
-            }
-            lh[(kk, a)] += lsum * inv_l2[kk];
-        }
     }
 }
 

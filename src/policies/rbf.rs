@@ -1,15 +1,17 @@
 //! The RBF-network policy (pilco's congp): a GP posterior mean with fixed σ_f, σ_n.
 
 use crate::belief::{Gaussian, Moments};
-use crate::derivatives::MomentAdjoint;
+use crate::derivatives::{MomentAdjoint, PreparedMoments};
 use crate::error::Result;
-use crate::models::GpMean;
+use crate::models::mean_gp_prepared::MeanGpPrepared;
+use crate::models::{GpMean, MEAN_ONLY_JITTER};
 use crate::node::{
     Evaluate, ExactMoments, Node, Prediction, check_input, check_params, check_point,
 };
 use crate::scalar::Scalar;
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
+use std::sync::Arc;
 
 /// u = Σ_i β_i k(x, c_i): a [`GpMean`] over N centres c_i ("pseudo inputs") and
 /// targets, with the signal std forced to 1 and the noise std to 0.01 (pilco's congp),
@@ -77,24 +79,39 @@ impl ExactMoments for RbfPolicy {
         params: Option<&[f64]>,
         input: &Gaussian,
     ) -> Option<Result<Box<dyn MomentAdjoint>>> {
-        let d = self.input_dim();
-        let force = |hyp: &mut DMatrix<f64>| {
-            for a in 0..hyp.ncols() {
-                hyp[(d, a)] = FORCED[0];
-                hyp[(d + 1, a)] = FORCED[1];
+        let own;
+        let p = match params {
+            Some(p) => p,
+            None => {
+                own = self.params();
+                &own
             }
         };
-        Some(crate::models::gp_mean::mean_gp_adjoint(
-            self,
-            params,
-            input,
-            force,
-            vec![d, d + 1],
-        ))
+        Some(
+            check_input(self, params, input.mean(), input.cov()).and_then(|_| {
+                crate::models::gp_mean::mean_gp_adjoint(self.prepared(p)?, params.is_some(), input)
+            }),
+        )
+    }
+
+    /// The Gram factors and β once for every step that uses `params`.
+    fn prepare(&self, params: &[f64]) -> Option<Result<Arc<dyn PreparedMoments>>> {
+        Some(
+            self.prepared(params)
+                .map(|p| Arc::new(p) as Arc<dyn PreparedMoments>),
+        )
     }
 }
 
 impl RbfPolicy {
+    /// The policy prepared at `p` (σ_f and σ_n forced, their derivatives zero).
+    fn prepared(&self, p: &[f64]) -> Result<MeanGpPrepared> {
+        check_params(self, p)?;
+        let d = self.input_dim();
+        let (hyp, inputs, targets) = self.forced(p);
+        MeanGpPrepared::new(&inputs, &targets, &hyp, MEAN_ONLY_JITTER, vec![d, d + 1])
+    }
+
     /// Splits θ and forces σ_f = 1, σ_n = 0.01.
     fn forced<T: Scalar>(&self, p: &[T]) -> (DMatrix<T>, DMatrix<T>, DMatrix<T>) {
         let (n, d) = self.gp.inputs().shape();

@@ -1,7 +1,9 @@
 //! A policy squashed to its bounds by gSat (pilco's conCat(con, gSat)).
 
 use crate::belief::{Gaussian, Moments};
-use crate::derivatives::{InputAdjoint, MomentAdjoint, check_adjoint_shape, moment_jacobian_at};
+use crate::derivatives::{
+    InputAdjoint, MomentAdjoint, PreparedMoments, check_adjoint_shape, moment_jacobian_at,
+};
 use crate::error::{Error, Result};
 use crate::node::{
     Evaluate, ExactMoments, Node, Prediction, check_input, check_params, check_point,
@@ -10,6 +12,7 @@ use crate::scalar::Scalar;
 use crate::transforms::{SinSat, SinSatAdjoint};
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
+use std::sync::Arc;
 
 /// u = u_max ∘ (9 sin v + sin 3v)/8 with v = inner(x).
 ///
@@ -91,6 +94,17 @@ impl<P: ExactMoments + Sync> ExactMoments for Squashed<P> {
     ) -> Option<Result<Box<dyn MomentAdjoint>>> {
         Some(self.squashed_adjoint(params, input))
     }
+
+    /// The inner policy's preparation, squashed on every step.
+    fn prepare(&self, params: &[f64]) -> Option<Result<Arc<dyn PreparedMoments>>> {
+        let inner = self.inner.prepare(params)?;
+        Some(inner.map(|inner| {
+            Arc::new(SquashedPrepared {
+                inner,
+                max_u: self.max_u.clone(),
+            }) as Arc<dyn PreparedMoments>
+        }))
+    }
 }
 
 impl<P: ExactMoments + Sync> Squashed<P> {
@@ -109,13 +123,41 @@ impl<P: ExactMoments + Sync> Squashed<P> {
                 params,
             )?),
         };
-        let v = inner.moments();
-        let sat = saturation(&self.max_u)?.adjoint_at(&v.mean, &v.cov)?;
-        Ok(Box::new(SquashedAdjoint {
-            moments: combine(sat.moments().clone(), &v.io),
-            sat,
-            inner,
-        }))
+        squash_adjoint(&self.max_u, inner)
+    }
+}
+
+/// The squashing step's hand adjoint composed with the `inner` adjoint.
+fn squash_adjoint(max_u: &[f64], inner: Box<dyn MomentAdjoint>) -> Result<Box<dyn MomentAdjoint>> {
+    let v = inner.moments();
+    let sat = saturation(max_u)?.adjoint_at(&v.mean, &v.cov)?;
+    Ok(Box::new(SquashedAdjoint {
+        moments: combine(sat.moments().clone(), &v.io),
+        sat,
+        inner,
+    }))
+}
+
+/// A prepared inner policy, squashed: the squashing step has no parameters, so the
+/// intermediates and their pullback are the inner policy's.
+#[derive(Debug)]
+struct SquashedPrepared {
+    inner: Arc<dyn PreparedMoments>,
+    max_u: Vec<f64>,
+}
+
+impl PreparedMoments for SquashedPrepared {
+    fn moments(&self, input: &Gaussian) -> Result<Moments<f64>> {
+        squash(&self.max_u, &self.inner.moments(input)?)
+    }
+    fn adjoint(&self, input: &Gaussian) -> Result<Box<dyn MomentAdjoint>> {
+        squash_adjoint(&self.max_u, self.inner.adjoint(input)?)
+    }
+    fn intermediate_len(&self) -> usize {
+        self.inner.intermediate_len()
+    }
+    fn pullback(&self, z_bar: &DVector<f64>) -> Result<DVector<f64>> {
+        self.inner.pullback(z_bar)
     }
 }
 

@@ -13,6 +13,8 @@
 //!   [`check_strategy_derivatives`] the same under any strategy (a point node's
 //!   linearisation or sigma points);
 //! * [`check_adjoint`]: a hand-derived adjoint against the dual-number Jacobian;
+//!   [`check_prepared`] a node's once-per-rollout preparation (moments at several
+//!   inputs, the pullback of the summed intermediate adjoints) against it;
 //! * [`check_batch_form`]: a node's batch form (`Evaluate::evaluate_rows`) against
 //!   its point form, row by row;
 //! * [`check_gradient`]: a plan's dJ/dθ against finite differences of J (particle
@@ -46,6 +48,7 @@ mod beliefs;
 mod finite_differences;
 mod linear_gaussian;
 mod monte_carlo;
+mod prepared;
 mod report;
 pub mod strategies;
 
@@ -58,4 +61,5 @@ pub use finite_differences::{
 };
 pub use linear_gaussian::{KalmanPrediction, LinearGaussian, check_kalman};
 pub use monte_carlo::{MonteCarlo, check_monte_carlo};
+pub use prepared::check_prepared;
 pub use report::{CheckReport, Entry};
