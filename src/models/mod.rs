@@ -30,6 +30,7 @@ pub mod trajectory_sampling;
 
 mod gp;
 pub(crate) mod gp_mean;
+mod pair_sums;
 mod sparse_gp;
 mod workspace_pool;
 

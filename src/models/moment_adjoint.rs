@@ -30,10 +30,12 @@
 //! the whole adjoint against the dual-number Jacobian.
 
 use super::moment_matching::{GpSummary, VarianceTerm};
+use super::pair_sums::PairSums;
 use super::se_expectations::log_det;
 use crate::belief::Moments;
 use crate::derivatives::{InputAdjoint, MomentAdjoint, check_adjoint_shape};
 use crate::error::{Error, Result};
+use crate::linalg::{SimdLevel, run_at};
 use nalgebra::{DMatrix, DVector};
 
 /// What the reverse pass keeps of one evaluation of the mean-only GP's moments.
@@ -229,51 +231,38 @@ impl MeanGpAdjoint {
         };
         let (ka, kb) = (logk(oa, a), logk(ob, b));
         // log Q_ij before the log-det offset = α_i + γ_j + (ζ_aᵢᵀTζ_bⱼ), as the forward
-        // pass: the per-row and per-column parts once, the cross term as one product.
+        // pass: the per-row and per-column parts once, the cross term and the sums
+        // over G column by column ([`PairSums`]).
         let zat = &za * &t;
         let zbt = &zb * &t;
         let alpha = DVector::from_fn(n, |i, _| ka[i] + 0.5 * zat.row(i).dot(&za.row(i)));
         let gamma = DVector::from_fn(n, |j, _| kb[j] + 0.5 * zbt.row(j).dot(&zb.row(j)));
-        let cross = &zat * zb.transpose();
         let bound = 2.0 * (self.log_hyp[(d, a)] + self.log_hyp[(d, b)]);
-        let (ba, bb) = (&self.beta[a], &self.beta[b]);
-        // G (unclamped entries) and the clamped weight.
-        let mut g = DMatrix::zeros(n, n);
-        let mut clamped = 0.0;
-        let mut gsum = 0.0;
-        let mut qb_beta = DVector::zeros(n); // Σ_j Q_ij β_bj
-        let mut qa_beta = DVector::zeros(n); // Σ_i β_ai Q_ij
-        for j in 0..n {
-            for i in 0..n {
-                let expo = alpha[i] + gamma[j] + cross[(i, j)];
-                let (expo, is_clamped) = if expo > bound {
-                    (bound, true)
-                } else {
-                    (expo, false)
-                };
-                let q = (expo - 0.5 * log_det).exp();
-                qb_beta[i] += q * bb[j];
-                qa_beta[j] += ba[i] * q;
-                let gij = sbar * ba[i] * q * bb[j];
-                gsum += gij;
-                if is_clamped {
-                    clamped += gij;
-                } else {
-                    g[(i, j)] = gij;
-                }
-            }
-        }
+        let sums = run_at(
+            SimdLevel::detected(),
+            PairSums {
+                alpha: alpha.as_slice(),
+                gamma: gamma.as_slice(),
+                zat: &zat,
+                za: &za,
+                zb: &zb,
+                beta_a: self.beta[a].as_slice(),
+                beta_b: self.beta[b].as_slice(),
+                sbar,
+                bound,
+                half_log_det: 0.5 * log_det,
+            },
+        );
         let (ma, mb) = (self.moments.mean[a], self.moments.mean[b]);
         bars.mean[a] -= sbar * mb;
         bars.mean[b] -= sbar * ma;
-        bars.beta[a].axpy(sbar, &qb_beta, 1.0);
-        bars.beta[b].axpy(sbar, &qa_beta, 1.0);
-        bars.log_hyp[(d, a)] += 2.0 * clamped;
-        bars.log_hyp[(d, b)] += 2.0 * clamped;
-        let rsum = DVector::from_fn(n, |i, _| g.row(i).sum());
-        let csum = DVector::from_fn(n, |j, _| g.column(j).sum());
-        bars.log_hyp[(d, a)] += 2.0 * rsum.sum();
-        bars.log_hyp[(d, b)] += 2.0 * csum.sum();
+        for i in 0..n {
+            bars.beta[a][i] += sbar * sums.q_beta_b[i];
+            bars.beta[b][i] += sbar * sums.beta_a_q[i];
+        }
+        let (rsum, csum) = (&sums.rsum, &sums.csum);
+        bars.log_hyp[(d, a)] += 2.0 * (sums.clamped + rsum.iter().sum::<f64>());
+        bars.log_hyp[(d, b)] += 2.0 * (sums.clamped + csum.iter().sum::<f64>());
         // log k terms.
         for k in 0..d {
             for i in 0..n {
@@ -284,13 +273,11 @@ impl MeanGpAdjoint {
                 bars.log_hyp[(k, b)] += csum[i] * vb * vb * ob.inv_l2[k];
             }
         }
-        // ½ zᵀTz.
-        let gzb = &g * &zb;
-        let gtza = g.tr_mul(&za);
-        let dr = DMatrix::from_diagonal(&rsum);
-        let dc = DMatrix::from_diagonal(&csum);
-        let ya = (&dr * &za + &gzb) * &t;
-        let yb = (&dc * &zb + &gtza) * &t;
+        // ½ zᵀTz: diag(r) Z_a and diag(c) Z_b as row scalings.
+        let r_za = DMatrix::from_fn(n, d, |i, k| rsum[i] * za[(i, k)]);
+        let c_zb = DMatrix::from_fn(n, d, |j, k| csum[j] * zb[(j, k)]);
+        let ya = (&r_za + &sums.g_zb) * &t;
+        let yb = (&c_zb + &sums.gt_za) * &t;
         for k in 0..d {
             for i in 0..n {
                 bars.nu[a][(i, k)] += ya[(i, k)] * oa.inv_l2[k];
@@ -299,7 +286,8 @@ impl MeanGpAdjoint {
                 bars.log_hyp[(k, b)] -= 2.0 * yb[(i, k)] * ob.nu[(i, k)] * ob.inv_l2[k];
             }
         }
-        let t_bar = (za.tr_mul(&(&dr * &za)) + zb.tr_mul(&(&dc * &zb))) * 0.5 + za.tr_mul(&gzb);
+        let gsum = sums.gsum;
+        let t_bar = (za.tr_mul(&r_za) + zb.tr_mul(&c_zb)) * 0.5 + za.tr_mul(&sums.g_zb);
         // T = R⁻¹s and −½ log|R|.
         let r_inv_t = r_inv.transpose();
         bars.s += &r_inv_t * &t_bar;
