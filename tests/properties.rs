@@ -226,12 +226,7 @@ fn check_adjoint_cases<N: ExactMoments + Sync>(
     rng: &mut StdRng,
     params_too: bool,
 ) -> Result<(), TestCaseError> {
-    let tol = 1e-9 * (kappa / 1e3).max(1.0);
-    let theta: Vec<f64> = node
-        .params()
-        .iter()
-        .map(|p| p + uniform(rng, -0.1, 0.1))
-        .collect();
+    let (tol, theta) = (adjoint_tolerance(kappa), perturbed(node, rng));
     let cases = if params_too {
         vec![None, Some(theta.as_slice())]
     } else {
@@ -252,14 +247,23 @@ fn check_preparation<N: ExactMoments + Sync>(
     kappa: f64,
     rng: &mut StdRng,
 ) -> Result<(), TestCaseError> {
-    let tol = 1e-9 * (kappa / 1e3).max(1.0);
-    let theta: Vec<f64> = node
-        .params()
-        .iter()
-        .map(|p| p + uniform(rng, -0.1, 0.1))
-        .collect();
+    let (tol, theta) = (adjoint_tolerance(kappa), perturbed(node, rng));
     check_prepared(name, node, inputs, &theta, rng.random::<u64>(), tol)?.ensure()?;
     Ok(())
+}
+
+/// The hand adjoints' tolerance: 1e-9, widened by κ/10³ past a Gram condition number
+/// κ = 10³ ([`check_adjoint`] says why).
+fn adjoint_tolerance(kappa: f64) -> f64 {
+    1e-9 * (kappa / 1e3).max(1.0)
+}
+
+/// The node's parameters, each moved by up to ±0.1.
+fn perturbed<N: Node>(node: &N, rng: &mut StdRng) -> Vec<f64> {
+    node.params()
+        .iter()
+        .map(|p| p + uniform(rng, -0.1, 0.1))
+        .collect()
 }
 
 fn check_fd<N: ExactMoments + Sync>(

@@ -213,6 +213,23 @@ macro_rules! shape_methods {
     };
 }
 
+/// A node with exact moments prepares under [`Strategy::Exact`] (the other strategies
+/// evaluate the node at points, every step).
+macro_rules! exact_prepare {
+    () => {
+        fn prepare(
+            &self,
+            strategy: Strategy,
+            params: &[f64],
+        ) -> Option<Result<Arc<dyn PreparedMoments>>> {
+            match strategy {
+                Strategy::Exact => self.0.prepare(params),
+                _ => None,
+            }
+        }
+    };
+}
+
 /// Batch evaluation and samplers of nodes with point evaluation.
 macro_rules! point_methods {
     () => {
@@ -290,16 +307,7 @@ impl<N: ExactMoments + Send + Sync + std::fmt::Debug> StepNode for ExactNode<N> 
             .map_err(|m| unsupported(self.kind(), strategy, &m))?;
         exact_adjoint(&self.0, params, input)
     }
-    fn prepare(
-        &self,
-        strategy: Strategy,
-        params: &[f64],
-    ) -> Option<Result<Arc<dyn PreparedMoments>>> {
-        match strategy {
-            Strategy::Exact => self.0.prepare(params),
-            _ => None,
-        }
-    }
+    exact_prepare!();
     fn evaluate_batch(&self, _params: Option<&[f64]>, _xs: &DMatrix<f64>) -> Result<Batch<f64>> {
         Err(unsupported(
             self.kind(),
@@ -408,15 +416,6 @@ impl<N: ExactMoments + Evaluate + Send + Sync + std::fmt::Debug> StepNode for Fu
             _ => Ok(Box::new(point_jacobian(&self.0, strategy, params, input)?)),
         }
     }
-    fn prepare(
-        &self,
-        strategy: Strategy,
-        params: &[f64],
-    ) -> Option<Result<Arc<dyn PreparedMoments>>> {
-        match strategy {
-            Strategy::Exact => self.0.prepare(params),
-            _ => None,
-        }
-    }
+    exact_prepare!();
     point_methods!();
 }

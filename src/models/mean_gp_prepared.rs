@@ -103,13 +103,18 @@ impl MeanGpPrepared {
 
     /// The adjoint with respect to the input alone (no parameter part).
     pub fn input_adjoint(&self, input: &Gaussian) -> Result<Box<dyn MomentAdjoint>> {
+        self.adjoint_at(input, false)
+    }
+
+    /// The adjoint at `input`, with respect to the intermediates when `intermediates`.
+    fn adjoint_at(&self, input: &Gaussian, intermediates: bool) -> Result<Box<dyn MomentAdjoint>> {
         let moments = self.moments(input)?;
         Ok(Box::new(MeanGpAdjoint::at_posterior(
             &self.post,
             input.mean(),
             input.cov(),
             moments,
-            false,
+            intermediates,
         )?))
     }
 
@@ -153,14 +158,7 @@ impl PreparedMoments for MeanGpPrepared {
     }
 
     fn adjoint(&self, input: &Gaussian) -> Result<Box<dyn MomentAdjoint>> {
-        let moments = self.moments(input)?;
-        Ok(Box::new(MeanGpAdjoint::at_posterior(
-            &self.post,
-            input.mean(),
-            input.cov(),
-            moments,
-            true,
-        )?))
+        self.adjoint_at(input, true)
     }
 
     fn intermediate_len(&self) -> usize {
