@@ -54,12 +54,20 @@ pub struct Args {
     /// cart-pole and the pendulum, pilco-matlab's 100 and 200 for the double pendulums).
     #[arg(long)]
     pub basis: Option<usize>,
+    /// PILCO's model becomes a sparse GP (FITC) past this many transitions (700 when
+    /// absent; pilco-matlab's settings switch at the number of inducing inputs).
+    #[arg(long)]
+    pub sparse_above: Option<usize>,
+    /// The sparse GP's inducing inputs (300 when absent; pilco-matlab's
+    /// cart-double-pendulum uses 400).
+    #[arg(long)]
+    pub inducing: Option<usize>,
 }
 
 /// The dynamics models the examples offer.
 #[derive(Clone, Copy, Debug, ValueEnum)]
 pub enum Model {
-    /// A full GP (FITC past 700 transitions).
+    /// A full GP (FITC past `--sparse-above` transitions, 700 by default).
     Gp,
     /// Bayesian linear regression on random Fourier features.
     Blr,

@@ -16,6 +16,12 @@ pub fn config(args: &Args) -> Result<PilcoConfig, Box<dyn Error>> {
     if let Some(basis) = args.basis {
         config.basis_functions = Some(basis);
     }
+    if let Some(n) = args.sparse_above {
+        config.sparse_above = n;
+    }
+    if let Some(m) = args.inducing {
+        config.inducing = m;
+    }
     config.model = match args.model.unwrap_or(Model::Gp) {
         Model::Gp => ModelFamily::Gp,
         Model::Blr => ModelFamily::BlrRff {
