@@ -6,15 +6,17 @@
 //! the columns' coordinates: Σ_j r_j z_kj for every k.
 //!
 //! [`exp_row`] (or a [`RowKernel`] chosen once for many rows) runs one of two
-//! implementations of the same arithmetic. The portable one
-//! is plain slice loops generic over [`Arith`] (the exponents by D multiply-add passes
-//! over the row, then one pass of exponentials), which the compiler vectorises at the
-//! caller's instruction set. Inside an AVX-512 task ([`Arith::AVX512`]) on a processor
-//! that has it, an intrinsics kernel keeps each eight entries' exponent in a register
-//! from γ_j to the sum: D loads and fused multiply-adds per eight entries and no pass
-//! through memory, the tail by masked loads. Both evaluate every entry with the same
-//! operations in the same order (the exponential is [`exp_approx`]'s), so they agree
-//! entry by entry; only the order of the final sum differs. The tests run both.
+//! implementations of the same arithmetic. The portable one is plain slice loops
+//! generic over [`Arith`] (the exponents by D multiply-add passes over the row, then
+//! one pass of exponentials), which the compiler vectorises at the caller's
+//! instruction set. Inside an AVX2 or AVX-512 task ([`Arith::LEVEL`]) on a processor
+//! that has it, an intrinsics kernel keeps each vector's exponents in a register from
+//! γ_j to the sum: D loads and fused multiply-adds per four (AVX2) or eight (AVX-512)
+//! entries and no pass through memory, the tail by masked loads; it is written once
+//! over the vector registers of either. Every implementation evaluates every entry
+//! with the same operations in the same order (the exponential is [`exp_approx`]'s),
+//! so the fused ones agree bit for bit and the plain one to rounding, entry by entry;
+//! only the order of the final sum differs. The tests run all of them.
 //!
 //! ```
 //! use propel::linalg::exp_row::{ExpRow, RowOut, exp_row};
@@ -28,6 +30,7 @@
 //! assert!((total - (0.5f64.exp() + 0.0f64.exp())).abs() < 1e-15);
 //! ```
 
+use super::SimdLevel;
 use super::vexp::{Arith, dot, exp_approx, sum};
 use crate::error::{Error, Result};
 
@@ -132,26 +135,30 @@ impl RowOut<'_> {
 /// not free) for the rows of one pass.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct RowKernel {
-    /// The intrinsics kernel: only ever true where the processor has AVX-512.
-    avx512: bool,
+    /// The intrinsics kernel's instruction set ([`SimdLevel::Scalar`]: the portable
+    /// loops). Only ever a level the processor has.
+    level: SimdLevel,
 }
 
 impl RowKernel {
     /// The kernel for the caller's [`SimdTask`](super::SimdTask) arithmetic `A`: the
-    /// intrinsics kernel where `A` is AVX-512 arithmetic and the processor has it, the
-    /// portable loops otherwise.
+    /// intrinsics kernel at `A`'s instruction set where the processor has it (at AVX2
+    /// where an AVX-512 task runs on a processor without AVX-512), the portable loops
+    /// for plain arithmetic.
     #[inline(always)]
     pub fn new<A: Arith>() -> Self {
-        #[cfg(target_arch = "x86_64")]
-        let avx512 = A::AVX512 && super::SimdLevel::Avx512.is_supported();
-        #[cfg(not(target_arch = "x86_64"))]
-        let avx512 = false;
-        RowKernel { avx512 }
+        let level = SimdLevel::ALL
+            .into_iter()
+            .rev()
+            .find(|l| *l <= A::LEVEL && l.is_supported())
+            .unwrap_or(SimdLevel::Scalar);
+        RowKernel { level }
     }
 
-    /// Whether this is the AVX-512 intrinsics kernel.
-    pub fn is_avx512(self) -> bool {
-        self.avx512
+    /// The instruction set of the intrinsics kernel it runs ([`SimdLevel::Scalar`]:
+    /// the portable loops).
+    pub fn level(self) -> SimdLevel {
+        self.level
     }
 
     /// Σ_j r_j over the row (see the module docs); `A` is the arithmetic of the
@@ -163,7 +170,7 @@ impl RowKernel {
             return Err(Error::dims(format!("exponential row: {what}"), needed, got));
         }
         #[cfg(target_arch = "x86_64")]
-        if self.avx512 {
+        if self.level > SimdLevel::Scalar {
             let sums = match out {
                 RowOut::Sum(_) => None,
                 RowOut::Sums {
@@ -172,10 +179,16 @@ impl RowKernel {
                     zdot,
                 } => Some((scratch, csum, zdot)),
             };
-            // SAFETY: `avx512` is only set where the processor supports AVX-512
-            // F/DQ/VL (`new`), and `check` and the length test above keep every read
-            // and write in bounds.
-            return Ok(unsafe { avx512::exp_row(row, sums) });
+            // SAFETY: `level` is only ever a level the processor supports (`new`),
+            // and `check` and the length test above keep every read and write in
+            // bounds.
+            return Ok(unsafe {
+                if self.level == SimdLevel::Avx512 {
+                    intrinsics::exp_row_avx512(row, sums)
+                } else {
+                    intrinsics::exp_row_avx2(row, sums)
+                }
+            });
         }
         Ok(portable::<A>(row, out))
     }
@@ -228,8 +241,9 @@ fn portable<A: Arith>(row: &ExpRow<'_>, out: RowOut<'_>) -> f64 {
 }
 
 #[cfg(target_arch = "x86_64")]
-mod avx512 {
-    //! The AVX-512 kernel of [`exp_row`](super::exp_row).
+mod intrinsics {
+    //! The intrinsics kernels of [`exp_row`](super::exp_row), written once over
+    //! [`Lanes`] and compiled for AVX2 and for AVX-512.
     //!
     //! One entry's exponent and exponential are a chain of some 25 dependent
     //! operations, longer than the processor's scheduler can overlap across loop
@@ -238,133 +252,178 @@ mod avx512 {
     //! stream.
 
     use super::ExpRow;
+    use crate::linalg::lanes::{Avx2, Avx512, Lanes};
     use crate::linalg::vexp::{C, LN2_HI, LN2_LO, LOG2_E, SHIFTER};
-    use core::arch::x86_64::*;
-    use std::array::from_fn;
 
-    /// Vectors of eight entries evaluated side by side.
+    /// Vectors evaluated side by side.
     const U: usize = 4;
 
-    /// [`exp_approx`](crate::linalg::vexp::exp_approx) on `U` vectors of eight
-    /// lanes, operation for operation.
-    #[inline]
-    #[target_feature(enable = "avx512f,avx512dq,avx512vl,avx2,fma")]
-    fn exp_lanes(x: [__m512d; U]) -> [__m512d; U] {
-        let splat = _mm512_set1_pd;
-        // max/min return their second operand when one is NaN: NaN stays NaN, as
-        // f64::clamp keeps it.
-        let xc: [_; U] =
-            from_fn(|u| _mm512_min_pd(splat(709.0), _mm512_max_pd(splat(-708.0), x[u])));
-        let t: [_; U] = from_fn(|u| _mm512_fmadd_pd(xc[u], splat(LOG2_E), splat(SHIFTER)));
-        let r: [_; U] = from_fn(|u| _mm512_sub_pd(t[u], splat(SHIFTER)));
-        let f: [_; U] = from_fn(|u| {
-            _mm512_fnmadd_pd(
-                r[u],
-                splat(LN2_LO),
-                _mm512_fnmadd_pd(r[u], splat(LN2_HI), xc[u]),
-            )
-        });
-        let f2: [_; U] = from_fn(|u| _mm512_mul_pd(f[u], f[u]));
-        let pair = |u: usize, hi: usize| _mm512_fmadd_pd(f[u], splat(C[hi]), splat(C[hi - 1]));
-        let p03: [_; U] =
-            from_fn(|u| _mm512_fmadd_pd(f2[u], pair(u, 3), _mm512_add_pd(f[u], splat(1.0))));
-        let p47: [_; U] = from_fn(|u| _mm512_fmadd_pd(f2[u], pair(u, 7), pair(u, 5)));
-        let p811: [_; U] = from_fn(|u| _mm512_fmadd_pd(f2[u], pair(u, 11), pair(u, 9)));
-        let f4: [_; U] = from_fn(|u| _mm512_mul_pd(f2[u], f2[u]));
-        let p07: [_; U] = from_fn(|u| _mm512_fmadd_pd(f4[u], p47[u], p03[u]));
-        let p: [_; U] = from_fn(|u| {
-            let f8 = _mm512_mul_pd(f4[u], f4[u]);
-            _mm512_fmadd_pd(f8, p811[u], p07[u])
-        });
-        from_fn(|u| {
-            let bits = _mm512_slli_epi64::<52>(_mm512_add_epi64(
-                _mm512_castpd_si512(t[u]),
-                _mm512_set1_epi64(1023),
-            ));
-            let y = _mm512_mul_pd(p[u], _mm512_castsi512_pd(bits));
-            let tiny = _mm512_cmp_pd_mask::<_CMP_LT_OQ>(x[u], splat(-708.0));
-            _mm512_mask_blend_pd(tiny, y, _mm512_setzero_pd())
-        })
-    }
-
-    /// The entries r_j of `U` consecutive vectors from j0, of the lanes in
-    /// `mask[u]` for vector u (zero elsewhere).
+    /// [`exp_approx`](crate::linalg::vexp::exp_approx) on `U` vectors, operation for
+    /// operation.
     ///
     /// # Safety
-    /// Every lane in the masks must be in bounds of γ, w and each z_k.
-    #[inline]
-    #[target_feature(enable = "avx512f,avx512dq,avx512vl,avx2,fma")]
-    unsafe fn lanes(row: &ExpRow<'_>, j0: usize, mask: [__mmask8; U]) -> [__m512d; U] {
+    /// The processor must have `L`'s instruction set.
+    #[inline(always)]
+    unsafe fn exp_lanes<L: Lanes>(x: [L::V; U]) -> [L::V; U] {
+        // Plain loops over the U vectors, not closures: a closure is compiled without
+        // the entry point's instruction set, and the intrinsics in it stay calls.
+        // SAFETY: the caller's contract; no memory is touched.
+        unsafe {
+            let (mut t, mut f, mut f2, mut p) = (x, x, x, x);
+            for u in 0..U {
+                // max/min return their second operand when one is NaN: NaN stays
+                // NaN, as f64::clamp keeps it.
+                f[u] = L::min(L::splat(709.0), L::max(L::splat(-708.0), x[u]));
+            }
+            for u in 0..U {
+                t[u] = L::fmadd(f[u], L::splat(LOG2_E), L::splat(SHIFTER));
+            }
+            for u in 0..U {
+                let r = L::sub(t[u], L::splat(SHIFTER));
+                f[u] = L::fnmadd(r, L::splat(LN2_LO), L::fnmadd(r, L::splat(LN2_HI), f[u]));
+            }
+            for u in 0..U {
+                f2[u] = L::mul(f[u], f[u]);
+            }
+            let (mut p03, mut p47, mut p811) = (x, x, x);
+            for u in 0..U {
+                p03[u] = L::fmadd(
+                    f2[u],
+                    L::fmadd(f[u], L::splat(C[3]), L::splat(C[2])),
+                    L::add(f[u], L::splat(C[0])),
+                );
+                p47[u] = L::fmadd(
+                    f2[u],
+                    L::fmadd(f[u], L::splat(C[7]), L::splat(C[6])),
+                    L::fmadd(f[u], L::splat(C[5]), L::splat(C[4])),
+                );
+                p811[u] = L::fmadd(
+                    f2[u],
+                    L::fmadd(f[u], L::splat(C[11]), L::splat(C[10])),
+                    L::fmadd(f[u], L::splat(C[9]), L::splat(C[8])),
+                );
+            }
+            for u in 0..U {
+                let f4 = L::mul(f2[u], f2[u]);
+                let p07 = L::fmadd(f4, p47[u], p03[u]);
+                p[u] = L::fmadd(L::mul(f4, f4), p811[u], p07);
+            }
+            for u in 0..U {
+                p[u] = L::zero_where_below(x[u], -708.0, L::mul(p[u], L::pow2(t[u])));
+            }
+            p
+        }
+    }
+
+    /// Vector u of a block from `p`: every lane of a whole block (`mask` None), the
+    /// lanes of `mask[u]` of the tail block. Masked loads are slow on some
+    /// processors (AVX2 on AMD Zen), so only the tail uses them.
+    ///
+    /// # Safety
+    /// The processor must have `L`'s instruction set, and the lanes loaded must be
+    /// valid to read.
+    #[inline(always)]
+    unsafe fn load<L: Lanes>(mask: &Option<[L::M; U]>, u: usize, p: *const f64) -> L::V {
+        // SAFETY: the caller's contract.
+        unsafe {
+            match mask {
+                None => L::load_all(p),
+                Some(m) => L::load(m[u], p),
+            }
+        }
+    }
+
+    /// The entries r_j of `U` consecutive vectors from j0, of every lane (`mask`
+    /// None) or of the lanes in `mask[u]` for vector u (zero elsewhere).
+    ///
+    /// # Safety
+    /// The processor must have `L`'s instruction set, and every lane loaded must be in
+    /// bounds of γ, w and each z_k.
+    #[inline(always)]
+    unsafe fn lanes<L: Lanes>(row: &ExpRow<'_>, j0: usize, mask: &Option<[L::M; U]>) -> [L::V; U] {
         // SAFETY (all loads): masked lanes are in bounds by the caller's contract;
         // masked-out lanes are neither read nor able to fault. Addresses are formed
         // with wrapping_add: a wholly masked vector of the tail block may lie past
         // the end of its slice, where `add` would be undefined behaviour.
-        let load = |p: *const f64, u: usize| unsafe {
-            _mm512_maskz_loadu_pd(mask[u], p.wrapping_add(j0 + 8 * u))
-        };
-        let c = _mm512_set1_pd(row.c);
-        let mut e: [_; U] = from_fn(|u| _mm512_add_pd(c, load(row.gamma.as_ptr(), u)));
-        for k in 0..row.d {
-            // SAFETY: k < D, so k·stride is in bounds of y (row.check).
-            let y = _mm512_set1_pd(unsafe { *row.y.as_ptr().add(k * row.y_stride) });
-            let zk = unsafe { row.z.as_ptr().add(k * row.z_stride) };
+        unsafe {
+            let c = L::splat(row.c);
+            let mut e = [c; U];
             for (u, e) in e.iter_mut().enumerate() {
-                *e = _mm512_fmadd_pd(y, load(zk, u), *e);
+                *e = L::add(
+                    c,
+                    load::<L>(mask, u, row.gamma.as_ptr().wrapping_add(j0 + L::N * u)),
+                );
             }
+            for k in 0..row.d {
+                // k < D, so k·stride is in bounds of y (row.check).
+                let y = L::splat(*row.y.as_ptr().add(k * row.y_stride));
+                let zk = row.z.as_ptr().add(k * row.z_stride);
+                for (u, e) in e.iter_mut().enumerate() {
+                    *e = L::fmadd(y, load::<L>(mask, u, zk.wrapping_add(j0 + L::N * u)), *e);
+                }
+            }
+            let bound = L::splat(row.bound);
+            for e in e.iter_mut() {
+                *e = L::min(bound, *e);
+            }
+            let mut x = exp_lanes::<L>(e);
+            let scale = L::splat(row.scale);
+            for (u, x) in x.iter_mut().enumerate() {
+                let w = L::mul(
+                    scale,
+                    load::<L>(mask, u, row.weights.as_ptr().wrapping_add(j0 + L::N * u)),
+                );
+                *x = L::mul(w, *x);
+                if let Some(m) = mask {
+                    *x = L::keep(m[u], *x);
+                }
+            }
+            x
         }
-        let bound = _mm512_set1_pd(row.bound);
-        let x = exp_lanes(e.map(|e| _mm512_min_pd(bound, e)));
-        let scale = _mm512_set1_pd(row.scale);
-        from_fn(|u| {
-            let w = _mm512_mul_pd(scale, load(row.weights.as_ptr(), u));
-            _mm512_maskz_mul_pd(mask[u], w, x[u])
-        })
     }
 
-    /// Adds `v` (the vectors from j0, lanes in `mask[u]` of vector u) into the column
-    /// sums, and v·z_k into the eight lane partials `lanes[8k..8k + 8]` of every k
+    /// Adds `v` (the vectors from j0, of a whole block or the lanes in `mask[u]` of
+    /// vector u) into the column
+    /// sums, and v·z_k into the lane partials `lanes[N·k..N·k + N]` of every k
     /// (which the `first` block of a row starts instead of adding into).
     ///
     /// # Safety
-    /// Every lane in the masks must be in bounds of `csum` and each z_k, and `lanes`
-    /// must hold 8·D entries.
-    #[inline]
-    #[target_feature(enable = "avx512f,avx512dq,avx512vl,avx2,fma")]
-    unsafe fn add_sums(
+    /// The processor must have `L`'s instruction set, every lane in the masks must be
+    /// in bounds of `csum` and each z_k, and `lanes` must hold N·D entries.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn add_sums<L: Lanes>(
         row: &ExpRow<'_>,
-        v: &[__m512d; U],
+        v: &[L::V; U],
         j0: usize,
-        mask: &[__mmask8; U],
+        mask: &Option<[L::M; U]>,
         csum: &mut [f64],
         lanes: &mut [f64],
         first: bool,
     ) {
         // SAFETY (all accesses): in bounds by the caller's contract; masked-out lanes
         // are neither read nor written (addresses by wrapping_add, as in `lanes`).
-        for (u, (v, &mask)) in v.iter().zip(mask).enumerate() {
-            unsafe {
-                let cp = csum.as_mut_ptr().wrapping_add(j0 + 8 * u);
-                let old = _mm512_maskz_loadu_pd(mask, cp);
-                _mm512_mask_storeu_pd(cp, mask, _mm512_add_pd(old, *v));
-            }
-        }
-        for k in 0..row.d {
-            unsafe {
-                let zk = row.z.as_ptr().wrapping_add(k * row.z_stride + j0);
-                let lp = lanes.as_mut_ptr().add(8 * k);
-                let mut acc = if first {
-                    _mm512_setzero_pd()
-                } else {
-                    _mm512_loadu_pd(lp)
-                };
-                for (u, (v, &mask)) in v.iter().zip(mask).enumerate() {
-                    acc = _mm512_fmadd_pd(
-                        *v,
-                        _mm512_maskz_loadu_pd(mask, zk.wrapping_add(8 * u)),
-                        acc,
-                    );
+        unsafe {
+            for (u, v) in v.iter().enumerate() {
+                let cp = csum.as_mut_ptr().wrapping_add(j0 + L::N * u);
+                let new = L::add(load::<L>(mask, u, cp), *v);
+                match mask {
+                    None => L::store_all(cp, new),
+                    Some(m) => L::store(m[u], cp, new),
                 }
-                _mm512_storeu_pd(lp, acc);
+            }
+            for k in 0..row.d {
+                let zk = row.z.as_ptr().wrapping_add(k * row.z_stride + j0);
+                let lp = lanes.as_mut_ptr().add(L::N * k);
+                let mut acc = if first {
+                    L::splat(0.0)
+                } else {
+                    L::load_all(lp)
+                };
+                for (u, v) in v.iter().enumerate() {
+                    acc = L::fmadd(*v, load::<L>(mask, u, zk.wrapping_add(L::N * u)), acc);
+                }
+                L::store_all(lp, acc);
             }
         }
     }
@@ -373,54 +432,86 @@ mod avx512 {
     /// column sums and Σ_j r_j z_kj into `zdot[k]`.
     ///
     /// # Safety
-    /// The processor must support AVX-512 F/DQ/VL, and the row must pass its `check`
-    /// with `sums` as long as [`RowOut::Sums`](super::RowOut::Sums) asks.
-    #[target_feature(enable = "avx512f,avx512dq,avx512vl,avx2,fma")]
-    pub(super) unsafe fn exp_row(
+    /// The processor must have `L`'s instruction set, and the row must pass its
+    /// `check` with `sums` as long as [`RowOut::Sums`](super::RowOut::Sums) asks.
+    #[inline(always)]
+    unsafe fn exp_row<L: Lanes>(
         row: &ExpRow<'_>,
         mut sums: Option<(&mut [f64], &mut [f64], &mut [f64])>,
     ) -> f64 {
         let len = row.len();
-        let mut acc = [_mm512_setzero_pd(); U];
-        if len == 0
-            && let Some((_, _, zdot)) = sums.as_mut()
-        {
-            zdot[..row.d].fill(0.0);
-            return 0.0;
-        }
-        let mut j0 = 0;
-        // SAFETY (every call below): the lanes touched are below len, in bounds of
-        // γ, w, each z_k (row.check) and csum; the lane partials hold 8·D entries
+        // SAFETY (every call below): the processor has the instruction set (the
+        // caller's contract); the lanes touched are below len, in bounds of γ, w,
+        // each z_k (row.check) and csum; the lane partials hold 8·D ≥ N·D entries
         // (the caller's contract).
-        // Whole blocks of U vectors, then one block with masked lanes.
-        while j0 < len {
-            let mask: [__mmask8; U] = if j0 + 8 * U <= len {
-                [0xff; U]
-            } else {
-                from_fn(|u| {
-                    let rest = len.saturating_sub(j0 + 8 * u);
-                    if rest >= 8 { 0xff } else { (1u8 << rest) - 1 }
-                })
-            };
-            let v = unsafe { lanes(row, j0, mask) };
-            for (a, v) in acc.iter_mut().zip(&v) {
-                *a = _mm512_add_pd(*a, *v);
+        unsafe {
+            let mut acc = [L::splat(0.0); U];
+            if len == 0
+                && let Some((_, _, zdot)) = sums.as_mut()
+            {
+                zdot[..row.d].fill(0.0);
+                return 0.0;
             }
-            if let Some((lanes, csum, _)) = sums.as_mut() {
-                unsafe { add_sums(row, &v, j0, &mask, csum, lanes, j0 == 0) };
+            let mut j0 = 0;
+            // Whole blocks of U vectors, then one block with masked lanes.
+            while j0 < len {
+                let mask = if j0 + L::N * U <= len {
+                    None
+                } else {
+                    let mut mask = [L::first(0); U];
+                    for (u, m) in mask.iter_mut().enumerate() {
+                        *m = L::first(len.saturating_sub(j0 + L::N * u));
+                    }
+                    Some(mask)
+                };
+                let v = lanes::<L>(row, j0, &mask);
+                for (a, v) in acc.iter_mut().zip(&v) {
+                    *a = L::add(*a, *v);
+                }
+                if let Some((lanes, csum, _)) = sums.as_mut() {
+                    add_sums::<L>(row, &v, j0, &mask, csum, lanes, j0 == 0);
+                }
+                j0 += L::N * U;
             }
-            j0 += 8 * U;
+            if let Some((lanes, _, zdot)) = sums {
+                for (k, zd) in zdot[..row.d].iter_mut().enumerate() {
+                    *zd = L::reduce_add(L::load_all(lanes.as_ptr().add(L::N * k)));
+                }
+            }
+            let mut total = acc[0];
+            for a in &acc[1..] {
+                total = L::add(total, *a);
+            }
+            L::reduce_add(total)
         }
-        if let Some((lanes, _, zdot)) = sums {
-            for (k, zd) in zdot[..row.d].iter_mut().enumerate() {
-                // SAFETY: lanes holds 8·D entries.
-                *zd = _mm512_reduce_add_pd(unsafe { _mm512_loadu_pd(lanes.as_ptr().add(8 * k)) });
-            }
-        }
-        let total = acc
-            .iter()
-            .fold(_mm512_setzero_pd(), |s, a| _mm512_add_pd(s, *a));
-        _mm512_reduce_add_pd(total)
+    }
+
+    /// [`exp_row`] compiled for AVX2 and FMA.
+    ///
+    /// # Safety
+    /// The processor must support AVX2 and FMA, and the row must pass its `check` with
+    /// `sums` as long as [`RowOut::Sums`](super::RowOut::Sums) asks.
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) unsafe fn exp_row_avx2(
+        row: &ExpRow<'_>,
+        sums: Option<(&mut [f64], &mut [f64], &mut [f64])>,
+    ) -> f64 {
+        // SAFETY: the caller's contract.
+        unsafe { exp_row::<Avx2>(row, sums) }
+    }
+
+    /// [`exp_row`] compiled for AVX-512.
+    ///
+    /// # Safety
+    /// The processor must support AVX-512 F/DQ/VL, and the row must pass its `check`
+    /// with `sums` as long as [`RowOut::Sums`](super::RowOut::Sums) asks.
+    #[target_feature(enable = "avx512f,avx512dq,avx512vl,avx2,fma")]
+    pub(super) unsafe fn exp_row_avx512(
+        row: &ExpRow<'_>,
+        sums: Option<(&mut [f64], &mut [f64], &mut [f64])>,
+    ) -> f64 {
+        // SAFETY: the caller's contract.
+        unsafe { exp_row::<Avx512>(row, sums) }
     }
 }
 
@@ -479,31 +570,29 @@ mod tests {
             let zscale: f64 = (0..len).map(|j| want[j].abs()).sum::<f64>() * 2.0;
             let close = |a: f64, b: f64, scale: f64| (a - b).abs() <= 1e-13 * scale.max(1e-300);
             let mut fused: Option<Vec<f64>> = None;
-            // Fused is a correctly rounded fma on any processor, and Fused512 runs the
-            // portable loops where AVX-512 is missing: all three run everywhere.
-            for level in 0..3u8 {
+            // 0: the plain portable loops; 1: the portable loops with fused
+            // multiply-adds (correctly rounded on any processor); 2 and 3: AVX2 and
+            // AVX-512 tasks, which run the intrinsics kernel at the widest level up to
+            // theirs that the processor has, the portable loops otherwise: all four
+            // run everywhere.
+            let run = |level: u8, out: RowOut<'_>| match level {
+                0 => exp_row::<Unfused>(&row, out),
+                1 => Ok(portable::<Fused>(&row, out)),
+                2 => exp_row::<Fused>(&row, out),
+                _ => exp_row::<Fused512>(&row, out),
+            };
+            for level in 0..4u8 {
                 // Dirty scratch: no kernel may rely on its lane partials starting at 0.
                 let mut scratch = vec![3.0; len.max(8 * d)];
                 let mut csum = vec![0.25; len + 2];
                 let mut zdot = vec![7.0; d + 1];
-                let sum_only = {
-                    let out = RowOut::Sum(&mut scratch);
-                    match level {
-                        0 => exp_row::<Unfused>(&row, out),
-                        1 => exp_row::<Fused>(&row, out),
-                        _ => exp_row::<Fused512>(&row, out),
-                    }
-                };
+                let sum_only = run(level, RowOut::Sum(&mut scratch));
                 let out = RowOut::Sums {
                     scratch: &mut scratch,
                     csum: &mut csum,
                     zdot: &mut zdot,
                 };
-                let with_sums = match level {
-                    0 => exp_row::<Unfused>(&row, out),
-                    1 => exp_row::<Fused>(&row, out),
-                    _ => exp_row::<Fused512>(&row, out),
-                };
+                let with_sums = run(level, out);
                 let (s, t) = (sum_only.expect("sum"), with_sums.expect("sums"));
                 for j in 0..len {
                     let tol = 1e-14 * want[j].abs() + 1e-16;
@@ -533,11 +622,11 @@ mod tests {
     }
 
     #[test]
-    fn the_intrinsics_kernel_runs_only_in_avx512_tasks_on_avx512_processors() {
-        let has = crate::linalg::SimdLevel::Avx512.is_supported();
-        assert_eq!(RowKernel::new::<Fused512>().is_avx512(), has);
-        assert!(!RowKernel::new::<Fused>().is_avx512());
-        assert!(!RowKernel::new::<Unfused>().is_avx512());
+    fn the_intrinsics_kernels_run_only_at_their_tasks_level_on_processors_that_have_it() {
+        let best = SimdLevel::detected();
+        assert_eq!(RowKernel::new::<Fused512>().level(), best);
+        assert_eq!(RowKernel::new::<Fused>().level(), best.min(SimdLevel::Avx2));
+        assert_eq!(RowKernel::new::<Unfused>().level(), SimdLevel::Scalar);
     }
 
     #[test]

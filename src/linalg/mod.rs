@@ -11,13 +11,16 @@
 //!   covariances.
 //! * The n×n exponentials of moment matching run in hand-vectorised kernels
 //!   ([`vexp`]) at the widest instruction set the processor has ([`SimdLevel`]); their
-//!   inner loop, one row of weighted exponentials ([`exp_row`]), has an AVX-512
-//!   intrinsics kernel beside the portable one.
+//!   inner loop, one row of weighted exponentials ([`exp_row`]), has an intrinsics
+//!   kernel beside the portable one, written once over vector registers of four
+//!   (AVX2) or eight (AVX-512) lanes.
 
 mod checks;
 mod cholesky;
 pub mod exp_row;
 mod generic;
+#[cfg(target_arch = "x86_64")]
+mod lanes;
 mod simd;
 mod small;
 pub mod vexp;

@@ -11,6 +11,8 @@
 //! plainly ([`Unfused`]) or compiled for AVX2 or AVX-512 ([`Fused`]), chosen at run
 //! time by [`run_at`](super::run_at).
 
+use super::SimdLevel;
+
 pub(crate) const LOG2_E: f64 = std::f64::consts::LOG2_E;
 pub(crate) const LN2_HI: f64 = 0.693_145_751_953_125;
 pub(crate) const LN2_LO: f64 = 1.428_606_820_309_417_2e-6;
@@ -35,9 +37,9 @@ pub(crate) const SHIFTER: f64 = 6_755_399_441_055_744.0;
 
 /// How a·b + c is evaluated.
 pub trait Arith: Copy {
-    /// Whether the caller runs compiled for AVX-512, so that kernels with an
+    /// The instruction set the caller runs compiled for, so that kernels with an
     /// intrinsics version of their own (see [`exp_row`](super::exp_row)) may use it.
-    const AVX512: bool = false;
+    const LEVEL: SimdLevel;
     /// a·b + c.
     fn mul_add(a: f64, b: f64, c: f64) -> f64;
 }
@@ -56,6 +58,7 @@ pub struct Fused512;
 pub struct Unfused;
 
 impl Arith for Fused {
+    const LEVEL: SimdLevel = SimdLevel::Avx2;
     #[inline(always)]
     fn mul_add(a: f64, b: f64, c: f64) -> f64 {
         a.mul_add(b, c)
@@ -63,7 +66,7 @@ impl Arith for Fused {
 }
 
 impl Arith for Fused512 {
-    const AVX512: bool = true;
+    const LEVEL: SimdLevel = SimdLevel::Avx512;
     #[inline(always)]
     fn mul_add(a: f64, b: f64, c: f64) -> f64 {
         a.mul_add(b, c)
@@ -71,6 +74,7 @@ impl Arith for Fused512 {
 }
 
 impl Arith for Unfused {
+    const LEVEL: SimdLevel = SimdLevel::Scalar;
     #[inline(always)]
     fn mul_add(a: f64, b: f64, c: f64) -> f64 {
         a * b + c
