@@ -18,7 +18,7 @@ use propel::costs::{QuadraticCost, SaturatingCost, TrigSaturatingCost};
 use propel::derivatives::moment_jacobian;
 use propel::linalg::SimdLevel;
 use propel::models::training::neg_log_likelihood_generic;
-use propel::models::{Blr, Ensemble, Features, Gp, GpMean, MomentWorkspace, SparseGp};
+use propel::models::{Blr, Ensemble, Features, Gp, GpMean, MomentWorkspace, SparseGp, Svgp};
 use propel::node::{Evaluate, ExactMoments, Node};
 use propel::policies::{LinearPolicy, RbfPolicy, Squashed};
 use propel::testing::{
@@ -94,6 +94,23 @@ fn sparse_gp(rng: &mut StdRng, d: usize, e: usize) -> SparseGp {
         .map(|_| DMatrix::from_fn(np, d, |_, _| uniform(rng, -2.0, 2.0)))
         .collect();
     SparseGp::new(x, y, h, z).expect("sparse gp")
+}
+
+/// A sparse variational GP with q(u) as trained models have it: Titsias's optimum on
+/// random data, its covariance factors scaled by random factors in [0.5, 2] (random
+/// means and factors, unrelated to the kernel, make K_mm⁻¹m blow up with M).
+fn svgp(rng: &mut StdRng, d: usize, e: usize) -> Svgp {
+    let n = rng.random_range(10..25);
+    let m = rng.random_range(3..8);
+    let (x, y, h) = data(rng, n, d, e);
+    let z = DMatrix::from_fn(m, d, |_, _| uniform(rng, -2.0, 2.0));
+    let opt =
+        Svgp::optimal(propel::models::svgp_bound::Inputs::Points(&x), &y, h, z).expect("svgp");
+    let mut data = opt.data().clone();
+    for l in &mut data.q_sqrt {
+        *l *= uniform(rng, 0.5, 2.0);
+    }
+    Svgp::try_from(data).expect("svgp")
 }
 
 fn gp_mean(rng: &mut StdRng, d: usize, e: usize) -> GpMean {
@@ -377,6 +394,7 @@ proptest! {
         check_psd("Gp", &gp(&mut rng, d, e).propagate(&g).expect("gp").cov)?;
         check_psd("Gp (generic)", &gp(&mut rng, d, e).moments(g.mean(), g.cov()).expect("gp").cov)?;
         check_psd("SparseGp", &sparse_gp(&mut rng, d, e).propagate(&g).expect("fitc").cov)?;
+        check_psd("Svgp", &svgp(&mut rng, d, e).propagate(&g).expect("svgp").cov)?;
         check_psd("GpMean", &gp_mean(&mut rng, d, e).propagate(&g).expect("mean").cov)?;
         check_psd("RbfPolicy", &rbf(&mut rng, d, e).propagate(&g).expect("rbf").cov)?;
         let i = indices(&mut rng, d);
@@ -473,6 +491,8 @@ proptest! {
         let sparse = sparse_gp(&mut rng, d, e);
         let dual_full = moment_jacobian(&full, &g, false).expect("dual");
         let dual_sparse = moment_jacobian(&sparse, &g, false).expect("dual");
+        let variational = svgp(&mut rng, d, e);
+        let dual_variational = moment_jacobian(&variational, &g, false).expect("dual");
         // Every instruction set this processor has runs the same kernel.
         for level in SimdLevel::supported() {
             let mut ws = MomentWorkspace::with_simd(level).expect("supported level");
@@ -485,6 +505,15 @@ proptest! {
             let fast = sparse.moment_jacobian(&g, &mut ws).expect("fast");
             rel_close(&format!("SparseGp dm ({level:?})"), &fast.dm, &dual_sparse.dm, 1e-9)?;
             rel_close(&format!("SparseGp ds ({level:?})"), &fast.ds, &dual_sparse.ds, 1e-9)?;
+            let fast = variational.moment_jacobian(&g, &mut ws).expect("fast");
+            rel_close(&format!("Svgp dm ({level:?})"), &fast.dm, &dual_variational.dm, 1e-9)?;
+            rel_close(&format!("Svgp ds ({level:?})"), &fast.ds, &dual_variational.ds, 1e-9)?;
+            // The variance σ_f² − tr(WQ) + … cancels terms of size σ_f² times
+            // cond(K_mm) (W holds K_mm⁻¹; cond ≤ Mσ_f²/ridge ≈ 1e7 with clustered
+            // inducing inputs): two summation orders agree to ε·cond·σ_f².
+            let sf2 = variational.data().log_hyp.row(d).map(|l| (2.0 * l).exp()).max();
+            let err = (&fast.moments.cov - &dual_variational.moments.cov).amax();
+            prop_assert!(err <= 1e-8 * sf2.max(dual_variational.moments.cov.amax()), "Svgp cov ({level:?}): {err:.3e}");
         }
         // The adjoint the plan uses: input derivatives by the fast pass; with
         // parameters the plan falls back to dual numbers. (SparseGp's adjoint is the
@@ -683,6 +712,7 @@ proptest! {
         let g = gaussian(&mut rng, d, 0.3);
         check_fd("Gp", &gp(&mut rng, d, e), &g, true)?;
         check_fd("SparseGp", &sparse_gp(&mut rng, d, e), &g, true)?;
+        check_fd("Svgp", &svgp(&mut rng, d, e), &g, true)?;
         check_fd("GpMean", &gp_mean(&mut rng, d, e), &g, true)?;
         check_fd("RbfPolicy", &rbf(&mut rng, d, e), &g, true)?;
         let sq = Squashed::new(rbf(&mut rng, d, e), amplitudes(&mut rng, e)).expect("squash");
@@ -721,6 +751,8 @@ proptest! {
         check_mc("Gp", &full, &g, mc_seed, |x, r| draw(full.predict(x).expect("predict"), r), 0.0)?;
         let sparse = sparse_gp(&mut rng, d, e);
         check_mc("SparseGp", &sparse, &g, mc_seed, |x, r| draw(sparse.predict(x).expect("predict"), r), 0.0)?;
+        let variational = svgp(&mut rng, d, e);
+        check_mc("Svgp", &variational, &g, mc_seed, |x, r| draw(variational.predict(x).expect("predict"), r), 0.0)?;
         let mean = gp_mean(&mut rng, d, e);
         let f = mean_fn(&mean, false);
         check_mc("GpMean", &mean, &g, mc_seed, f, propel::models::MEAN_ONLY_JITTER)?;
@@ -974,6 +1006,13 @@ fn models_policies_and_configs_round_trip_through_serde() {
     assert_eq!(
         back.propagate(&g).expect("moments"),
         sparse.propagate(&g).expect("moments")
+    );
+    let variational = svgp(&mut rng, 2, 2);
+    let back = round_trip(&variational);
+    assert_eq!(back.data(), variational.data());
+    assert_eq!(
+        back.propagate(&g).expect("moments"),
+        variational.propagate(&g).expect("moments")
     );
     let mean = gp_mean(&mut rng, 2, 1);
     assert_eq!(round_trip(&mean), mean);

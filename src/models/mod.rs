@@ -1,5 +1,5 @@
-//! Learned models: the full [`Gp`], the FITC [`SparseGp`] and the mean-only
-//! [`GpMean`], all with the SE-ARD [`kernel`] and exact moment matching
+//! Learned models: the full [`Gp`], the FITC [`SparseGp`], the sparse variational
+//! [`Svgp`] (with its evidence bounds, [`svgp_bound`]) and the mean-only [`GpMean`], all with the SE-ARD [`kernel`] and exact moment matching
 //! ([`moment_matching`]); Bayesian linear regression [`Blr`] over linear, RBF and
 //! random Fourier [`Features`] (trained by evidence maximisation, [`blr_training`]);
 //! probabilistic neural networks [`Pnn`] (a Gaussian head, trained with Adam,
@@ -25,13 +25,16 @@ pub mod pnn;
 pub mod pnn_training;
 pub mod posterior;
 pub mod se_expectations;
+pub mod svgp_bound;
 pub mod training;
 pub mod trajectory_sampling;
 
 mod gp;
 pub(crate) mod gp_mean;
 mod pair_sums;
+mod posterior_model;
 mod sparse_gp;
+mod svgp;
 mod workspace_pool;
 
 pub use blr::{Blr, BlrData};
@@ -44,5 +47,6 @@ pub use gp_mean::{GpMean, MEAN_ONLY_JITTER};
 pub use pnn::{Dense, Pnn, PnnData};
 pub use pnn_training::{PnnFitReport, PnnOptions};
 pub use sparse_gp::{SparseGp, SparseGpData};
+pub use svgp::{Svgp, SvgpData};
 pub use training::{Curb, FitReport, OutputFit, TrainingOptions};
 pub use trajectory_sampling::TrajectorySampling;

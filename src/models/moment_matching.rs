@@ -18,7 +18,7 @@
 
 use super::se_expectations::{SeFirst, se_first, se_second};
 use crate::belief::Moments;
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::scalar::Scalar;
 use nalgebra::{DMatrix, DVector};
 
@@ -155,4 +155,21 @@ pub fn predict_summary<S: Scalar, T: Scalar + From<S>>(
         VarianceTerm::MeanOnly(_) => None,
     };
     crate::node::Prediction { mean, variance }
+}
+
+/// Predictive mean and latent variance (clamped at 0) of a GP summary at one point.
+pub(crate) fn predict_point(
+    g: &GpSummary<f64>,
+    x: &DVector<f64>,
+) -> Result<(DVector<f64>, DVector<f64>)> {
+    let d = g.log_hyp.nrows() - 2;
+    if x.len() != d {
+        return Err(Error::dims("GP prediction point", d, x.len()));
+    }
+    let p = predict_summary::<f64, f64>(g, x);
+    let var = p
+        .variance
+        .unwrap_or_else(|| DVector::zeros(p.mean.len()))
+        .map(|v| v.max(0.0));
+    Ok((p.mean, var))
 }

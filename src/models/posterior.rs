@@ -1,15 +1,15 @@
 //! GP posteriors generic over the scalar: the full GP and FITC (conformance README
-//! §5.1, §5.3). Used once per fit in f64 (cached by the models) and with dual numbers
+//! §5.1, §5.3) and the sparse variational GP's (its explicit q(u)). Used once per fit in f64 (cached by the models) and with dual numbers
 //! for derivatives with respect to hyper-parameters, training data or inducing inputs.
 
 use super::kernel::se_ard_cross;
 use super::moment_matching::{GpSummary, VarianceTerm};
 use crate::error::{Error, Result};
-use crate::linalg::cholesky_generic;
+use crate::linalg::{GenericCholesky, cholesky_generic};
 use crate::scalar::Scalar;
 use nalgebra::{DMatrix, DVector};
 
-/// pilco-matlab's ridge on K_mm for FITC.
+/// pilco-matlab's ridge on K_mm for FITC (and the SVGP's).
 pub const FITC_RIDGE: f64 = 1e-6;
 
 /// A posterior summary plus the largest jitter its factorisations needed.
@@ -20,7 +20,7 @@ pub struct Posterior<T: Scalar> {
     pub jitter: f64,
 }
 
-fn check_shapes<T: Scalar>(
+pub(crate) fn check_shapes<T: Scalar>(
     inputs: &DMatrix<T>,
     targets: &DMatrix<T>,
     log_hyp: &DMatrix<T>,
@@ -148,14 +148,10 @@ pub fn fitc_posterior_with_ridge<T: Scalar>(
             ));
         }
         let np = z.nrows();
-        let mut kmm = se_ard_cross(z, z, log_hyp.column(a));
-        for i in 0..np {
-            kmm[(i, i)] += T::cst(ridge);
-        }
+        let cmm = inducing_factor(z, log_hyp, a, ridge)?;
         let kmn = se_ard_cross(z, inputs, log_hyp.column(a));
         let sf2 = (log_hyp[(d, a)] * T::cst(2.0)).exp();
         let sn2 = (log_hyp[(d + 1, a)] * T::cst(2.0)).exp();
-        let cmm = cholesky_generic(&format!("FITC K_mm of output {a}"), kmm)?;
         jitter = jitter.max(cmm.jitter);
         let l = cmm.factor.l();
         let singular = |what: &str| {
@@ -252,6 +248,116 @@ impl GpSummary<f64> {
             },
         }
     }
+}
+
+/// The Cholesky factor of K_mm = k_a(Z, Z) + ridge·I for inducing inputs `z` (M×D)
+/// and output a.
+pub(crate) fn inducing_factor<T: Scalar>(
+    z: &DMatrix<T>,
+    log_hyp: &DMatrix<T>,
+    a: usize,
+    ridge: f64,
+) -> Result<GenericCholesky<T>> {
+    let mut kmm = se_ard_cross(z, z, log_hyp.column(a));
+    for i in 0..z.nrows() {
+        kmm[(i, i)] += T::cst(ridge);
+    }
+    cholesky_generic(&format!("inducing K_mm of output {a}"), kmm)
+}
+
+/// The sparse variational GP with inducing inputs `induce` (M×D, shared) and
+/// q(u_a) = N(m_a, S_a), S_a = L_a L_aᵀ (`q_mean` M×E, column a = m_a; `q_sqrt[a]` =
+/// L_a, of which only the lower triangle is read): β_a = K_mm⁻¹ m_a and
+/// W_a = K_mm⁻¹ − K_mm⁻¹ S_a K_mm⁻¹, so that the prediction at x is
+/// k(x)ᵀβ_a with latent variance σ_f² − k(x)ᵀ W_a k(x) (Hensman et al. 2013).
+pub fn svgp_posterior<T: Scalar>(
+    log_hyp: &DMatrix<T>,
+    induce: &DMatrix<T>,
+    q_mean: &DMatrix<T>,
+    q_sqrt: &[DMatrix<T>],
+) -> Result<Posterior<T>> {
+    let e = log_hyp.ncols();
+    check_variational(log_hyp, induce, q_mean, q_sqrt)?;
+    let mut beta = Vec::with_capacity(e);
+    let mut w = Vec::with_capacity(e);
+    let mut jitter = 0.0f64;
+    for (a, l) in q_sqrt.iter().enumerate() {
+        let chol = inducing_factor(induce, log_hyp, a, FITC_RIDGE)?;
+        jitter = jitter.max(chol.jitter);
+        beta.push(chol.solve_vec(&q_mean.column(a).into_owned()));
+        // K⁻¹ L_a, so that K⁻¹ S K⁻¹ = (K⁻¹L_a)(K⁻¹L_a)ᵀ.
+        let kl = chol.solve(&l.lower_triangle());
+        w.push(chol.inverse() - &kl * kl.transpose());
+    }
+    Ok(Posterior {
+        summary: GpSummary {
+            centres: vec![induce.clone(); e],
+            beta,
+            log_hyp: log_hyp.clone(),
+            variance: VarianceTerm::Model(w),
+        },
+        jitter,
+    })
+}
+
+/// Shapes and values of a variational posterior: log_hyp (D+2)×E, q_mean M×E and E
+/// lower-triangular M×M factors with non-zero diagonals.
+pub(crate) fn check_variational<T: Scalar>(
+    log_hyp: &DMatrix<T>,
+    induce: &DMatrix<T>,
+    q_mean: &DMatrix<T>,
+    q_sqrt: &[DMatrix<T>],
+) -> Result<()> {
+    let (m, d) = induce.shape();
+    let e = log_hyp.ncols();
+    if log_hyp.nrows() != d + 2 {
+        return Err(Error::dims(
+            "SVGP log hyper-parameters (rows = D + 2)",
+            d + 2,
+            log_hyp.nrows(),
+        ));
+    }
+    if m == 0 {
+        return Err(Error::invalid(
+            "SVGP inducing inputs",
+            "a sparse variational GP needs at least one inducing input",
+        ));
+    }
+    if q_mean.shape() != (m, e) {
+        return Err(Error::dims(
+            "SVGP q(u) means (M×E entries)",
+            m * e,
+            q_mean.len(),
+        ));
+    }
+    if q_sqrt.len() != e {
+        return Err(Error::dims(
+            "SVGP q(u) factors (one per output)",
+            e,
+            q_sqrt.len(),
+        ));
+    }
+    for (a, l) in q_sqrt.iter().enumerate() {
+        if l.shape() != (m, m) {
+            return Err(Error::dims(
+                format!("SVGP q(u) factor of output {a} (M×M entries)"),
+                m * m,
+                l.len(),
+            ));
+        }
+        if let Some(i) = (0..m)
+            .find(|&i| l[(i, i)].re().abs().partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater))
+        {
+            return Err(Error::invalid(
+                format!("SVGP q(u) factor of output {a}"),
+                format!(
+                    "diagonal entry {i} is {} (S_a = L_a L_aᵀ must be positive definite)",
+                    l[(i, i)].re()
+                ),
+            ));
+        }
+    }
+    Ok(())
 }
 
 #[cfg(test)]

@@ -1,21 +1,18 @@
 //! The sparse GP (FITC with inducing inputs), pilco-matlab's `gp1`/`gp1d` model.
 
-use super::fast_moments::{MomentMatcher, MomentWorkspace};
+use super::fast_moments::MomentMatcher;
 use super::fitc_training::train_fitc;
-use super::gp::{GpData, predict_point};
-use super::moment_matching::{GpSummary, gp_moments, predict_summary};
+use super::gp::GpData;
+use super::moment_matching::GpSummary;
 use super::posterior::fitc_posterior;
+use super::posterior_model::posterior_model;
 use super::training::{FitReport, TrainingOptions};
 use super::workspace_pool::WorkspacePool;
-use crate::belief::{Gaussian, Moments};
-use crate::derivatives::{MomentAdjoint, MomentJacobian};
 use crate::error::{Error, Result};
 use crate::linalg::check_finite;
-use crate::node::{
-    Evaluate, ExactMoments, Node, Prediction, check_input, check_params, check_point,
-};
+use crate::node::Node;
 use crate::scalar::Scalar;
-use nalgebra::{DMatrix, DVector};
+use nalgebra::DMatrix;
 use rand::SeedableRng;
 use rand::rngs::StdRng;
 use serde::{Deserialize, Serialize};
@@ -115,34 +112,6 @@ impl SparseGp {
         &self.data
     }
 
-    /// Largest diagonal jitter the factorisations needed beyond pilco's 1e-6 ridge.
-    pub fn jitter(&self) -> f64 {
-        self.jitter
-    }
-
-    /// The posterior summary used by moment matching.
-    pub fn summary(&self) -> &GpSummary<f64> {
-        &self.summary
-    }
-
-    /// Exact moments by the hand-derived fast path ([`MomentMatcher`]), reusing the
-    /// scratch memory in `ws`.
-    pub fn moments_fast(&self, input: &Gaussian, ws: &mut MomentWorkspace) -> Result<Moments<f64>> {
-        self.matcher.moments(input.mean(), input.cov(), ws)
-    }
-
-    /// Exact moments and their Jacobians with respect to the input mean and
-    /// covariance by the hand-derived fast path (the dual-number path,
-    /// [`moment_jacobian`](crate::derivatives::moment_jacobian), gives the same
-    /// numbers and also parameter derivatives).
-    pub fn moment_jacobian(
-        &self,
-        input: &Gaussian,
-        ws: &mut MomentWorkspace,
-    ) -> Result<MomentJacobian> {
-        self.matcher.jacobian(input.mean(), input.cov(), ws)
-    }
-
     /// The FITC posterior at parameters `p` ([`Node::params`] layout) over any scalar,
     /// recomputed from the data: the path for derivatives with respect to the
     /// hyper-parameters and inducing inputs.
@@ -168,11 +137,6 @@ impl SparseGp {
         )?
         .summary)
     }
-
-    /// Latent predictive mean and variance at the point `x`.
-    pub fn predict(&self, x: &DVector<f64>) -> Result<(DVector<f64>, DVector<f64>)> {
-        predict_point(&self.summary, x)
-    }
 }
 
 impl Node for SparseGp {
@@ -194,41 +158,7 @@ impl Node for SparseGp {
     }
 }
 
-impl ExactMoments for SparseGp {
-    fn moments_with<T: Scalar>(
-        &self,
-        p: &[T],
-        m: &DVector<T>,
-        s: &DMatrix<T>,
-    ) -> Result<Moments<T>> {
-        check_input(self, Some(p), m, s)?;
-        gp_moments(&self.summary_at(p)?, m, s)
-    }
-
-    fn moments<T: Scalar>(&self, m: &DVector<T>, s: &DMatrix<T>) -> Result<Moments<T>> {
-        check_input::<_, T>(self, None, m, s)?;
-        gp_moments(&self.summary.cast(), m, s)
-    }
-
-    fn propagate(&self, input: &Gaussian) -> Result<Moments<f64>> {
-        self.pool.with(|ws| self.moments_fast(input, ws))
-    }
-
-    fn input_jacobian(&self, input: &Gaussian) -> Option<Result<MomentJacobian>> {
-        Some(self.pool.with(|ws| self.moment_jacobian(input, ws)))
-    }
-
-    /// The fast Jacobian without parameters, none with them
-    /// (the pool's `input_adjoint`).
-    fn moments_with_adjoint(
-        &self,
-        params: Option<&[f64]>,
-        input: &Gaussian,
-    ) -> Option<Result<Box<dyn MomentAdjoint>>> {
-        self.pool
-            .input_adjoint(params, |ws| self.moment_jacobian(input, ws))
-    }
-}
+posterior_model!(SparseGp);
 
 impl SparseGp {
     /// Trains a FITC model with `n_inducing` shared inducing inputs: the inducing
@@ -289,29 +219,5 @@ impl SparseGp {
         let gp = SparseGp::new(inputs, targets, log_hyp, vec![z])?;
         let jitter = gp.jitter();
         Ok((gp, FitReport { outputs, jitter }))
-    }
-}
-
-impl Evaluate for SparseGp {
-    fn evaluate_with<T: Scalar>(&self, p: &[T], x: &DVector<T>) -> Result<Prediction<T>> {
-        check_point(self, x)?;
-        check_params(self, p)?;
-        Ok(predict_summary(&self.summary_at(p)?, x))
-    }
-
-    fn evaluate<T: Scalar>(&self, x: &DVector<T>) -> Result<Prediction<T>> {
-        check_point(self, x)?;
-        Ok(predict_summary(&self.summary, x))
-    }
-
-    fn function_sampler<T: Scalar>(
-        &self,
-        particles: usize,
-        _seed: u64,
-    ) -> Option<Result<Box<dyn super::fantasy::FunctionSampler<T>>>> {
-        Some(
-            super::fantasy::GpFantasySampler::<T>::new(self.summary.clone(), particles)
-                .map(|s| Box::new(s) as Box<dyn super::fantasy::FunctionSampler<T>>),
-        )
     }
 }
