@@ -391,7 +391,6 @@ mod intrinsics {
     /// The processor must have `L`'s instruction set, every lane in the masks must be
     /// in bounds of `csum` and each z_k, and `lanes` must hold N·D entries.
     #[inline(always)]
-    #[allow(clippy::too_many_arguments)]
     unsafe fn add_sums<L: Lanes>(
         row: &ExpRow<'_>,
         v: &[L::V; U],

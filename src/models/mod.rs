@@ -1,5 +1,6 @@
 //! Learned models: the full [`Gp`], the FITC [`SparseGp`], the sparse variational
-//! [`Svgp`] (with its evidence bounds, [`svgp_bound`]) and the mean-only [`GpMean`], all with the SE-ARD [`kernel`] and exact moment matching
+//! [`Svgp`] (with its evidence bounds, [`svgp_bound`], and
+//! [`latent_tasks`] for models learnt across tasks) and the mean-only [`GpMean`], all with the SE-ARD [`kernel`] and exact moment matching
 //! ([`moment_matching`]); Bayesian linear regression [`Blr`] over linear, RBF and
 //! random Fourier [`Features`] (trained by evidence maximisation, [`blr_training`]);
 //! probabilistic neural networks [`Pnn`] (a Gaussian head, trained with Adam,
@@ -18,6 +19,7 @@ pub mod fast_moments;
 pub mod features;
 pub mod fitc_training;
 pub mod kernel;
+pub mod latent_tasks;
 pub mod mean_gp_prepared;
 pub mod moment_adjoint;
 pub mod moment_matching;
