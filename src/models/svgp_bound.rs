@@ -97,12 +97,13 @@ fn data_stats<T: Scalar>(
     let m = induce.nrows();
     let l = inducing_factor(induce, log_hyp, a, FITC_RIDGE)?;
     let lf = l.factor.l_dirty();
-    let singular = || Error::invalid("SVGP bound", "chol(K_mm) has a zero on its diagonal");
     let y = targets.column(a).into_owned();
     let (g, gy) = match inputs {
         Inputs::Points(x) => {
             let kmn = se_ard_cross(induce, x, log_hyp.column(a));
-            let am = lf.solve_lower_triangular(&kmn).ok_or_else(singular)?;
+            let am = lf
+                .solve_lower_triangular(&kmn)
+                .ok_or_else(|| singular("K_mm"))?;
             (&am * am.transpose(), &am * &y)
         }
         Inputs::Gaussian { mean, var } => {
@@ -121,11 +122,15 @@ fn data_stats<T: Scalar>(
                 psi1y += &f.q * y[i];
                 se_second(&f, &f, &s, |j, k, q| psi2[(j, k)] += q)?;
             }
-            let half = lf.solve_lower_triangular(&psi2).ok_or_else(singular)?;
+            let half = lf
+                .solve_lower_triangular(&psi2)
+                .ok_or_else(|| singular("K_mm"))?;
             let g = lf
                 .solve_lower_triangular(&half.transpose())
-                .ok_or_else(singular)?;
-            let gy = lf.solve_lower_triangular(&psi1y).ok_or_else(singular)?;
+                .ok_or_else(|| singular("K_mm"))?;
+            let gy = lf
+                .solve_lower_triangular(&psi1y)
+                .ok_or_else(|| singular("K_mm"))?;
             (g, gy)
         }
     };
@@ -178,7 +183,15 @@ fn b_factor<T: Scalar>(t: &DataStats<T>, a: usize) -> Result<GenericCholesky<T>>
     for i in 0..b.nrows() {
         b[(i, i)] += t.sn2;
     }
-    cholesky_generic(&format!("SVGP σ²I + AAᵀ of output {a}"), b)
+    cholesky_generic(&format!("SVGP σ²I + G of output {a}"), b)
+}
+
+/// The error of a triangular solve with the Cholesky factor of `what`.
+fn singular(what: &str) -> Error {
+    Error::invalid(
+        "SVGP bound",
+        format!("chol({what}) has a zero on its diagonal"),
+    )
 }
 
 const LOG_2PI: f64 = 1.837_877_066_409_345_5;
@@ -206,7 +219,7 @@ pub fn collapsed_bound<T: Scalar>(
             .factor
             .l_dirty()
             .solve_lower_triangular(&t.gy)
-            .ok_or_else(|| Error::invalid("SVGP bound", "chol(B) has a zero on its diagonal"))?;
+            .ok_or_else(|| singular("B"))?;
         let log_det = t.sn2.ln() * T::cst(n as f64 - m as f64) + b.log_det();
         let quad = (t.yy - r.norm_squared()) / t.sn2;
         let trace = (t.psi0 - t.g.trace()) / t.sn2;
@@ -259,7 +272,6 @@ pub fn svgp_elbo<T: Scalar>(
     check_data(inputs, targets, log_hyp, induce)?;
     check_variational(log_hyp, induce, q_mean, q_sqrt)?;
     let (n, m) = (inputs.mean().nrows(), induce.nrows());
-    let singular = || Error::invalid("SVGP bound", "chol(K_mm) has a zero on its diagonal");
     let mut total = T::zero();
     for (a, lu) in q_sqrt.iter().enumerate() {
         let t = data_stats(inputs, targets, log_hyp, induce, a)?;
@@ -268,8 +280,10 @@ pub fn svgp_elbo<T: Scalar>(
         // L⁻¹m and L⁻¹L_u.
         let lm = l
             .solve_lower_triangular(&q_mean.column(a).into_owned())
-            .ok_or_else(singular)?;
-        let llu = l.solve_lower_triangular(&lu).ok_or_else(singular)?;
+            .ok_or_else(|| singular("K_mm"))?;
+        let llu = l
+            .solve_lower_triangular(&lu)
+            .ok_or_else(|| singular("K_mm"))?;
         // Σ_i E(y_i − E_q f_i)² = yᵀy − 2gᵀL⁻¹m + (L⁻¹m)ᵀG(L⁻¹m) and
         // Σ_i Var_q f_i = ψ₀ − tr G + tr((L⁻¹L_u)ᵀ G (L⁻¹L_u)).
         let resid = t.yy - t.gy.dot(&lm) * T::cst(2.0) + lm.dot(&(&t.g * &lm));
