@@ -1,6 +1,7 @@
 //! Learned models: the full [`Gp`], the FITC [`SparseGp`], the sparse variational
 //! [`Svgp`] (with its evidence bounds, [`svgp_bound`], and
-//! [`latent_tasks`] for models learnt across tasks) and the mean-only [`GpMean`], all with the SE-ARD [`kernel`] and exact moment matching
+//! [`latent_tasks`] for models learnt across tasks: their training, [`latent_training`],
+//! and the online inference of a new task, [`task_inference`]) and the mean-only [`GpMean`], all with the SE-ARD [`kernel`] and exact moment matching
 //! ([`moment_matching`]); Bayesian linear regression [`Blr`] over linear, RBF and
 //! random Fourier [`Features`] (trained by evidence maximisation, [`blr_training`]);
 //! probabilistic neural networks [`Pnn`] (a Gaussian head, trained with Adam,
@@ -20,6 +21,7 @@ pub mod features;
 pub mod fitc_training;
 pub mod kernel;
 pub mod latent_tasks;
+pub mod latent_training;
 pub mod mean_gp_prepared;
 pub mod moment_adjoint;
 pub mod moment_matching;
@@ -28,6 +30,8 @@ pub mod pnn_training;
 pub mod posterior;
 pub mod se_expectations;
 pub mod svgp_bound;
+pub mod task_inference;
+pub mod task_statistics;
 pub mod training;
 pub mod trajectory_sampling;
 

@@ -77,13 +77,79 @@ impl<'a, T: Scalar> Inputs<'a, T> {
 /// What every bound of output a needs of the data, with L = chol(K_mm):
 /// G = L⁻¹Ψ₂L⁻ᵀ, g = L⁻¹Ψ₁ᵀy, ψ₀ = Σ_i E k(x_i, x_i) = nσ_f², yᵀy and σ² — for exact
 /// inputs Ψ₁ = k(X, Z) and Ψ₂ = Ψ₁ᵀΨ₁, so G = AAᵀ and g = Ay with A = L⁻¹k(Z, X).
-struct DataStats<T: Scalar> {
-    l: GenericCholesky<T>,
-    g: DMatrix<T>,
-    gy: DVector<T>,
-    psi0: T,
-    yy: T,
-    sn2: T,
+pub(crate) struct DataStats<T: Scalar> {
+    pub(crate) l: GenericCholesky<T>,
+    pub(crate) g: DMatrix<T>,
+    pub(crate) gy: DVector<T>,
+    pub(crate) psi0: T,
+    pub(crate) yy: T,
+    pub(crate) sn2: T,
+    /// The number of data points n.
+    pub(crate) n: usize,
+}
+
+impl<T: Scalar> DataStats<T> {
+    /// The statistics from Ψ₂ and Ψ₁ᵀy (and L = chol(K_mm)).
+    pub(crate) fn from_psi(
+        l: GenericCholesky<T>,
+        psi2: &DMatrix<T>,
+        psi1y: &DVector<T>,
+        psi0: T,
+        yy: T,
+        sn2: T,
+        n: usize,
+    ) -> Result<Self> {
+        let lf = l.factor.l_dirty();
+        let half = lf
+            .solve_lower_triangular(psi2)
+            .ok_or_else(|| singular("K_mm"))?;
+        let g = lf
+            .solve_lower_triangular(&half.transpose())
+            .ok_or_else(|| singular("K_mm"))?;
+        let gy = lf
+            .solve_lower_triangular(psi1y)
+            .ok_or_else(|| singular("K_mm"))?;
+        Ok(DataStats {
+            l,
+            g,
+            gy,
+            psi0,
+            yy,
+            sn2,
+            n,
+        })
+    }
+
+    /// Titsias's collapsed bound of this output.
+    pub(crate) fn collapsed(&self, a: usize) -> Result<T> {
+        let (n, m) = (self.n, self.g.nrows());
+        let b = b_factor(self, a)?;
+        // r = C⁻¹g with B = CCᵀ: yᵀ(AᵀA + σ²I)⁻¹y = σ⁻²(yᵀy − ‖r‖²).
+        let r = b
+            .factor
+            .l_dirty()
+            .solve_lower_triangular(&self.gy)
+            .ok_or_else(|| singular("B"))?;
+        let log_det = self.sn2.ln() * T::cst(n as f64 - m as f64) + b.log_det();
+        let quad = (self.yy - r.norm_squared()) / self.sn2;
+        let trace = (self.psi0 - self.g.trace()) / self.sn2;
+        Ok(-(T::cst(n as f64 * LOG_2PI) + log_det + quad + trace) * T::cst(0.5))
+    }
+
+    /// The optimal q(u) of this output: m = L B⁻¹ g and the factor of
+    /// S = σ² L B⁻¹ Lᵀ.
+    pub(crate) fn optimal_q(&self, a: usize) -> Result<(DVector<T>, DMatrix<T>)> {
+        let m = self.g.nrows();
+        let b = b_factor(self, a)?;
+        let l = self.l.factor.l();
+        let mean = &l * b.solve_vec(&self.gy);
+        let s = &l * b.solve(&l.transpose()) * self.sn2;
+        let s = DMatrix::from_fn(m, m, |i, j| (s[(i, j)] + s[(j, i)]) * T::cst(0.5));
+        let sqrt = cholesky_generic(&format!("SVGP optimal S of output {a}"), s)?
+            .factor
+            .l();
+        Ok((mean, sqrt))
+    }
 }
 
 fn data_stats<T: Scalar>(
@@ -98,6 +164,9 @@ fn data_stats<T: Scalar>(
     let l = inducing_factor(induce, log_hyp, a, FITC_RIDGE)?;
     let lf = l.factor.l_dirty();
     let y = targets.column(a).into_owned();
+    let psi0 = (log_hyp[(d, a)] * T::cst(2.0)).exp() * T::cst(n as f64);
+    let yy = y.norm_squared();
+    let sn2 = (log_hyp[(d + 1, a)] * T::cst(2.0)).exp();
     let (g, gy) = match inputs {
         Inputs::Points(x) => {
             let kmn = se_ard_cross(induce, x, log_hyp.column(a));
@@ -122,25 +191,17 @@ fn data_stats<T: Scalar>(
                 psi1y += &f.q * y[i];
                 se_second(&f, &f, &s, |j, k, q| psi2[(j, k)] += q)?;
             }
-            let half = lf
-                .solve_lower_triangular(&psi2)
-                .ok_or_else(|| singular("K_mm"))?;
-            let g = lf
-                .solve_lower_triangular(&half.transpose())
-                .ok_or_else(|| singular("K_mm"))?;
-            let gy = lf
-                .solve_lower_triangular(&psi1y)
-                .ok_or_else(|| singular("K_mm"))?;
-            (g, gy)
+            return DataStats::from_psi(l, &psi2, &psi1y, psi0, yy, sn2, n);
         }
     };
     Ok(DataStats {
         l,
         g,
         gy,
-        psi0: (log_hyp[(d, a)] * T::cst(2.0)).exp() * T::cst(n as f64),
-        yy: y.norm_squared(),
-        sn2: (log_hyp[(d + 1, a)] * T::cst(2.0)).exp(),
+        psi0,
+        yy,
+        sn2,
+        n,
     })
 }
 
@@ -178,7 +239,7 @@ fn check_data<T: Scalar>(
 }
 
 /// B = σ²I + G, factorised.
-fn b_factor<T: Scalar>(t: &DataStats<T>, a: usize) -> Result<GenericCholesky<T>> {
+pub(crate) fn b_factor<T: Scalar>(t: &DataStats<T>, a: usize) -> Result<GenericCholesky<T>> {
     let mut b = t.g.clone();
     for i in 0..b.nrows() {
         b[(i, i)] += t.sn2;
@@ -209,21 +270,9 @@ pub fn collapsed_bound<T: Scalar>(
     induce: &DMatrix<T>,
 ) -> Result<T> {
     check_data(inputs, targets, log_hyp, induce)?;
-    let (n, m) = (inputs.mean().nrows(), induce.nrows());
     let mut total = T::zero();
     for a in 0..targets.ncols() {
-        let t = data_stats(inputs, targets, log_hyp, induce, a)?;
-        let b = b_factor(&t, a)?;
-        // r = C⁻¹g with B = CCᵀ: yᵀ(AᵀA + σ²I)⁻¹y = σ⁻²(yᵀy − ‖r‖²).
-        let r = b
-            .factor
-            .l_dirty()
-            .solve_lower_triangular(&t.gy)
-            .ok_or_else(|| singular("B"))?;
-        let log_det = t.sn2.ln() * T::cst(n as f64 - m as f64) + b.log_det();
-        let quad = (t.yy - r.norm_squared()) / t.sn2;
-        let trace = (t.psi0 - t.g.trace()) / t.sn2;
-        total += -(T::cst(n as f64 * LOG_2PI) + log_det + quad + trace) * T::cst(0.5);
+        total += data_stats(inputs, targets, log_hyp, induce, a)?.collapsed(a)?;
     }
     Ok(total)
 }
@@ -242,17 +291,9 @@ pub fn optimal_q<T: Scalar>(
     let mut q_mean = DMatrix::zeros(m, e);
     let mut q_sqrt = Vec::with_capacity(e);
     for a in 0..e {
-        let t = data_stats(inputs, targets, log_hyp, induce, a)?;
-        let b = b_factor(&t, a)?;
-        let l = t.l.factor.l();
-        q_mean.set_column(a, &(&l * b.solve_vec(&t.gy)));
-        let s = &l * b.solve(&l.transpose()) * t.sn2;
-        let s = DMatrix::from_fn(m, m, |i, j| (s[(i, j)] + s[(j, i)]) * T::cst(0.5));
-        q_sqrt.push(
-            cholesky_generic(&format!("SVGP optimal S of output {a}"), s)?
-                .factor
-                .l(),
-        );
+        let (mean, sqrt) = data_stats(inputs, targets, log_hyp, induce, a)?.optimal_q(a)?;
+        q_mean.set_column(a, &mean);
+        q_sqrt.push(sqrt);
     }
     Ok((q_mean, q_sqrt))
 }
