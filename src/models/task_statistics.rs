@@ -187,17 +187,20 @@ impl LatentPart {
         let c = (0..p)
             .map(|t| {
                 let mut c = DMatrix::zeros(m, m);
+                let scale: f64 = (0..h)
+                    .map(|k| -0.5 * (1.0 + 2.0 * q.var[(t, k)] / ell2[k]).ln())
+                    .sum();
+                let inv_u: Vec<f64> = (0..h)
+                    .map(|k| 1.0 / (ell2[k] + 2.0 * q.var[(t, k)]))
+                    .collect();
+                let inv_4l: Vec<f64> = (0..h).map(|k| 0.25 / ell2[k]).collect();
                 for j in 0..m {
                     for i in j..m {
-                        let mut log = 0.0;
+                        let mut log = scale;
                         for k in 0..h {
-                            let v = q.var[(t, k)];
-                            let u = ell2[k] + 2.0 * v;
                             let delta = z[(i, d + k)] - z[(j, d + k)];
                             let bar = q.mu[(t, k)] - 0.5 * (z[(i, d + k)] + z[(j, d + k)]);
-                            log -= 0.5 * (1.0 + 2.0 * v / ell2[k]).ln()
-                                + 0.25 * delta * delta / ell2[k]
-                                + bar * bar / u;
+                            log -= delta * delta * inv_4l[k] + bar * bar * inv_u[k];
                         }
                         c[(i, j)] = log.exp();
                         c[(j, i)] = c[(i, j)];
@@ -297,23 +300,31 @@ pub(crate) fn psi_reverse(
                 grad.var[(t, k)] += e1 * 0.5 * (u * u / (wv * wv) - 1.0 / wv);
                 grad.log_hyp[d + k] += e1 * (1.0 - l2 / wv + l2 * u * u / (wv * wv));
             }
-            for i in 0..m {
-                let e2 = sf4 * bar.psi2[(i, j)] * c[(i, j)] * s[(i, j)];
-                grad.log_hyp[dh] += 4.0 * e2;
-                for k in 0..h {
-                    let (v, l2) = (q.var[(t, k)], ell2[d + k]);
-                    let uu = l2 + 2.0 * v;
-                    let delta = z[(i, d + k)] - z[(j, d + k)];
-                    let mid = q.mu[(t, k)] - 0.5 * (z[(i, d + k)] + z[(j, d + k)]);
-                    grad.mu[(t, k)] -= e2 * 2.0 * mid / uu;
-                    grad.z[(i, d + k)] += e2 * (mid / uu - 0.5 * delta / l2);
-                    grad.z[(j, d + k)] += e2 * (mid / uu + 0.5 * delta / l2);
-                    grad.var[(t, k)] += e2 * (2.0 * mid * mid / (uu * uu) - 1.0 / uu);
-                    grad.log_hyp[d + k] += e2
-                        * (1.0 - l2 / uu
-                            + 0.5 * delta * delta / l2
-                            + 2.0 * l2 * mid * mid / (uu * uu));
-                }
+        }
+        // c: with E = σ_f⁴ Ψ̄₂ ∘ c_p ∘ (A_pᵀA_p) (symmetric), the sums over the pairs
+        // of inducing inputs reduce to E·1 and E·z per latent coordinate.
+        let e2 = bar.psi2.component_mul(c).component_mul(s) * sf4;
+        let r = e2.column_sum();
+        let total = r.sum();
+        grad.log_hyp[dh] += 4.0 * total;
+        for k in 0..h {
+            let (mu, v, l2) = (q.mu[(t, k)], q.var[(t, k)], ell2[d + k]);
+            let uu = l2 + 2.0 * v;
+            let zk = z.column(d + k);
+            let ez = &e2 * zk;
+            let rz = r.dot(&zk);
+            let rz2 = r.dot(&zk.component_mul(&zk));
+            let zez = zk.dot(&ez);
+            let mid = mu * total - rz; // Σ E (μ − z̄)
+            let mid2 = mu * mu * total - 2.0 * mu * rz + 0.5 * (rz2 + zez); // Σ E (μ − z̄)²
+            let delta2 = 2.0 * (rz2 - zez); // Σ E (z_i − z_j)²
+            grad.mu[(t, k)] -= 2.0 * mid / uu;
+            grad.var[(t, k)] += 2.0 * mid2 / (uu * uu) - total / uu;
+            grad.log_hyp[d + k] +=
+                total * (1.0 - l2 / uu) + 0.5 * delta2 / l2 + 2.0 * l2 * mid2 / (uu * uu);
+            for a in 0..m {
+                let own = (mu * r[a] - 0.5 * zk[a] * r[a] - 0.5 * ez[a]) / uu;
+                grad.z[(a, d + k)] += 2.0 * own - (zk[a] * r[a] - ez[a]) / l2;
             }
         }
         if !with_known || rows.x[t].nrows() == 0 {
