@@ -55,6 +55,18 @@ impl Gaussian {
         Gaussian { mean, cov }
     }
 
+    /// The joint of this Gaussian and an independent `other`: means stacked,
+    /// covariances block-diagonal (a state belief with a task belief beside it).
+    pub fn with_independent(&self, other: &Gaussian) -> Gaussian {
+        let (a, b) = (self.dim(), other.dim());
+        let mut cov = DMatrix::zeros(a + b, a + b);
+        cov.view_mut((0, 0), (a, a)).copy_from(&self.cov);
+        cov.view_mut((a, a), (b, b)).copy_from(&other.cov);
+        let mean =
+            DVector::from_iterator(a + b, self.mean.iter().chain(other.mean.iter()).copied());
+        Gaussian { mean, cov }
+    }
+
     /// The mean.
     pub fn mean(&self) -> &DVector<f64> {
         &self.mean

@@ -95,6 +95,24 @@ impl TrigSaturatingCost {
         })
     }
 
+    /// The same cost on a state with `extra` entries appended that it does not score
+    /// (a latent task variable carried in the state, [`latent_task_graph`]): Q gains
+    /// zero rows and columns for them, the target zeros.
+    ///
+    /// [`latent_task_graph`]: crate::graph::latent_task_graph
+    pub fn with_unscored_states(&self, extra: usize) -> Result<Self> {
+        let (d0, d1) = (self.state_dim, self.q.nrows());
+        let map = |i: usize| if i < d0 { i } else { i + extra };
+        let mut q = DMatrix::zeros(d1 + extra, d1 + extra);
+        for j in 0..d1 {
+            for i in 0..d1 {
+                q[(map(i), map(j))] = self.q[(i, j)];
+            }
+        }
+        let target = DVector::from_fn(d0 + extra, |i, _| if i < d0 { self.target[i] } else { 0.0 });
+        Self::new(self.angles.clone(), q, target, self.widths.clone())
+    }
+
     /// loss_cp: x = [cart position, cart velocity, angular velocity, angle], pendulum
     /// length `l`; the tip is at (x_c − l sin θ, l cos θ) up to sign conventions, so
     /// Q(1,1) = 1, Q(1,5) = Q(5,1) = l, Q(5,5) = Q(6,6) = l² (1-based).

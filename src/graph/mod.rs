@@ -81,6 +81,7 @@
 
 mod binding;
 mod builder;
+mod latent_task;
 mod objective;
 mod particle_node;
 mod particles;
@@ -93,6 +94,7 @@ mod step_node;
 mod strategy;
 
 pub use builder::GraphBuilder;
+pub use latent_task::latent_task_graph;
 pub use objective::BeliefObjective;
 pub use particles::ParticleRollout;
 pub use pilco::{PilcoLayout, pilco_graph, pilco_graph_with};

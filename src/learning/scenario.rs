@@ -89,6 +89,25 @@ impl Scenario<CartPole, TrigSaturatingCost> {
 }
 
 impl Scenario<CartPole, TrigSaturatingCost> {
+    /// A member of the cart-pole family (the meta-RL tasks): [`Scenario::cart_pole`]
+    /// with pole length `length` (m) and pole mass `mass` (kg), the cost on the tip of
+    /// that pole (width 0.25 as before); everything else unchanged. Lengths and
+    /// masses must be positive.
+    pub fn cart_pole_with(length: f64, mass: f64) -> Result<Self> {
+        if !(length > 0.0 && mass > 0.0 && length.is_finite() && mass.is_finite()) {
+            return Err(crate::Error::invalid(
+                "cart-pole pole",
+                format!("length and mass must be positive, got {length} m and {mass} kg"),
+            ));
+        }
+        let mut task = Self::cart_pole()?;
+        task.name = format!("cart-pole l={length} m={mass}");
+        task.system.dynamics.length = length;
+        task.system.dynamics.pole_mass = mass;
+        task.cost = TrigSaturatingCost::cart_pole(length, task.cost.target().clone(), vec![0.25])?;
+        Ok(task)
+    }
+
     /// The cart-pole's balancing task: [`Scenario::cart_pole`] with the pole started
     /// upright, x₀ ~ N([0, 0, 0, π], 0.1² I), and everything else unchanged (cost,
     /// 4 s trials, |u| ≤ 10 N, solved when the cost stays below 0.2 over the last

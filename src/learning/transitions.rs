@@ -34,6 +34,13 @@ impl Transitions {
         self.next.push(next);
     }
 
+    /// Appends all of `other`'s transitions.
+    pub fn append(&mut self, other: Transitions) {
+        self.states.extend(other.states);
+        self.actions.extend(other.actions);
+        self.next.extend(other.next);
+    }
+
     /// GP training data in `layout`'s convention
     /// ([`PilcoLayout::model_data`]): inputs [augmented state; action], targets the
     /// state differences.

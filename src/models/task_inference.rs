@@ -61,6 +61,12 @@ pub struct TaskBelief {
 }
 
 impl TaskBelief {
+    /// q(h) as a [`Gaussian`](crate::belief::Gaussian) (an error for variances
+    /// that are not finite and non-negative).
+    pub fn gaussian(&self) -> Result<crate::belief::Gaussian> {
+        crate::belief::Gaussian::new(self.mu.clone(), DMatrix::from_diagonal(&self.var))
+    }
+
     /// The prior N(0, I) over H latent coordinates: the belief before any transition.
     pub fn prior(h: usize) -> Self {
         TaskBelief {
