@@ -81,8 +81,9 @@ struct Args {
     smoke: bool,
     /// GP-MPC learning trials per training task after its random one (default 5:
     /// GP-MPC alone needs 3–6 trials to solve a pole of the family, so that most
-    /// training tasks' data hold a swing-up; with 3, seeds 1–3 solved 3, 2 and 4 of
-    /// the 4 held-out poles in their first trial, with 5: 4, 4 and 3).
+    /// training tasks' data hold a swing-up; with 3 and 300 training iterations,
+    /// seeds 1–3 solved 3, 2 and 4 of the 4 held-out poles in their first trial, with
+    /// 5: 4, 4 and 3, and with 5 and 1 000 iterations: 3, 4 and 4).
     #[arg(long, default_value_t = 5)]
     train_trials: usize,
     /// The most trials per held-out task (meta-model and baseline alike).
@@ -94,6 +95,10 @@ struct Args {
     /// Inducing inputs M of the meta-model.
     #[arg(long, default_value_t = 100)]
     inducing: usize,
+    /// The most L-BFGS iterations of the meta-model's training (default the
+    /// library's, 1 000).
+    #[arg(long)]
+    model_iterations: Option<u64>,
 }
 
 /// The settings of one run.
@@ -268,6 +273,9 @@ fn main() -> Res<()> {
             ..MinimizeOptions::default()
         },
     };
+    if let Some(iterations) = args.model_iterations {
+        s.model.training.optimizer.max_iterations = iterations;
+    }
     let (training, held_out) = match args.smoke {
         true => {
             s.train_trials = 1;

@@ -41,7 +41,7 @@ use super::task_statistics::{
 };
 use super::training::{TrainingOptions, curb_penalty, initial_log_hyp, input_std};
 use crate::error::{Error, Result};
-use crate::optim::{Objective, minimize};
+use crate::optim::{MinimizeOptions, Objective, minimize};
 use nalgebra::{DMatrix, DVector};
 use rand::SeedableRng;
 use rand::rngs::StdRng;
@@ -64,7 +64,12 @@ pub struct LatentTaskOptions {
     pub initial_spread: f64,
     /// The latent variances' start (default 0.1).
     pub initial_variance: f64,
-    /// L-BFGS settings and safeguards (the GP training's defaults).
+    /// L-BFGS settings and safeguards (the GP training's defaults, but at most 1 000
+    /// iterations: with M·(D + H) inducing coordinates the bound is still rising
+    /// after 300; on 6 cart-poles × 240 transitions, M = 100, no run had converged at
+    /// 300 or 1 000, and going from 300 to 1 000 (≈ 55 s) raised the held-out poles
+    /// solved in their first trial from 3 to 4 of 4 and from 1 to 2 of 4 on the two
+    /// seeds tried; 3 000, 187 s, gave no more on the second).
     pub training: TrainingOptions,
     /// Seed of the random start.
     pub seed: u64,
@@ -77,7 +82,13 @@ impl Default for LatentTaskOptions {
             inducing: 100,
             initial_spread: 0.5,
             initial_variance: 0.1,
-            training: TrainingOptions::default(),
+            training: TrainingOptions {
+                optimizer: MinimizeOptions {
+                    max_iterations: 1000,
+                    ..TrainingOptions::default().optimizer
+                },
+                ..TrainingOptions::default()
+            },
             seed: 0,
         }
     }
