@@ -147,6 +147,8 @@ pub mod guide {
         pub mod pilco_from_parts {}
         #[doc = include_str!("../docs/tutorials/choosing_strategies.md")]
         pub mod choosing_strategies {}
+        #[doc = include_str!("../docs/tutorials/meta_rl.md")]
+        pub mod meta_rl {}
     }
 }
 
