@@ -59,9 +59,9 @@ fn the_latent_plan_with_a_known_task_is_the_plan_on_that_task() -> Result<()> {
         _ => -3.0,
     });
     let z = DMatrix::from_fn(m, d, |_, _| rng.random_range(-1.0..1.0));
-    let q_mean = DMatrix::from_fn(m, 2, |_, _| rng.random_range(-0.3..0.3));
-    let q_sqrt = vec![DMatrix::identity(m, m) * 0.05; 2];
-    let model = Svgp::new(hyp.clone(), z.clone(), q_mean.clone(), q_sqrt.clone())?;
+    let v_mean = DMatrix::from_fn(m, 2, |_, _| rng.random_range(-0.3..0.3));
+    let v_sqrt = vec![DMatrix::identity(m, m) * 0.05; 2];
+    let model = Svgp::new(hyp.clone(), z.clone(), v_mean.clone(), v_sqrt.clone())?;
     let cost = TrigSaturatingCost::pendulum(1.0, DVector::from_vec(vec![0.0, PI]), vec![0.5])?;
     let policy = OpenLoop::new(layout.policy_inputs.len(), DVector::from_vec(vec![0.4]))?;
     let latent = latent_task_graph(
@@ -79,7 +79,7 @@ fn the_latent_plan_with_a_known_task_is_the_plan_on_that_task() -> Result<()> {
     for j in 0..m {
         z_fixed[(j, d - 1)] = 0.7;
     }
-    let model = Svgp::new(hyp.clone(), z_fixed.clone(), q_mean.clone(), q_sqrt.clone())?;
+    let model = Svgp::new(hyp.clone(), z_fixed.clone(), v_mean.clone(), v_sqrt.clone())?;
     let latent_fixed = latent_task_graph(
         &layout,
         h,
@@ -91,8 +91,8 @@ fn the_latent_plan_with_a_known_task_is_the_plan_on_that_task() -> Result<()> {
     let known = Svgp::new(
         hyp.clone().remove_row(d - 1),
         z_fixed.clone().remove_column(d - 1),
-        q_mean,
-        q_sqrt,
+        v_mean,
+        v_sqrt,
     )?;
     let plain = pilco_graph(&layout, policy, known, cost)?.compile(&[Strategy::Exact])?;
     let s0 = DMatrix::from_diagonal(&DVector::from_vec(vec![0.02, 0.03]));

@@ -17,6 +17,7 @@ use propel::belief::Moments;
 use propel::costs::{QuadraticCost, SaturatingCost, TrigSaturatingCost};
 use propel::derivatives::moment_jacobian;
 use propel::linalg::SimdLevel;
+use propel::models::posterior::FITC_RIDGE;
 use propel::models::training::neg_log_likelihood_generic;
 use propel::models::{Blr, Ensemble, Features, Gp, GpMean, MomentWorkspace, SparseGp, Svgp};
 use propel::node::{Evaluate, ExactMoments, Node};
@@ -97,17 +98,23 @@ fn sparse_gp(rng: &mut StdRng, d: usize, e: usize) -> SparseGp {
 }
 
 /// A sparse variational GP with q(u) as trained models have it: Titsias's optimum on
-/// random data, its covariance factors scaled by random factors in [0.5, 2] (random
-/// means and factors, unrelated to the kernel, make K_mm⁻¹m blow up with M).
+/// random data, its (whitened) covariance factors scaled by random factors in
+/// [0.5, 2] (random means, unrelated to the kernel, make β = L⁻ᵀm blow up with M).
 fn svgp(rng: &mut StdRng, d: usize, e: usize) -> Svgp {
     let n = rng.random_range(10..25);
     let m = rng.random_range(3..8);
     let (x, y, h) = data(rng, n, d, e);
     let z = DMatrix::from_fn(m, d, |_, _| uniform(rng, -2.0, 2.0));
-    let opt =
-        Svgp::optimal(propel::models::svgp_bound::Inputs::Points(&x), &y, h, z).expect("svgp");
+    let opt = Svgp::optimal(
+        propel::models::svgp_bound::Inputs::Points(&x),
+        &y,
+        h,
+        z,
+        FITC_RIDGE,
+    )
+    .expect("svgp");
     let mut data = opt.data().clone();
-    for l in &mut data.q_sqrt {
+    for l in &mut data.v_sqrt {
         *l *= uniform(rng, 0.5, 2.0);
     }
     Svgp::try_from(data).expect("svgp")
@@ -631,6 +638,56 @@ proptest! {
         let mut ours = g.clone();
         ours.extend_from_slice(gz.as_slice());
         rel_close("FITC gradient", &DMatrix::from_row_slice(1, p.len(), &ours), &j, 1e-6)?;
+    }
+}
+
+proptest! {
+    #![proptest_config(config(64))]
+
+    /// A sparse variational GP whose inducing inputs are the training inputs, with no
+    /// ridge on K_mm and Titsias's optimal q(u) (then the exact posterior p(u | y)),
+    /// is the full GP: the same moments under a Gaussian input by the fast path, the
+    /// generic path and the parameter path, and the same point predictions, to 1e-8
+    /// relative (the point variance relative to σ_f²).
+    /// Signal-to-noise ratios σ_f/σ_n from e to e⁵ (K_mm's condition numbers up to
+    /// ~1e12).
+    #[test]
+    fn svgp_at_the_data_with_exact_q_is_the_full_gp(seed in any::<u64>()) {
+        use propel::models::svgp_bound::Inputs;
+        let mut rng = StdRng::seed_from_u64(seed);
+        let d = rng.random_range(1..4);
+        let e = rng.random_range(1..3);
+        let n = rng.random_range(4..12);
+        let (x, y, mut h) = data(&mut rng, n, d, e);
+        for a in 0..e {
+            h[(d, a)] = uniform(&mut rng, 0.0, 2.0);
+            h[(d + 1, a)] = uniform(&mut rng, -3.0, -1.0);
+        }
+        let full = Gp::new(x.clone(), y.clone(), h.clone()).expect("gp");
+        let sparse = Svgp::optimal(Inputs::Points(&x), &y, h, x.clone(), 0.0).expect("svgp");
+        let g = gaussian(&mut rng, d, 0.3);
+        let col = |v: &DVector<f64>| DMatrix::from_column_slice(v.len(), 1, v.as_slice());
+        let own = sparse.params();
+        let paths = [
+            ("fast", sparse.propagate(&g).expect("fast")),
+            ("generic", sparse.moments::<f64>(g.mean(), g.cov()).expect("generic")),
+            ("parameters", sparse.moments_with(&own, g.mean(), g.cov()).expect("parameters")),
+        ];
+        let want = full.propagate(&g).expect("full");
+        for (path, got) in &paths {
+            rel_close(&format!("{path} mean"), &col(&got.mean), &col(&want.mean), 1e-8)?;
+            rel_close(&format!("{path} covariance"), &got.cov, &want.cov, 1e-8)?;
+            rel_close(&format!("{path} input-output"), &got.io, &want.io, 1e-8)?;
+        }
+        let point = g.mean().map(|v| v + 0.2);
+        let (ours, theirs) = (sparse.predict(&point).expect("svgp"), full.predict(&point).expect("gp"));
+        rel_close("point mean", &col(&ours.0), &col(&theirs.0), 1e-8)?;
+        // The latent variance σ_f² − kᵀWk cancels: its error is measured against σ_f².
+        for a in 0..e {
+            let sf2 = (2.0 * full.data().log_hyp[(d, a)]).exp();
+            let err = (ours.1[a] - theirs.1[a]).abs() / sf2;
+            prop_assert!(err <= 1e-8, "point variance {a}: {} vs {} (σ_f² = {sf2})", ours.1[a], theirs.1[a]);
+        }
     }
 }
 

@@ -52,13 +52,13 @@ impl PilcoLayout {
 /// use propel::models::Svgp;
 /// use propel::policies::OpenLoop;
 /// use std::f64::consts::PI;
-/// // A pendulum model over [ω, sin θ, cos θ, u, h] with random q(u).
+/// // A pendulum model over [ω, sin θ, cos θ, u, h] with a random (whitened) q(u).
 /// let (d, m) = (5, 6);
 /// let hyp = DMatrix::from_fn(d + 2, 2, |k, _| if k == d + 1 { -3.0 } else { 0.0 });
 /// let z = DMatrix::from_fn(m, d, |i, k| ((i * d + k) as f64).sin());
-/// let q_mean = DMatrix::from_fn(m, 2, |i, a| 0.1 * (i + a) as f64);
-/// let q_sqrt = vec![DMatrix::identity(m, m) * 0.1; 2];
-/// let model = Svgp::new(hyp, z, q_mean, q_sqrt)?;
+/// let v_mean = DMatrix::from_fn(m, 2, |i, a| 0.1 * (i + a) as f64);
+/// let v_sqrt = vec![DMatrix::identity(m, m) * 0.1; 2];
+/// let model = Svgp::new(hyp, z, v_mean, v_sqrt)?;
 /// let layout = PilcoLayout::pendulum();
 /// let cost = TrigSaturatingCost::pendulum(1.0, DVector::from_vec(vec![0.0, PI]), vec![0.5])?;
 /// let policy = OpenLoop::new(layout.policy_inputs.len(), DVector::zeros(1))?;

@@ -25,6 +25,7 @@
 //! # Ok::<(), propel::Error>(())
 //! ```
 
+use super::posterior::FITC_RIDGE;
 use super::svgp_bound::{Inputs, collapsed_bound};
 use crate::error::{Error, Result};
 use crate::scalar::Scalar;
@@ -116,7 +117,7 @@ pub fn task_bound<T: Scalar>(
         mean: &mean,
         var: &variance,
     };
-    Ok(collapsed_bound(inputs, targets, log_hyp, induce)? - kl)
+    Ok(collapsed_bound(inputs, targets, log_hyp, induce, FITC_RIDGE)? - kl)
 }
 
 #[cfg(test)]

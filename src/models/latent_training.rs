@@ -513,18 +513,18 @@ pub fn train_latent_tasks(
     let min = minimize(&objective, p0, &options.training.optimizer)?;
     let (log_hyp, induce, mu, var) = objective.split(&min.x);
     let q = Beliefs { mu: &mu, var: &var };
-    let mut q_mean = DMatrix::zeros(m, e);
-    let mut q_sqrt = Vec::with_capacity(e);
+    let mut v_mean = DMatrix::zeros(m, e);
+    let mut v_sqrt = Vec::with_capacity(e);
     let mut bound = -super::latent_tasks::kl_to_standard_normal(&mu, &var)?;
     for a in 0..e {
         let (stats, ..) = output_stats(&rows, &log_hyp, &induce, q, a)?;
         bound += stats.collapsed(a)?;
         let (mean, sqrt) = stats.optimal_q(a)?;
-        q_mean.set_column(a, &mean);
-        q_sqrt.push(sqrt);
+        v_mean.set_column(a, &mean);
+        v_sqrt.push(sqrt);
     }
     Ok(LatentTaskFit {
-        model: Svgp::new(log_hyp, induce, q_mean, q_sqrt)?,
+        model: Svgp::new(log_hyp, induce, v_mean, v_sqrt)?,
         mu,
         var,
         bound,

@@ -1,5 +1,5 @@
 //! GP posteriors generic over the scalar: the full GP and FITC (conformance README
-//! §5.1, §5.3) and the sparse variational GP's (its explicit q(u)). Used once per fit in f64 (cached by the models) and with dual numbers
+//! §5.1, §5.3) and the sparse variational GP's (its explicit, whitened q(u)). Used once per fit in f64 (cached by the models) and with dual numbers
 //! for derivatives with respect to hyper-parameters, training data or inducing inputs.
 
 use super::kernel::se_ard_cross;
@@ -9,7 +9,7 @@ use crate::linalg::{GenericCholesky, cholesky_generic};
 use crate::scalar::Scalar;
 use nalgebra::{DMatrix, DVector};
 
-/// pilco-matlab's ridge on K_mm for FITC (and the SVGP's).
+/// pilco-matlab's ridge on K_mm for FITC (and the SVGP's default).
 pub const FITC_RIDGE: f64 = 1e-6;
 
 /// A posterior summary plus the largest jitter its factorisations needed.
@@ -129,12 +129,6 @@ pub fn fitc_posterior_with_ridge<T: Scalar>(
             induce.len(),
         ));
     }
-    if !(ridge >= 0.0 && ridge.is_finite()) {
-        return Err(Error::invalid(
-            "FITC ridge",
-            format!("must be finite and non-negative, got {ridge}"),
-        ));
-    }
     let mut beta = Vec::with_capacity(e);
     let mut w = Vec::with_capacity(e);
     let mut jitter = 0.0f64;
@@ -251,13 +245,19 @@ impl GpSummary<f64> {
 }
 
 /// The Cholesky factor of K_mm = k_a(Z, Z) + ridge·I for inducing inputs `z` (M×D)
-/// and output a.
+/// and output a; a negative or non-finite ridge is a typed error.
 pub(crate) fn inducing_factor<T: Scalar>(
     z: &DMatrix<T>,
     log_hyp: &DMatrix<T>,
     a: usize,
     ridge: f64,
 ) -> Result<GenericCholesky<T>> {
+    if !(ridge >= 0.0 && ridge.is_finite()) {
+        return Err(Error::invalid(
+            "inducing ridge on K_mm",
+            format!("must be finite and non-negative, got {ridge}"),
+        ));
+    }
     let mut kmm = se_ard_cross(z, z, log_hyp.column(a));
     for i in 0..z.nrows() {
         kmm[(i, i)] += T::cst(ridge);
@@ -265,29 +265,53 @@ pub(crate) fn inducing_factor<T: Scalar>(
     cholesky_generic(&format!("inducing K_mm of output {a}"), kmm)
 }
 
-/// The sparse variational GP with inducing inputs `induce` (M×D, shared) and
-/// q(u_a) = N(m_a, S_a), S_a = L_a L_aᵀ (`q_mean` M×E, column a = m_a; `q_sqrt[a]` =
-/// L_a, of which only the lower triangle is read): β_a = K_mm⁻¹ m_a and
-/// W_a = K_mm⁻¹ − K_mm⁻¹ S_a K_mm⁻¹, so that the prediction at x is
-/// k(x)ᵀβ_a with latent variance σ_f² − k(x)ᵀ W_a k(x) (Hensman et al. 2013).
+/// The sparse variational GP with inducing inputs `induce` (M×D, shared), the ridge
+/// r on K_mm = k(Z, Z) + rI = LLᵀ, and q(u_a) in the whitened form u_a = L v_a,
+/// q(v_a) = N(m_a, S_a), S_a = R_a R_aᵀ (`v_mean` M×E, column a = m_a; `v_sqrt[a]` =
+/// R_a, of which only the lower triangle is read): β_a = L⁻ᵀ m_a and
+/// W_a = L⁻ᵀ(I − S_a)L⁻¹, so that the prediction at x is k(x)ᵀβ_a with latent
+/// variance σ_f² − k(x)ᵀ W_a k(x) (Hensman et al. 2013, whitened as Hensman et al.
+/// 2015).
+///
+/// W_a is formed by two triangular solves around I − S_a, never as
+/// K_mm⁻¹ − K_mm⁻¹ S K_mm⁻¹: the latter subtracts two matrices of size 1/λ_min(K_mm)
+/// whose difference is of size 1/σ_n², which with the inducing inputs at the data
+/// lost up to all digits of the variance.
 pub fn svgp_posterior<T: Scalar>(
     log_hyp: &DMatrix<T>,
     induce: &DMatrix<T>,
-    q_mean: &DMatrix<T>,
-    q_sqrt: &[DMatrix<T>],
+    v_mean: &DMatrix<T>,
+    v_sqrt: &[DMatrix<T>],
+    ridge: f64,
 ) -> Result<Posterior<T>> {
     let e = log_hyp.ncols();
-    check_variational(log_hyp, induce, q_mean, q_sqrt)?;
+    check_variational(log_hyp, induce, v_mean, v_sqrt)?;
+    let m = induce.nrows();
     let mut beta = Vec::with_capacity(e);
     let mut w = Vec::with_capacity(e);
     let mut jitter = 0.0f64;
-    for (a, l) in q_sqrt.iter().enumerate() {
-        let chol = inducing_factor(induce, log_hyp, a, FITC_RIDGE)?;
+    let singular = || Error::invalid("SVGP posterior", "chol(K_mm) has a zero on its diagonal");
+    for (a, r) in v_sqrt.iter().enumerate() {
+        let chol = inducing_factor(induce, log_hyp, a, ridge)?;
         jitter = jitter.max(chol.jitter);
-        beta.push(chol.solve_vec(&q_mean.column(a).into_owned()));
-        // K⁻¹ L_a, so that K⁻¹ S K⁻¹ = (K⁻¹L_a)(K⁻¹L_a)ᵀ.
-        let kl = chol.solve(&l.lower_triangle());
-        w.push(chol.inverse() - &kl * kl.transpose());
+        let lt = chol.factor.l().transpose();
+        beta.push(
+            lt.solve_upper_triangular(&v_mean.column(a).into_owned())
+                .ok_or_else(singular)?,
+        );
+        let r = r.lower_triangle();
+        let mut mid = -(&r * r.transpose());
+        for i in 0..m {
+            mid[(i, i)] += T::one();
+        }
+        // L⁻ᵀ (I − S) L⁻¹ = (L⁻ᵀ (L⁻ᵀ (I − S))ᵀ)ᵀ, symmetrised.
+        let half = lt.solve_upper_triangular(&mid).ok_or_else(singular)?;
+        let full = lt
+            .solve_upper_triangular(&half.transpose())
+            .ok_or_else(singular)?;
+        w.push(DMatrix::from_fn(m, m, |i, j| {
+            (full[(i, j)] + full[(j, i)]) * T::cst(0.5)
+        }));
     }
     Ok(Posterior {
         summary: GpSummary {
@@ -300,13 +324,13 @@ pub fn svgp_posterior<T: Scalar>(
     })
 }
 
-/// Shapes and values of a variational posterior: log_hyp (D+2)×E, q_mean M×E and E
-/// lower-triangular M×M factors with non-zero diagonals.
+/// Shapes and values of a variational posterior: log_hyp (D+2)×E, the means M×E and
+/// E lower-triangular M×M factors with non-zero diagonals.
 pub(crate) fn check_variational<T: Scalar>(
     log_hyp: &DMatrix<T>,
     induce: &DMatrix<T>,
-    q_mean: &DMatrix<T>,
-    q_sqrt: &[DMatrix<T>],
+    v_mean: &DMatrix<T>,
+    v_sqrt: &[DMatrix<T>],
 ) -> Result<()> {
     let (m, d) = induce.shape();
     let e = log_hyp.ncols();
@@ -323,36 +347,36 @@ pub(crate) fn check_variational<T: Scalar>(
             "a sparse variational GP needs at least one inducing input",
         ));
     }
-    if q_mean.shape() != (m, e) {
+    if v_mean.shape() != (m, e) {
         return Err(Error::dims(
-            "SVGP q(u) means (M×E entries)",
+            "SVGP q(v) means (M×E entries)",
             m * e,
-            q_mean.len(),
+            v_mean.len(),
         ));
     }
-    if q_sqrt.len() != e {
+    if v_sqrt.len() != e {
         return Err(Error::dims(
-            "SVGP q(u) factors (one per output)",
+            "SVGP q(v) factors (one per output)",
             e,
-            q_sqrt.len(),
+            v_sqrt.len(),
         ));
     }
-    for (a, l) in q_sqrt.iter().enumerate() {
-        if l.shape() != (m, m) {
+    for (a, r) in v_sqrt.iter().enumerate() {
+        if r.shape() != (m, m) {
             return Err(Error::dims(
-                format!("SVGP q(u) factor of output {a} (M×M entries)"),
+                format!("SVGP q(v) factor of output {a} (M×M entries)"),
                 m * m,
-                l.len(),
+                r.len(),
             ));
         }
         if let Some(i) = (0..m)
-            .find(|&i| l[(i, i)].re().abs().partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater))
+            .find(|&i| r[(i, i)].re().abs().partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater))
         {
             return Err(Error::invalid(
-                format!("SVGP q(u) factor of output {a}"),
+                format!("SVGP q(v) factor of output {a}"),
                 format!(
-                    "diagonal entry {i} is {} (S_a = L_a L_aᵀ must be positive definite)",
-                    l[(i, i)].re()
+                    "diagonal entry {i} is {} (S_a = R_a R_aᵀ must be positive definite)",
+                    r[(i, i)].re()
                 ),
             ));
         }

@@ -2,21 +2,23 @@
 //! generic over the scalar (dual numbers give their gradients), and the q(u) that
 //! maximises them, for exact training inputs or Gaussian ones ([`Inputs`]).
 //!
-//! For output a with targets y (n), inducing inputs Z (M×D), K = k(Z, Z) + ridge = LLᵀ
-//! and noise σ², every bound needs of the data only Ψ₁ᵀy, Ψ₂ and ψ₀, with
+//! For output a with targets y (n), inducing inputs Z (M×D), K = k(Z, Z) + rI = LLᵀ
+//! (the ridge r: [`FITC_RIDGE`](super::posterior::FITC_RIDGE) or 0 for the exact
+//! identities) and noise σ², every
+//! bound needs of the data only Ψ₁ᵀy, Ψ₂ and ψ₀, with
 //! Ψ₁ = E k(X, Z) (n×M), Ψ₂ = Σ_i E k(Z, x_i)k(x_i, Z) (M×M), ψ₀ = Σ_i E k(x_i, x_i):
 //! the kernel matrices themselves for exact inputs, and for x_i ~ N(μ_i, diag v_i) the
 //! Ψ-statistics — the same Gaussian integrals as moment matching's q and Q
 //! ([`se_expectations`](super::se_expectations)). With G = L⁻¹Ψ₂L⁻ᵀ, g = L⁻¹Ψ₁ᵀy:
 //!
-//! * the uncollapsed bound of Hensman, Fusi & Lawrence (2013) for any
-//!   q(u) = N(m, S), S = L_u L_uᵀ: Σ_i E[log N(y_i | f(x_i), σ²)] − KL(q(u) ‖ p(u)) =
-//!   −½σ⁻²(yᵀy − 2gᵀL⁻¹m + ‖G^½L⁻¹m‖² + ψ₀ − tr G + tr(L_uᵀL⁻ᵀGL⁻¹L_u)) − … − KL
+//! * the uncollapsed bound of Hensman, Fusi & Lawrence (2013) for any whitened
+//!   q(u): u = Lv, q(v) = N(m, S), S = RRᵀ: Σ_i E[log N(y_i | f(x_i), σ²)] −
+//!   KL(q(v) ‖ N(0, I)) = −½σ⁻²(yᵀy − 2gᵀm + mᵀGm + ψ₀ − tr G + tr(RᵀGR)) − … − KL
 //!   ([`svgp_elbo`]);
 //! * Titsias's (2009) collapsed bound, its maximum over q(u), with B = σ²I + G:
 //!   −½[n log 2π + (n − M) log σ² + log|B| + σ⁻²(yᵀy − gᵀB⁻¹g) + σ⁻²(ψ₀ − tr G)]
 //!   ([`collapsed_bound`]; for Gaussian inputs Titsias & Lawrence's 2010 bound),
-//!   attained at m = L B⁻¹ g, S = σ² L B⁻¹ Lᵀ ([`optimal_q`]).
+//!   attained at m = B⁻¹g, S = σ²B⁻¹ ([`optimal_q`]; in u, L B⁻¹ g and σ² L B⁻¹ Lᵀ).
 //!
 //! The n×n matrix Ψ₁K⁻¹Ψ₁ᵀ + σ²I is never formed: its inverse and determinant go
 //! through the M×M matrix B (Woodbury), so a bound costs O(nM²) (O(nM²D) with
@@ -29,19 +31,21 @@
 //! let y = x.map(f64::sin);
 //! let hyp = DMatrix::from_column_slice(3, 1, &[0.0, 0.0, (0.1f64).ln()]);
 //! let z = DMatrix::from_fn(6, 1, |i, _| i as f64 - 2.5);
-//! let (m, l) = optimal_q(Inputs::Points(&x), &y, &hyp, &z)?;
-//! let best = collapsed_bound(Inputs::Points(&x), &y, &hyp, &z)?;
-//! let at = svgp_elbo(Inputs::Points(&x), &y, &hyp, &z, &m, &l)?;
+//! use propel::models::posterior::FITC_RIDGE as R;
+//! let (m, l) = optimal_q(Inputs::Points(&x), &y, &hyp, &z, R)?;
+//! let best = collapsed_bound(Inputs::Points(&x), &y, &hyp, &z, R)?;
+//! let at = svgp_elbo(Inputs::Points(&x), &y, &hyp, &z, &m, &l, R)?;
 //! assert!((at - best).abs() < 1e-8 * best.abs());
 //! // Any other q(u) is worse; so are uncertain inputs.
-//! assert!(svgp_elbo(Inputs::Points(&x), &y, &hyp, &z, &m.map(|v| v + 0.1), &l)? < best);
+//! assert!(svgp_elbo(Inputs::Points(&x), &y, &hyp, &z, &m.map(|v| v + 0.1), &l, R)? < best);
 //! let var = DMatrix::from_element(30, 1, 0.05);
-//! assert!(collapsed_bound(Inputs::Gaussian { mean: &x, var: &var }, &y, &hyp, &z)? < best);
+//! let gaussian = Inputs::Gaussian { mean: &x, var: &var };
+//! assert!(collapsed_bound(gaussian, &y, &hyp, &z, R)? < best);
 //! # Ok::<(), propel::Error>(())
 //! ```
 
 use super::kernel::se_ard_cross;
-use super::posterior::{FITC_RIDGE, check_shapes, check_variational, inducing_factor};
+use super::posterior::{check_shapes, check_variational, inducing_factor};
 use super::se_expectations::{se_first, se_second};
 use crate::error::{Error, Result};
 use crate::linalg::{GenericCholesky, cholesky_generic};
@@ -136,14 +140,13 @@ impl<T: Scalar> DataStats<T> {
         Ok(-(T::cst(n as f64 * LOG_2PI) + log_det + quad + trace) * T::cst(0.5))
     }
 
-    /// The optimal q(u) of this output: m = L B⁻¹ g and the factor of
-    /// S = σ² L B⁻¹ Lᵀ.
+    /// The optimal whitened q(v) of this output: m = B⁻¹g and the factor of
+    /// S = σ²B⁻¹ (eigenvalues σ²/(σ² + λ(G)), well conditioned whatever K_mm is).
     pub(crate) fn optimal_q(&self, a: usize) -> Result<(DVector<T>, DMatrix<T>)> {
         let m = self.g.nrows();
         let b = b_factor(self, a)?;
-        let l = self.l.factor.l();
-        let mean = &l * b.solve_vec(&self.gy);
-        let s = &l * b.solve(&l.transpose()) * self.sn2;
+        let mean = b.solve_vec(&self.gy);
+        let s = b.inverse() * self.sn2;
         let s = DMatrix::from_fn(m, m, |i, j| (s[(i, j)] + s[(j, i)]) * T::cst(0.5));
         let sqrt = cholesky_generic(&format!("SVGP optimal S of output {a}"), s)?
             .factor
@@ -158,10 +161,11 @@ fn data_stats<T: Scalar>(
     log_hyp: &DMatrix<T>,
     induce: &DMatrix<T>,
     a: usize,
+    ridge: f64,
 ) -> Result<DataStats<T>> {
     let (n, d) = inputs.mean().shape();
     let m = induce.nrows();
-    let l = inducing_factor(induce, log_hyp, a, FITC_RIDGE)?;
+    let l = inducing_factor(induce, log_hyp, a, ridge)?;
     let lf = l.factor.l_dirty();
     let y = targets.column(a).into_owned();
     let psi0 = (log_hyp[(d, a)] * T::cst(2.0)).exp() * T::cst(n as f64);
@@ -262,83 +266,81 @@ const LOG_2PI: f64 = 1.837_877_066_409_345_5;
 /// the log marginal likelihood that FITC and the full GP maximise. For Gaussian
 /// inputs it is Titsias & Lawrence's (2010) bound with the Ψ-statistics in place of
 /// the kernel matrices (without the inputs' own KL term, which the caller adds for
-/// the latent inputs it infers).
+/// the latent inputs it infers). `ridge` is the r of K_mm = k(Z, Z) + rI.
 pub fn collapsed_bound<T: Scalar>(
     inputs: Inputs<'_, T>,
     targets: &DMatrix<T>,
     log_hyp: &DMatrix<T>,
     induce: &DMatrix<T>,
+    ridge: f64,
 ) -> Result<T> {
     check_data(inputs, targets, log_hyp, induce)?;
     let mut total = T::zero();
     for a in 0..targets.ncols() {
-        total += data_stats(inputs, targets, log_hyp, induce, a)?.collapsed(a)?;
+        total += data_stats(inputs, targets, log_hyp, induce, a, ridge)?.collapsed(a)?;
     }
     Ok(total)
 }
 
-/// The q(u) that maximises [`svgp_elbo`] for fixed hyper-parameters and inducing
-/// inputs: means (M×E) and lower-triangular factors of the covariances (one M×M per
-/// output), m_a = L B⁻¹ g and S_a = σ² L B⁻¹ Lᵀ.
+/// The whitened q(v) (u = Lv) that maximises [`svgp_elbo`] for fixed
+/// hyper-parameters, inducing inputs and ridge: means (M×E) and lower-triangular
+/// factors of the covariances (one M×M per output), m_a = B⁻¹g and S_a = σ²B⁻¹.
 pub fn optimal_q<T: Scalar>(
     inputs: Inputs<'_, T>,
     targets: &DMatrix<T>,
     log_hyp: &DMatrix<T>,
     induce: &DMatrix<T>,
+    ridge: f64,
 ) -> Result<(DMatrix<T>, Vec<DMatrix<T>>)> {
     check_data(inputs, targets, log_hyp, induce)?;
     let (e, m) = (targets.ncols(), induce.nrows());
-    let mut q_mean = DMatrix::zeros(m, e);
-    let mut q_sqrt = Vec::with_capacity(e);
+    let mut v_mean = DMatrix::zeros(m, e);
+    let mut v_sqrt = Vec::with_capacity(e);
     for a in 0..e {
-        let (mean, sqrt) = data_stats(inputs, targets, log_hyp, induce, a)?.optimal_q(a)?;
-        q_mean.set_column(a, &mean);
-        q_sqrt.push(sqrt);
+        let stats = data_stats(inputs, targets, log_hyp, induce, a, ridge)?;
+        let (mean, sqrt) = stats.optimal_q(a)?;
+        v_mean.set_column(a, &mean);
+        v_sqrt.push(sqrt);
     }
-    Ok((q_mean, q_sqrt))
+    Ok((v_mean, v_sqrt))
 }
 
 /// The uncollapsed evidence lower bound Σ_a Σ_i E_q[log N(y_ia | f_a(x_i), σ_a²)] −
-/// KL(q(u_a) ‖ p(u_a)) for q(u_a) = N(m_a, L_a L_aᵀ) (`q_mean` column a, the lower
-/// triangle of `q_sqrt[a]`): the objective of stochastic variational training, exact
-/// here over all n points (and over q(x) for Gaussian inputs).
+/// KL(q(v_a) ‖ N(0, I)) for the whitened q(v_a) = N(m_a, R_a R_aᵀ), u_a = L v_a
+/// (`v_mean` column a, the lower triangle of `v_sqrt[a]`): the objective of
+/// stochastic variational training, exact here over all n points (and over q(x) for
+/// Gaussian inputs). `ridge` is the r of K_mm = k(Z, Z) + rI = LLᵀ.
 pub fn svgp_elbo<T: Scalar>(
     inputs: Inputs<'_, T>,
     targets: &DMatrix<T>,
     log_hyp: &DMatrix<T>,
     induce: &DMatrix<T>,
-    q_mean: &DMatrix<T>,
-    q_sqrt: &[DMatrix<T>],
+    v_mean: &DMatrix<T>,
+    v_sqrt: &[DMatrix<T>],
+    ridge: f64,
 ) -> Result<T> {
     check_data(inputs, targets, log_hyp, induce)?;
-    check_variational(log_hyp, induce, q_mean, q_sqrt)?;
+    check_variational(log_hyp, induce, v_mean, v_sqrt)?;
     let (n, m) = (inputs.mean().nrows(), induce.nrows());
     let mut total = T::zero();
-    for (a, lu) in q_sqrt.iter().enumerate() {
-        let t = data_stats(inputs, targets, log_hyp, induce, a)?;
-        let l = t.l.factor.l_dirty();
-        let lu = lu.lower_triangle();
-        // L⁻¹m and L⁻¹L_u.
-        let lm = l
-            .solve_lower_triangular(&q_mean.column(a).into_owned())
-            .ok_or_else(|| singular("K_mm"))?;
-        let llu = l
-            .solve_lower_triangular(&lu)
-            .ok_or_else(|| singular("K_mm"))?;
-        // Σ_i E(y_i − E_q f_i)² = yᵀy − 2gᵀL⁻¹m + (L⁻¹m)ᵀG(L⁻¹m) and
-        // Σ_i Var_q f_i = ψ₀ − tr G + tr((L⁻¹L_u)ᵀ G (L⁻¹L_u)).
-        let resid = t.yy - t.gy.dot(&lm) * T::cst(2.0) + lm.dot(&(&t.g * &lm));
-        let var = t.psi0 - t.g.trace() + (llu.transpose() * &t.g * &llu).trace();
+    for (a, r) in v_sqrt.iter().enumerate() {
+        let t = data_stats(inputs, targets, log_hyp, induce, a, ridge)?;
+        let r = r.lower_triangle();
+        let mv = v_mean.column(a).into_owned();
+        // Σ_i E(y_i − E_q f_i)² = yᵀy − 2gᵀm + mᵀGm and
+        // Σ_i Var_q f_i = ψ₀ − tr G + tr(Rᵀ G R).
+        let resid = t.yy - t.gy.dot(&mv) * T::cst(2.0) + mv.dot(&(&t.g * &mv));
+        let var = t.psi0 - t.g.trace() + (r.transpose() * &t.g * &r).trace();
         let expected =
             -(T::cst(n as f64 * LOG_2PI) + t.sn2.ln() * T::cst(n as f64) + (resid + var) / t.sn2)
                 * T::cst(0.5);
         let mut log_det_s = T::zero();
         for i in 0..m {
-            log_det_s += lu[(i, i)].abs().ln();
+            log_det_s += r[(i, i)].abs().ln();
         }
-        let kl = (llu.norm_squared() + lm.norm_squared() - T::cst(m as f64) + t.l.log_det()
-            - log_det_s * T::cst(2.0))
-            * T::cst(0.5);
+        let kl =
+            (r.norm_squared() + mv.norm_squared() - T::cst(m as f64) - log_det_s * T::cst(2.0))
+                * T::cst(0.5);
         total += expected - kl;
     }
     Ok(total)
@@ -347,6 +349,7 @@ pub fn svgp_elbo<T: Scalar>(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::models::posterior::FITC_RIDGE;
     use crate::models::training::neg_log_likelihood_generic;
     use num_dual::Dual64;
     use rand::rngs::StdRng;
@@ -372,16 +375,16 @@ mod tests {
         (x, y, hyp)
     }
 
-    /// With the training inputs as inducing inputs the collapsed bound is the exact
-    /// log marginal likelihood, computed here by the full GP's own code, up to the
-    /// ridge r on K_mm: the trace term is then ½σ⁻² r·tr(K(K + rI)⁻¹) ≤ ½σ⁻² r n, a
-    /// few 1e-5 relative at these noise levels.
+    /// With the training inputs as inducing inputs and no ridge on K_mm the collapsed
+    /// bound is the exact log marginal likelihood, computed here by the full GP's own
+    /// code (with the default ridge r the trace term ½σ⁻² r·tr(K(K + rI)⁻¹) would be a
+    /// few 1e-5 relative at these noise levels).
     #[test]
     fn inducing_at_the_data_gives_the_marginal_likelihood() {
         let mut rng = StdRng::seed_from_u64(11);
         for case in 0..4 {
             let (x, y, hyp) = data(&mut rng, 12 + 3 * case, 2, 2);
-            let bound = collapsed_bound(Inputs::Points(&x), &y, &hyp, &x).expect("bound");
+            let bound = collapsed_bound(Inputs::Points(&x), &y, &hyp, &x, 0.0).expect("bound");
             let exact: f64 = (0..2)
                 .map(|a| {
                     let theta: Vec<f64> = hyp.column(a).iter().copied().collect();
@@ -389,7 +392,7 @@ mod tests {
                 })
                 .sum();
             assert!(
-                (bound - exact).abs() <= 1e-4 * exact.abs().max(1.0),
+                (bound - exact).abs() <= 1e-9 * exact.abs().max(1.0),
                 "case {case}: {bound} vs {exact}"
             );
         }
@@ -433,15 +436,16 @@ mod tests {
                 )
             };
             let z = DMatrix::from_fn(5 + case, 3, |_, _| rng.random_range(-2.0..2.0));
-            let best = collapsed_bound(inputs, &y, &hyp, &z).expect("bound");
-            let (m, l) = optimal_q(inputs, &y, &hyp, &z).expect("q");
-            let at = svgp_elbo(inputs, &y, &hyp, &z, &m, &l).expect("elbo");
+            let best = collapsed_bound(inputs, &y, &hyp, &z, FITC_RIDGE).expect("bound");
+            let (m, l) = optimal_q(inputs, &y, &hyp, &z, FITC_RIDGE).expect("q");
+            let at = svgp_elbo(inputs, &y, &hyp, &z, &m, &l, FITC_RIDGE).expect("elbo");
             assert!(
                 (at - best).abs() <= 1e-9 * best.abs(),
                 "case {case}: {at} vs {best}"
             );
             let elbo = |md: &DMatrix<Dual64>, ld: &[DMatrix<Dual64>]| {
-                svgp_elbo(dual, &lift(&y), &lift(&hyp), &lift(&z), md, ld).expect("elbo")
+                svgp_elbo(dual, &lift(&y), &lift(&hyp), &lift(&z), md, ld, FITC_RIDGE)
+                    .expect("elbo")
             };
             let ld: Vec<DMatrix<Dual64>> = l.iter().map(lift).collect();
             for k in 0..m.len() {
@@ -469,7 +473,7 @@ mod tests {
                 }
             }
             let noisy_m = m.map(|v| v + rng.random_range(-0.2..0.2));
-            let worse = svgp_elbo(inputs, &y, &hyp, &z, &noisy_m, &l).expect("elbo");
+            let worse = svgp_elbo(inputs, &y, &hyp, &z, &noisy_m, &l, FITC_RIDGE).expect("elbo");
             assert!(worse < best, "case {case}");
         }
     }
@@ -494,12 +498,12 @@ mod tests {
             );
             let close = |a: f64, b: f64| (a - b).abs() <= 1e-10 * a.abs().max(1.0);
             let (bp, bg) = (
-                collapsed_bound(p, &y, &hyp, &z).expect("bound"),
-                collapsed_bound(g, &y, &hyp, &z).expect("bound"),
+                collapsed_bound(p, &y, &hyp, &z, FITC_RIDGE).expect("bound"),
+                collapsed_bound(g, &y, &hyp, &z, FITC_RIDGE).expect("bound"),
             );
             assert!(close(bp, bg), "case {case}: {bp} vs {bg}");
-            let (mp, lp) = optimal_q(p, &y, &hyp, &z).expect("q");
-            let (mg, lg) = optimal_q(g, &y, &hyp, &z).expect("q");
+            let (mp, lp) = optimal_q(p, &y, &hyp, &z, FITC_RIDGE).expect("q");
+            let (mg, lg) = optimal_q(g, &y, &hyp, &z, FITC_RIDGE).expect("q");
             assert!((&mp - &mg).amax() <= 1e-8 * mp.amax(), "case {case}");
             assert!(
                 (&lp[1] - &lg[1]).amax() <= 1e-8 * lp[1].amax(),
@@ -507,8 +511,8 @@ mod tests {
             );
             let m = mp.map(|v| v * 0.7);
             let (ep, eg) = (
-                svgp_elbo(p, &y, &hyp, &z, &m, &lp).expect("elbo"),
-                svgp_elbo(g, &y, &hyp, &z, &m, &lp).expect("elbo"),
+                svgp_elbo(p, &y, &hyp, &z, &m, &lp, FITC_RIDGE).expect("elbo"),
+                svgp_elbo(g, &y, &hyp, &z, &m, &lp, FITC_RIDGE).expect("elbo"),
             );
             assert!(close(ep, eg), "case {case}: {ep} vs {eg}");
         }
@@ -525,7 +529,7 @@ mod tests {
             let (x, y, hyp) = data(&mut rng, 15, 2, 2);
             let var = latent_var(&mut rng, 15, 2).map(|v| v * (1.0 + case as f64));
             let z = DMatrix::from_fn(5, 2, |_, _| rng.random_range(-2.0..2.0));
-            let (m, l) = optimal_q(Inputs::Points(&x), &y, &hyp, &z).expect("q");
+            let (m, l) = optimal_q(Inputs::Points(&x), &y, &hyp, &z, FITC_RIDGE).expect("q");
             let exact = svgp_elbo(
                 Inputs::Gaussian {
                     mean: &x,
@@ -536,6 +540,7 @@ mod tests {
                 &z,
                 &m,
                 &l,
+                FITC_RIDGE,
             )
             .expect("elbo");
             let samples: Vec<f64> = (0..4000)
@@ -543,7 +548,7 @@ mod tests {
                     let xs = DMatrix::from_fn(15, 2, |i, k| {
                         x[(i, k)] + var[(i, k)].sqrt() * rng.sample::<f64, _>(StandardNormal)
                     });
-                    svgp_elbo(Inputs::Points(&xs), &y, &hyp, &z, &m, &l).expect("elbo")
+                    svgp_elbo(Inputs::Points(&xs), &y, &hyp, &z, &m, &l, FITC_RIDGE).expect("elbo")
                 })
                 .collect();
             let n = samples.len() as f64;
@@ -563,23 +568,23 @@ mod tests {
         let (x, y, hyp) = data(&mut rng, 10, 2, 1);
         let z = DMatrix::from_fn(3, 1, |i, _| i as f64);
         assert!(matches!(
-            collapsed_bound(Inputs::Points(&x), &y, &hyp, &z),
+            collapsed_bound(Inputs::Points(&x), &y, &hyp, &z, FITC_RIDGE),
             Err(Error::DimensionMismatch { .. })
         ));
         let z = DMatrix::from_fn(3, 2, |i, k| (i + k) as f64);
-        let (m, mut l) = optimal_q(Inputs::Points(&x), &y, &hyp, &z).expect("q");
+        let (m, mut l) = optimal_q(Inputs::Points(&x), &y, &hyp, &z, FITC_RIDGE).expect("q");
         let negative = DMatrix::from_element(10, 2, -0.1);
         let bad = Inputs::Gaussian {
             mean: &x,
             var: &negative,
         };
         assert!(matches!(
-            collapsed_bound(bad, &y, &hyp, &z),
+            collapsed_bound(bad, &y, &hyp, &z, FITC_RIDGE),
             Err(Error::InvalidArgument { .. })
         ));
         l[0][(1, 1)] = 0.0;
         assert!(matches!(
-            svgp_elbo(Inputs::Points(&x), &y, &hyp, &z, &m, &l),
+            svgp_elbo(Inputs::Points(&x), &y, &hyp, &z, &m, &l, FITC_RIDGE),
             Err(Error::InvalidArgument { .. })
         ));
     }

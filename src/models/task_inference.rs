@@ -54,7 +54,7 @@ pub struct TaskBelief {
     /// The latent variances v (H).
     pub var: DVector<f64>,
     /// The task's evidence lower bound at the belief (up to the model's constant
-    /// KL(q(u) ‖ p(u))).
+    /// KL(q(u) ‖ p(u)) = KL(q(v) ‖ N(0, I))).
     pub elbo: f64,
     /// L-BFGS iterations (0 without transitions: the prior).
     pub iterations: u64,
@@ -150,7 +150,13 @@ impl Objective for TaskObjective<'_> {
 
 fn task_objective<'a>(model: &'a Svgp, rows: &'a TaskRows) -> Result<TaskObjective<'a>> {
     let data = model.data();
-    let post = svgp_posterior(&data.log_hyp, &data.induce, &data.q_mean, &data.q_sqrt)?;
+    let post = svgp_posterior(
+        &data.log_hyp,
+        &data.induce,
+        &data.v_mean,
+        &data.v_sqrt,
+        data.ridge,
+    )?;
     let VarianceTerm::Model(w) = post.summary.variance else {
         return Err(Error::invalid(
             "task inference",
@@ -198,10 +204,10 @@ pub fn infer_task(
             x.ncols(),
         ));
     }
-    if y.ncols() != data.q_mean.ncols() {
+    if y.ncols() != data.v_mean.ncols() {
         return Err(Error::dims(
             "task targets (columns = E)",
-            data.q_mean.ncols(),
+            data.v_mean.ncols(),
             y.ncols(),
         ));
     }
@@ -257,8 +263,8 @@ mod tests {
             _ => rng.random_range(-2.5..-1.5),
         });
         let z = DMatrix::from_fn(m, d + h, |_, _| rng.random_range(-1.5..1.5));
-        let q_mean = DMatrix::from_fn(m, e, |_, _| rng.random_range(-1.0..1.0));
-        let q_sqrt = (0..e)
+        let v_mean = DMatrix::from_fn(m, e, |_, _| rng.random_range(-1.0..1.0));
+        let v_sqrt = (0..e)
             .map(|_| {
                 DMatrix::from_fn(m, m, |i, j| match i.cmp(&j) {
                     std::cmp::Ordering::Less => 0.0,
@@ -267,7 +273,7 @@ mod tests {
                 })
             })
             .collect();
-        let model = Svgp::new(hyp, z, q_mean, q_sqrt).expect("svgp");
+        let model = Svgp::new(hyp, z, v_mean, v_sqrt).expect("svgp");
         let x = DMatrix::<f64>::from_fn(n, d, |_, _| rng.random_range(-2.0..2.0));
         let y = DMatrix::from_fn(n, e, |i, a| {
             (x[(i, a)]).sin() + 0.1 * rng.random_range(-1.0..1.0)
@@ -288,7 +294,7 @@ mod tests {
                 let dual = |m: &DMatrix<f64>| m.map(Dual64::from);
                 let task = vec![0; x.nrows()];
                 let (mean, variance) = task_inputs(&dual(&x), &task, mu, var).expect("inputs");
-                let q_sqrt: Vec<_> = data.q_sqrt.iter().map(dual).collect();
+                let v_sqrt: Vec<_> = data.v_sqrt.iter().map(dual).collect();
                 svgp_elbo(
                     Inputs::Gaussian {
                         mean: &mean,
@@ -297,8 +303,9 @@ mod tests {
                     &dual(&y),
                     &dual(&data.log_hyp),
                     &dual(&data.induce),
-                    &dual(&data.q_mean),
-                    &q_sqrt,
+                    &dual(&data.v_mean),
+                    &v_sqrt,
+                    data.ridge,
                 )
                 .expect("elbo")
                     - kl_to_standard_normal(mu, var).expect("kl")
