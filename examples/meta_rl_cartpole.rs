@@ -24,20 +24,17 @@
 //! Run: `cargo run --release --example meta_rl_cartpole [-- --seed 2 --report meta.json]`.
 
 use clap::Parser;
-use nalgebra::DVector;
 use propel::costs::TrigSaturatingCost;
 use propel::env::CartPole;
 use propel::graph::{PilcoLayout, Strategy, latent_task_graph};
 use propel::learning::{
     Algorithm, GpMpc, GpMpcConfig, RecedingHorizon, Runner, Scenario, Silent, StateConstraints,
-    Transitions, shift_blocks,
+    Transitions, first_action, shift_blocks,
 };
 use propel::models::Svgp;
-use propel::models::latent_training::{LatentTaskOptions, train_latent_tasks};
+use propel::models::latent_training::{LatentTaskFit, LatentTaskOptions, train_latent_tasks};
 use propel::models::task_inference::{TaskBelief, infer_task};
-use propel::node::{Evaluate, Node};
 use propel::optim::MinimizeOptions;
-use propel::policies::{OpenLoop, Squashed};
 use rand::SeedableRng;
 use rand::rngs::StdRng;
 use serde::{Deserialize, Serialize};
@@ -92,6 +89,9 @@ struct Args {
     /// Latent dimension H.
     #[arg(long, default_value_t = 2)]
     latent: usize,
+    /// L-BFGS iterations of a re-plan with the meta-model (GP-MPC's 20 unless set).
+    #[arg(long)]
+    meta_replan_iterations: Option<u64>,
     /// Inducing inputs M of the meta-model.
     #[arg(long, default_value_t = 100)]
     inducing: usize,
@@ -107,17 +107,17 @@ struct Settings {
     max_trials: usize,
     model: LatentTaskOptions,
     mpc: GpMpcConfig,
+    /// GP-MPC's settings as the meta-model's planner uses them.
+    meta_mpc: GpMpcConfig,
     inference: MinimizeOptions,
 }
 
 /// The meta-model and how its training went.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 struct MetaModel {
-    model: Svgp,
+    fit: LatentTaskFit,
     transitions: usize,
     training_seconds: f64,
-    iterations: u64,
-    bound: f64,
 }
 
 /// One held-out task with the meta-model: the trials' episodes and q(h) update times.
@@ -147,14 +147,11 @@ fn meta_train(tasks: &[(f64, f64)], s: &Settings, seed: u64, out: &Path) -> Res<
     let (x, y) = all.model_data(&PilcoLayout::cart_pole())?;
     let clock = Instant::now();
     let fit = train_latent_tasks(&x, &task, &y, tasks.len(), &s.model)?;
-    let training_seconds = clock.elapsed().as_secs_f64();
-    let (iterations, bound, transitions) = (fit.iterations, fit.bound, task.len());
+    let (transitions, training_seconds) = (task.len(), clock.elapsed().as_secs_f64());
     Ok(MetaModel {
-        model: fit.model,
+        fit,
         transitions,
         training_seconds,
-        iterations,
-        bound,
     })
 }
 
@@ -163,26 +160,12 @@ fn meta_train(tasks: &[(f64, f64)], s: &Settings, seed: u64, out: &Path) -> Res<
 /// [x, h] from the belief N(obs, noise²) × q(h).
 fn meta_task(model: &Svgp, scenario: &Task, s: &Settings, rng: &mut StdRng) -> Res<MetaRun> {
     let h = s.model.latent_dim;
-    let inner = OpenLoop::new(scenario.layout.policy_inputs.len(), DVector::zeros(1))?;
-    let actions = Squashed::new(inner, scenario.max_u.clone())?;
+    let actions = scenario.open_loop_actions()?;
     let cost = scenario.cost.with_unscored_states(h)?;
     let mut g = latent_task_graph(&scenario.layout, h, actions.clone(), model.clone(), cost)?;
-    g.mark_per_step("policy", s.mpc.horizon)?;
+    g.mark_per_step("policy", s.meta_mpc.horizon)?;
     let plan = g.compile(&[Strategy::Exact])?;
-    let first_options = MinimizeOptions {
-        max_iterations: s.mpc.first_iterations,
-        ..s.mpc.replan.clone()
-    };
-    let first = RecedingHorizon {
-        plan: &plan,
-        horizon: s.mpc.horizon,
-        objective: &StateConstraints::None,
-        options: &first_options,
-    };
-    let replan = RecedingHorizon {
-        options: &s.mpc.replan,
-        ..first
-    };
+    let first_options = s.meta_mpc.first_options();
     let (mut seen, mut belief, mut run) = (
         Transitions::default(),
         TaskBelief::prior(h),
@@ -191,7 +174,11 @@ fn meta_task(model: &Svgp, scenario: &Task, s: &Settings, rng: &mut StdRng) -> R
     for trial in 0..s.max_trials {
         let (mut warm, mut last) = (plan.params().to_vec(), None::<(Vec<f64>, Vec<f64>)>);
         let episode = scenario.run_episode(rng, &mut Transitions::default(), |obs, _| {
-            let planner = if last.is_none() { &first } else { &replan };
+            let options = if last.is_none() {
+                &first_options
+            } else {
+                &s.meta_mpc.replan
+            };
             if let Some((x, u)) = last.take() {
                 seen.push(x, u, obs.to_vec());
                 let (inputs, targets) = seen.model_data(&scenario.layout)?;
@@ -202,15 +189,20 @@ fn meta_task(model: &Svgp, scenario: &Task, s: &Settings, rng: &mut StdRng) -> R
             let x = scenario
                 .measured_belief(obs)?
                 .with_independent(&belief.gaussian()?);
+            let (horizon, objective) = (s.meta_mpc.horizon, &StateConstraints::None);
+            let planner = RecedingHorizon {
+                plan: &plan,
+                horizon,
+                objective,
+                options,
+            };
             let clock = Instant::now();
             let theta = planner.replan(&x, warm.clone())?.x;
             run.replan_seconds.push(clock.elapsed().as_secs_f64());
             warm = shift_blocks(&theta, 1)?;
-            let u = actions
-                .evaluate_with(&theta[..1], &DVector::zeros(actions.input_dim()))?
-                .mean;
-            last = Some((obs.to_vec(), u.as_slice().to_vec()));
-            Ok(u.as_slice().to_vec())
+            let u = first_action(&actions, &theta)?;
+            last = Some((obs.to_vec(), u.clone()));
+            Ok(u)
         })?;
         run.trial_costs.push(episode.real_cost());
         run.latent.push(belief.clone());
@@ -264,6 +256,7 @@ fn main() -> Res<()> {
             ..Default::default()
         },
         mpc: GpMpcConfig::default(),
+        meta_mpc: GpMpcConfig::default(),
         // The task ELBO is of order 10²: a gain below 1e-4 moves μ_h in its fourth
         // digit, and a tolerance of 1e-6 tripled the line searches (seed 1's model,
         // 1–80 transitions: 8–24 ms per update against 8–113 ms).
@@ -290,6 +283,10 @@ fn main() -> Res<()> {
         }
         false => (&TRAINING[..], &HELD_OUT[..]),
     };
+    s.meta_mpc = s.mpc.clone();
+    if let Some(iterations) = args.meta_replan_iterations {
+        s.meta_mpc.replan.max_iterations = iterations;
+    }
     let meta: MetaModel = cached(&out.join("meta-model.json"), || {
         meta_train(training, &s, args.seed, &out)
     })?;
@@ -298,14 +295,14 @@ fn main() -> Res<()> {
         "meta-model: {} inducing inputs over [x, u, h] from {} transitions of {} tasks; \
          data and training {meta_training_seconds:.0} s, of which the SVGP's training {:.1} s \
          ({} L-BFGS iterations, bound {:.1})",
-        meta.model.data().induce.nrows(),
+        meta.fit.model.data().induce.nrows(),
         meta.transitions,
         training.len(),
         meta.training_seconds,
-        meta.iterations,
-        meta.bound
+        meta.fit.iterations,
+        meta.fit.bound
     );
-    let model = meta.model.clone();
+    let model = meta.fit.model.clone();
     let trial_seconds = 4.0;
     let mut rows = Vec::new();
     println!(

@@ -12,16 +12,15 @@
 
 use super::{
     Algorithm, BoundPenalty, DynamicsModel, ModelChoice, Observer, RESTARTED, RecedingHorizon,
-    Scenario, SearchOutcome, StateConstraints, Transitions, Trial, shift_blocks,
+    Scenario, SearchOutcome, StateConstraints, Transitions, Trial, first_action, shift_blocks,
 };
 use crate::belief::Gaussian;
 use crate::env::Dynamics;
 use crate::error::{Error, Result};
 use crate::graph::{BeliefObjective, Plan, Strategy, pilco_graph};
 use crate::models::TrainingOptions;
-use crate::node::{Evaluate, ExactMoments, Node};
+use crate::node::{Evaluate, ExactMoments};
 use crate::optim::MinimizeOptions;
-use crate::policies::{OpenLoop, Squashed};
 use nalgebra::{DMatrix, DVector};
 use rand::rngs::StdRng;
 use serde::{Deserialize, Serialize};
@@ -117,6 +116,15 @@ impl GpMpcConfig {
         }
     }
 
+    /// L-BFGS settings of a trial's first plan: [`replan`](Self::replan)'s with
+    /// [`first_iterations`](Self::first_iterations).
+    pub fn first_options(&self) -> MinimizeOptions {
+        MinimizeOptions {
+            max_iterations: self.first_iterations,
+            ..self.replan.clone()
+        }
+    }
+
     fn model_choice(&self) -> ModelChoice<'_> {
         ModelChoice {
             family: super::ModelFamily::Gp,
@@ -166,27 +174,17 @@ where
         }
     }
 
-    /// The squashed open-loop action (at zero) in the scenario's bounds.
-    fn actions(&self) -> Result<Squashed<OpenLoop>> {
-        let inputs = self.scenario.layout.policy_inputs.len();
-        let block = self.scenario.max_u.len();
-        Squashed::new(
-            OpenLoop::new(inputs, DVector::zeros(block))?,
-            self.scenario.max_u.clone(),
-        )
-    }
-
     /// The planning plan on `model`: the PILCO step with the action sequence marked
     /// per step; under `ZeroVar` the dynamics are the GP's posterior mean.
     fn plan(&self, model: DynamicsModel) -> Result<Plan> {
         let (layout, cost) = (&self.scenario.layout, self.scenario.cost.clone());
         let mut g = match self.config.variant {
             MpcVariant::Var | MpcVariant::Mean => {
-                pilco_graph(layout, self.actions()?, model, cost)?
+                pilco_graph(layout, self.scenario.open_loop_actions()?, model, cost)?
             }
             MpcVariant::ZeroVar => {
                 let mean = model.posterior_mean()?;
-                pilco_graph(layout, self.actions()?, mean, cost)?
+                pilco_graph(layout, self.scenario.open_loop_actions()?, mean, cost)?
             }
         };
         g.mark_per_step("policy", self.config.horizon)?;
@@ -241,11 +239,8 @@ where
         let plan = self.plan(model.clone())?;
         let objective = self.config.constraints()?;
         let block = scenario.max_u.len();
-        let actions = self.actions()?;
-        let first_options = MinimizeOptions {
-            max_iterations: self.config.first_iterations,
-            ..self.config.replan.clone()
-        };
+        let actions = self.scenario.open_loop_actions()?;
+        let first_options = self.config.first_options();
         let mut controller = Controller {
             warm: match self.state.first_plan.len() == plan.params().len() {
                 true => self.state.first_plan.clone(),
@@ -287,8 +282,7 @@ where
             };
             let theta = controller.step(&planner, &x, observer, clock)?;
             // The open-loop action reads no state: any point of its input size.
-            let u = actions.evaluate_with(&theta[..block], &DVector::zeros(actions.input_dim()))?;
-            let u = u.mean.as_slice().to_vec();
+            let u = first_action(&actions, &theta)?;
             controller.last = Some((obs.to_vec(), u.clone()));
             Ok(u)
         });

@@ -22,7 +22,9 @@
 use crate::belief::Gaussian;
 use crate::error::{Error, Result};
 use crate::graph::{BeliefObjective, ObjectiveRollout, Plan};
+use crate::node::Evaluate;
 use crate::optim::{MinimizeOptions, Minimum, Objective, minimize};
+use nalgebra::DVector;
 
 /// What [`RecedingHorizon::replan`] appends to the termination of a plan found from
 /// the plan's own θ after the warm start could not move.
@@ -108,6 +110,23 @@ pub fn shift_blocks(theta: &[f64], block: usize) -> Result<Vec<f64>> {
     let mut next = theta[block..].to_vec();
     next.extend_from_slice(&theta[theta.len() - block..]);
     Ok(next)
+}
+
+/// The action a receding-horizon controller applies: the open-loop `actions` (a
+/// policy whose parameters are one step's action block, e.g.
+/// [`Scenario::open_loop_actions`](super::Scenario::open_loop_actions)) at θ's first
+/// block.
+pub fn first_action<P: Evaluate>(actions: &P, theta: &[f64]) -> Result<Vec<f64>> {
+    let block = actions.params().len();
+    let Some(first) = theta.get(..block) else {
+        return Err(Error::dims(
+            "action sequence (at least one block)",
+            block,
+            theta.len(),
+        ));
+    };
+    let u = actions.evaluate_with(first, &DVector::zeros(actions.input_dim()))?;
+    Ok(u.mean.as_slice().to_vec())
 }
 
 /// The planning objective as L-BFGS sees it.

@@ -6,6 +6,7 @@ use crate::costs::TrigSaturatingCost;
 use crate::env::{CartDoublePendulum, CartPole, DoublePendulum, OdeSystem, Pendulum};
 use crate::error::Result;
 use crate::graph::PilcoLayout;
+use crate::policies::{OpenLoop, Squashed};
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
@@ -43,6 +44,16 @@ fn default_basis_functions() -> usize {
 }
 
 impl<D, C> Scenario<D, C> {
+    /// The squashed open-loop action (at zero) in the scenario's bounds: the
+    /// per-step action block of receding-horizon planning (GP-MPC, meta-RL).
+    pub fn open_loop_actions(&self) -> Result<Squashed<OpenLoop>> {
+        let inputs = self.layout.policy_inputs.len();
+        Squashed::new(
+            OpenLoop::new(inputs, DVector::zeros(self.max_u.len()))?,
+            self.max_u.clone(),
+        )
+    }
+
     /// What an observation says of the state: N(obs, the measurement noise's
     /// variance), the belief a re-plan starts from.
     pub fn measured_belief(&self, obs: &[f64]) -> Result<Gaussian> {

@@ -94,8 +94,9 @@ impl Default for LatentTaskOptions {
     }
 }
 
-/// A trained latent-task model.
-#[derive(Debug, Clone)]
+/// A trained latent-task model (serialisable, to be kept with the data it was
+/// trained on).
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct LatentTaskFit {
     /// The SVGP over [x, h] with the trained hyper-parameters and inducing inputs and
     /// the optimal q(u).
