@@ -89,7 +89,9 @@ struct Args {
     /// Latent dimension H.
     #[arg(long, default_value_t = 2)]
     latent: usize,
-    /// L-BFGS iterations of a re-plan with the meta-model (GP-MPC's 20 unless set).
+    /// L-BFGS iterations of a re-plan with the meta-model (GP-MPC's 20 unless set;
+    /// 40 solved 19 of the 24 held-out poles of seeds 1–6 in the first trial, as 20
+    /// did in one run and 17 in another).
     #[arg(long)]
     meta_replan_iterations: Option<u64>,
     /// Inducing inputs M of the meta-model.

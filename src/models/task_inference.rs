@@ -33,7 +33,6 @@
 
 use super::latent_tasks::kl_to_standard_normal;
 use super::moment_matching::VarianceTerm;
-use super::posterior::svgp_posterior;
 use super::svgp::Svgp;
 use super::task_statistics::{
     Beliefs, KnownPart, LatentPart, OutputKernel, PsiAdjoint, TaskGradient, TaskRows, psi_reverse,
@@ -150,14 +149,8 @@ impl Objective for TaskObjective<'_> {
 
 fn task_objective<'a>(model: &'a Svgp, rows: &'a TaskRows) -> Result<TaskObjective<'a>> {
     let data = model.data();
-    let post = svgp_posterior(
-        &data.log_hyp,
-        &data.induce,
-        &data.v_mean,
-        &data.v_sqrt,
-        data.ridge,
-    )?;
-    let VarianceTerm::Model(w) = post.summary.variance else {
+    let summary = model.summary();
+    let VarianceTerm::Model(w) = &summary.variance else {
         return Err(Error::invalid(
             "task inference",
             "the SVGP's posterior has no variance term",
@@ -170,7 +163,7 @@ fn task_objective<'a>(model: &'a Svgp, rows: &'a TaskRows) -> Result<TaskObjecti
             OutputTerm {
                 known: KnownPart::new(rows, &kernel, &data.induce, a),
                 kernel,
-                beta: post.summary.beta[a].clone(),
+                beta: summary.beta[a].clone(),
                 w: w[a].clone(),
                 sn2: (2.0 * data.log_hyp[(sn_row, a)]).exp(),
                 yy: rows.yy(a),
