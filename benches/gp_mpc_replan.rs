@@ -68,6 +68,7 @@ fn replan(c: &mut Criterion) {
             horizon: config.horizon,
             objective: &constraints,
             options: &config.replan,
+            random_starts: config.random_starts,
         };
         group.bench_with_input(BenchmarkId::new("objective", n), &n, |b, _| {
             b.iter(|| black_box(planner.predict(&warm, &x0).expect("objective")))

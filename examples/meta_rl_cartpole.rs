@@ -94,6 +94,12 @@ struct Args {
     /// did in one run and 17 in another).
     #[arg(long)]
     meta_replan_iterations: Option<u64>,
+    /// Random starts of a meta-model re-plan that neither the shifted plan nor zero
+    /// actions move (GP-MPC alone uses none). Seeds 1–6 solved 18 of 24 held-out
+    /// poles in the first trial with 4 and every pole within two trials; with none,
+    /// seed 5's pole (0.7 m, 0.5 kg) stayed at rest for three trials.
+    #[arg(long, default_value_t = 4)]
+    meta_random_starts: usize,
     /// Inducing inputs M of the meta-model.
     #[arg(long, default_value_t = 100)]
     inducing: usize,
@@ -197,6 +203,7 @@ fn meta_task(model: &Svgp, scenario: &Task, s: &Settings, rng: &mut StdRng) -> R
                 horizon,
                 objective,
                 options,
+                random_starts: s.meta_mpc.random_starts,
             };
             let clock = Instant::now();
             let theta = planner.replan(&x, warm.clone())?.x;
@@ -285,7 +292,10 @@ fn main() -> Res<()> {
         }
         false => (&TRAINING[..], &HELD_OUT[..]),
     };
-    s.meta_mpc = s.mpc.clone();
+    s.meta_mpc = GpMpcConfig {
+        random_starts: args.meta_random_starts,
+        ..s.mpc.clone()
+    };
     if let Some(iterations) = args.meta_replan_iterations {
         s.meta_mpc.replan.max_iterations = iterations;
     }

@@ -8,8 +8,8 @@ use propel::env::CartPole;
 use propel::graph::{Strategy, pilco_graph};
 use propel::learning::{
     BoundPenalty, DynamicsModel, GpMpc, GpMpcConfig, MpcVariant, Observer, Pilco, PilcoConfig,
-    PolicySearch, RESTARTED, RecedingHorizon, Runner, Scenario, Silent, StateBound,
-    StateConstraints, Transitions, Trial,
+    PolicySearch, RANDOM_RESTARTED, RESTARTED, RecedingHorizon, Runner, Scenario, Silent,
+    StateBound, StateConstraints, Transitions, Trial,
 };
 use propel::models::Gp;
 use propel::optim::MinimizeOptions;
@@ -234,6 +234,7 @@ fn gp_mpc_objective_gradient_matches_finite_differences() {
             horizon: h,
             objective: &objective,
             options: &options,
+            random_starts: 0,
         };
         let r = planner.predict(&theta, &x0).expect("rollout");
         assert!(
@@ -382,6 +383,7 @@ fn policy_search_adds_the_constraint_penalty_to_j() {
             horizon: h,
             objective: &constraints,
             options: &options,
+            random_starts: 0,
         };
         let r = planner.predict(&found.best.x, &x0).expect("rollout");
         let want = if penalised { r.value } else { r.rollout.value };
@@ -411,12 +413,55 @@ fn a_saturated_warm_start_is_replanned_from_zero_actions() {
         horizon: h,
         objective: &StateConstraints::None,
         options: &options,
+        random_starts: 0,
     };
     let saturated = vec![std::f64::consts::FRAC_PI_2; h];
     let at_warm = planner.predict(&saturated, &x0).expect("rollout").value;
     let found = planner.replan(&x0, saturated).expect("re-plan");
     assert!(
         found.termination.ends_with(RESTARTED),
+        "{}",
+        found.termination
+    );
+    assert!(
+        found.value < at_warm - 1e-3,
+        "{} against {at_warm}",
+        found.value
+    );
+}
+
+/// Where the plan's own θ is as flat as the warm start (here both saturated), the
+/// re-plan tries its random starts and keeps the better plan they find; without
+/// random starts it stays where it started.
+#[test]
+fn a_replan_flat_from_every_start_tries_random_starts() {
+    let h = 4;
+    let (mut plan, scenario) = mpc_plan(h);
+    let x0 = scenario.system.initial.clone();
+    let saturated = vec![std::f64::consts::FRAC_PI_2; h];
+    plan.set_params(&saturated).expect("params");
+    let options = MinimizeOptions {
+        max_iterations: 30,
+        ..MinimizeOptions::default()
+    };
+    let planner = |random_starts| RecedingHorizon {
+        plan: &plan,
+        horizon: h,
+        objective: &StateConstraints::None,
+        options: &options,
+        random_starts,
+    };
+    let at_warm = planner(0).predict(&saturated, &x0).expect("rollout").value;
+    let stuck = planner(0).replan(&x0, saturated.clone()).expect("re-plan");
+    assert!(
+        (stuck.value - at_warm).abs() < 1e-9 && !stuck.termination.ends_with(RANDOM_RESTARTED),
+        "{} against {at_warm}: {}",
+        stuck.value,
+        stuck.termination
+    );
+    let found = planner(4).replan(&x0, saturated).expect("re-plan");
+    assert!(
+        found.termination.ends_with(RANDOM_RESTARTED),
         "{}",
         found.termination
     );

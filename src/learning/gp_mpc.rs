@@ -11,8 +11,9 @@
 //! The variants ([`MpcVariant`]) are configuration of this one program.
 
 use super::{
-    Algorithm, BoundPenalty, DynamicsModel, ModelChoice, Observer, RESTARTED, RecedingHorizon,
-    Scenario, SearchOutcome, StateConstraints, Transitions, Trial, first_action, shift_blocks,
+    Algorithm, BoundPenalty, DynamicsModel, ModelChoice, Observer, RANDOM_RESTARTED, RESTARTED,
+    RecedingHorizon, Scenario, SearchOutcome, StateConstraints, Transitions, Trial, first_action,
+    shift_blocks,
 };
 use crate::belief::Gaussian;
 use crate::env::Dynamics;
@@ -69,6 +70,12 @@ pub struct GpMpcConfig {
     /// before the trial. FITC models are never conditioned.
     #[serde(default)]
     pub condition_within_trial: bool,
+    /// Random starts of a re-plan that neither the shifted warm start nor zero
+    /// actions can move ([`RecedingHorizon::random_starts`]); 0 (the default) for
+    /// none: GP-MPC's measured figures were taken without, and on the cart-pole the
+    /// zero-action restart was enough for it, whose first trial is random.
+    #[serde(default)]
+    pub random_starts: usize,
 }
 
 impl Default for GpMpcConfig {
@@ -101,6 +108,7 @@ impl Default for GpMpcConfig {
             inducing: 300,
             model_training: TrainingOptions::default(),
             condition_within_trial: false,
+            random_starts: 0,
         }
     }
 }
@@ -253,6 +261,7 @@ where
             first: None,
             best: f64::INFINITY,
             restarted: 0,
+            randomly_restarted: 0,
             model,
             last: None,
         };
@@ -279,6 +288,7 @@ where
                 horizon: this.config.horizon,
                 objective: &objective,
                 options,
+                random_starts: this.config.random_starts,
             };
             let theta = controller.step(&planner, &x, observer, clock)?;
             // The open-loop action reads no state: any point of its input size.
@@ -295,6 +305,13 @@ where
                 controller.restarted
             ));
         }
+        if controller.randomly_restarted > 0 {
+            controller.notes.push(format!(
+                "{} re-plans could not move from the shifted plan nor from zero actions \
+                 and were re-planned from a random start",
+                controller.randomly_restarted
+            ));
+        }
         let (theta, x0) = controller.first.take().ok_or_else(|| Error::Optimisation {
             reason: "the trial had no control step".into(),
         })?;
@@ -303,6 +320,7 @@ where
             horizon: self.config.horizon,
             objective: &objective,
             options: &first_options,
+            random_starts: self.config.random_starts,
         };
         let predicted = planner.predict(&theta.x, &x0)?;
         self.state.first_plan = theta.x.clone();
@@ -353,6 +371,8 @@ struct Controller {
     best: f64,
     /// Re-plans whose warm start could not move, re-planned from zero actions.
     restarted: usize,
+    /// Re-plans that moved from neither, re-planned from a random start.
+    randomly_restarted: usize,
     /// The model the current plan was compiled on.
     model: DynamicsModel,
     /// The last observation and the action applied there.
@@ -409,6 +429,9 @@ impl Controller {
                 self.iterations += m.iterations;
                 if m.termination.ends_with(RESTARTED) {
                     self.restarted += 1;
+                }
+                if m.termination.ends_with(RANDOM_RESTARTED) {
+                    self.randomly_restarted += 1;
                 }
                 self.best = self.best.min(m.value);
                 observer.evaluation(m.value, self.best);

@@ -54,7 +54,9 @@ pub use pilco::{Pilco, PilcoConfig, PilcoState};
 pub use policy_search::{PolicySearch, SearchOutcome};
 pub use random_search::{RandomSearch, RandomSearchState};
 pub use rbf_policy_space::RbfPolicySpace;
-pub use receding_horizon::{RESTARTED, RecedingHorizon, first_action, shift_blocks};
+pub use receding_horizon::{
+    RANDOM_RESTARTED, RESTARTED, RecedingHorizon, first_action, shift_blocks,
+};
 pub use report::{RunReport, Trial, TrialSummary};
 pub use runner::{CHECKPOINT, CHECKPOINT_FORMAT, Checkpoint, PREVIOUS_CHECKPOINT, Runner};
 pub use scenario::Scenario;

@@ -25,10 +25,21 @@ use crate::graph::{BeliefObjective, ObjectiveRollout, Plan};
 use crate::node::Evaluate;
 use crate::optim::{MinimizeOptions, Minimum, Objective, minimize};
 use nalgebra::DVector;
+use rand::SeedableRng;
+use rand::rngs::StdRng;
+use rand_distr::{Distribution, StandardNormal};
 
 /// What [`RecedingHorizon::replan`] appends to the termination of a plan found from
 /// the plan's own θ after the warm start could not move.
 pub const RESTARTED: &str = "; re-planned from the plan's own θ";
+
+/// What [`RecedingHorizon::replan`] appends to the termination of a plan found from a
+/// random start after every other start was flat.
+pub const RANDOM_RESTARTED: &str = "; re-planned from a random θ";
+
+/// The seed of the random starts: every re-plan draws the same ones, so a re-plan
+/// is a function of its belief and warm start alone.
+const RANDOM_START_SEED: u64 = 0x5eed;
 
 /// Plans an open-loop action sequence on a compiled plan (see the module docs).
 #[derive(Clone, Copy)]
@@ -41,6 +52,9 @@ pub struct RecedingHorizon<'a, O: ?Sized> {
     pub objective: &'a O,
     /// L-BFGS settings of one re-plan.
     pub options: &'a MinimizeOptions,
+    /// Random starts tried when neither the warm start nor the plan's own θ moves
+    /// (see [`RecedingHorizon::replan`]); 0 for none.
+    pub random_starts: usize,
 }
 
 impl<O: BeliefObjective + ?Sized> RecedingHorizon<'_, O> {
@@ -55,6 +69,16 @@ impl<O: BeliefObjective + ?Sized> RecedingHorizon<'_, O> {
     /// after step. Before this rule, GP-MPC drove the cart off at full force (2–46
     /// m, 25–37 of 40 steps saturated) in 8 of 75 cart-pole learning trials on seeds
     /// 1–5, with the track bound and without.
+    ///
+    /// When the plan's own θ cannot move either, the re-plan tries `random_starts`
+    /// action sequences with every parameter drawn from N(0, 1) (for squashed
+    /// actions u = u_max sin v, spread over the whole action range; the same draws at
+    /// every re-plan), and keeps the best plan, with [`RANDOM_RESTARTED`] appended
+    /// if a random start gave it. This is the other flat start: at rest with the
+    /// pole hanging, zero actions over a short horizon predict no swing-up that any
+    /// small change of the actions improves, and the re-plans stop where they start
+    /// step after step (the meta-RL program's held-out pole (0.7 m, 0.5 kg) stayed
+    /// at rest for three trials of seed 5 until the rule was added).
     pub fn replan(&self, x: &Gaussian, warm: Vec<f64>) -> Result<Minimum> {
         let own = self.plan.params();
         if warm.len() != own.len() {
@@ -67,20 +91,40 @@ impl<O: BeliefObjective + ?Sized> RecedingHorizon<'_, O> {
         let objective = PlanObjective { planner: self, x };
         let stuck = |m: &Minimum| m.iterations <= 1;
         let found = minimize(&objective, warm.clone(), self.options);
-        match found {
-            Ok(m) if !stuck(&m) || warm.as_slice() == own => Ok(m),
+        let best = match found {
+            Ok(m) if !stuck(&m) || warm.as_slice() == own => m,
             first => {
                 let fresh = minimize(&objective, own.to_vec(), self.options);
-                Ok(match (first, fresh) {
+                match (first, fresh) {
                     (Ok(m), Ok(f)) if m.value <= f.value => m,
                     (_, Ok(mut f)) => {
                         f.termination.push_str(RESTARTED);
                         f
                     }
                     (first, Err(_)) => first?,
+                }
+            }
+        };
+        if !stuck(&best) {
+            return Ok(best);
+        }
+        let mut rng = StdRng::seed_from_u64(RANDOM_START_SEED);
+        let mut best = best;
+        for _ in 0..self.random_starts {
+            let start: Vec<f64> = (0..own.len())
+                .map(|_| {
+                    let z: f64 = StandardNormal.sample(&mut rng);
+                    z
                 })
+                .collect();
+            if let Ok(mut m) = minimize(&objective, start, self.options)
+                && m.value < best.value
+            {
+                m.termination.push_str(RANDOM_RESTARTED);
+                best = m;
             }
         }
+        Ok(best)
     }
 
     /// The rollout of θ from `x`: the predicted beliefs, J and the objective's terms.
