@@ -136,6 +136,12 @@ struct MetaRun {
     inference_seconds: Vec<f64>,
     replan_seconds: Vec<f64>,
     latent: Vec<TaskBelief>,
+    /// Re-plans that failed (the shifted plan applied instead).
+    #[serde(default)]
+    failed_replans: usize,
+    /// q(h) updates that failed (the belief kept).
+    #[serde(default)]
+    failed_inferences: usize,
 }
 
 // ---- the user program: meta-training and the held-out loop ----------------------
@@ -191,7 +197,10 @@ fn meta_task(model: &Svgp, scenario: &Task, s: &Settings, rng: &mut StdRng) -> R
                 seen.push(x, u, obs.to_vec());
                 let (inputs, targets) = seen.model_data(&scenario.layout)?;
                 let clock = Instant::now();
-                belief = infer_task(model, &inputs, &targets, Some(&belief), &s.inference)?;
+                match infer_task(model, &inputs, &targets, Some(&belief), &s.inference) {
+                    Ok(b) => belief = b,
+                    Err(_) => run.failed_inferences += 1, // q(h) stays as it was
+                }
                 run.inference_seconds.push(clock.elapsed().as_secs_f64());
             }
             let x = scenario
@@ -206,7 +215,11 @@ fn meta_task(model: &Svgp, scenario: &Task, s: &Settings, rng: &mut StdRng) -> R
                 random_starts: s.meta_mpc.random_starts,
             };
             let clock = Instant::now();
-            let theta = planner.replan(&x, warm.clone())?.x;
+            // A re-plan that fails (a belief the model cannot propagate) keeps the
+            // shifted plan, as GP-MPC does.
+            let found = planner.replan(&x, warm.clone());
+            run.failed_replans += usize::from(found.is_err());
+            let theta = found.map_or_else(|_| warm.clone(), |m| m.x);
             run.replan_seconds.push(clock.elapsed().as_secs_f64());
             warm = shift_blocks(&theta, 1)?;
             let u = first_action(&actions, &theta)?;
@@ -361,6 +374,8 @@ fn main() -> Res<()> {
             "meta_real_cost": meta.trial_costs,
             "meta_inference_seconds_median": median(&meta.inference_seconds),
             "meta_replan_seconds_median": median(&meta.replan_seconds),
+            "meta_failed_replans": meta.failed_replans,
+            "meta_failed_inferences": meta.failed_inferences,
             "meta_latent_mean": meta.latent.last().map(|b| b.mu.as_slice().to_vec()),
             "baseline_trials_to_solve": base_trials,
             "baseline_experience_seconds": base_trials.map(|t| t as f64 * trial_seconds),

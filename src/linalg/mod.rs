@@ -9,6 +9,8 @@
 //! * Small D×D belief blocks use nalgebra directly, except their products in the hot
 //!   moment-matching paths ([`small_mul`]); [`check_psd`] and friends validate
 //!   covariances.
+//! * Large dense products (a network layer over a batch of rows) run on faer
+//!   ([`dense_mul`]).
 //! * The n×n exponentials of moment matching run in hand-vectorised kernels
 //!   ([`vexp`]) at the widest instruction set the processor has ([`SimdLevel`]); their
 //!   inner loop, one row of weighted exponentials ([`exp_row`]), has an intrinsics
@@ -17,6 +19,7 @@
 
 mod checks;
 mod cholesky;
+mod dense;
 pub mod exp_row;
 mod generic;
 #[cfg(target_arch = "x86_64")]
@@ -27,6 +30,7 @@ pub mod vexp;
 
 pub use checks::{check_finite, check_psd, check_symmetric, symmetrise};
 pub use cholesky::JitteredCholesky;
+pub use dense::dense_mul;
 pub use generic::{GenericCholesky, cholesky_generic};
 pub use simd::{SimdLevel, SimdTask, run_at};
 pub use small::small_mul;

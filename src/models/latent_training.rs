@@ -50,6 +50,11 @@ use rand_distr::{Distribution, StandardNormal};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
+/// The first-step length of a latent-task training retry (see
+/// [`LatentTaskOptions::training`]): a tenth of a unit in the parameters (log
+/// hyper-parameters, inducing coordinates, q(u), the latent means and log variances).
+const RETRY_STEP: f64 = 0.1;
+
 /// Settings of [`train_latent_tasks`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct LatentTaskOptions {
@@ -69,7 +74,11 @@ pub struct LatentTaskOptions {
     /// after 300; on 6 cart-poles × 240 transitions, M = 100, no run had converged at
     /// 300 or 1 000, and going from 300 to 1 000 (≈ 55 s) raised the held-out poles
     /// solved in their first trial from 3 to 4 of 4 and from 1 to 2 of 4 on the two
-    /// seeds tried; 3 000, 187 s, gave no more on the second).
+    /// seeds tried; 3 000, 187 s, gave no more on the second), and up to 3 restarts
+    /// from the best point after a failed line search, each with a first step of
+    /// length 0.1 (meta-RL seed 7's training stopped at 24 iterations without them:
+    /// its trial points left the region where σ²I + G factorises, and a restart with
+    /// the unscaled first step −∇f failed the same way).
     pub training: TrainingOptions,
     /// Seed of the random start.
     pub seed: u64,
@@ -85,6 +94,8 @@ impl Default for LatentTaskOptions {
             training: TrainingOptions {
                 optimizer: MinimizeOptions {
                     max_iterations: 1000,
+                    retries: 3,
+                    retry_step: Some(RETRY_STEP),
                     ..TrainingOptions::default().optimizer
                 },
                 ..TrainingOptions::default()

@@ -34,7 +34,7 @@
 use crate::derivatives::Chunk;
 use crate::error::{Error, Result};
 use crate::linalg::vexp::{Arith, exp_approx};
-use crate::linalg::{SimdLevel, SimdTask, check_finite, run_at};
+use crate::linalg::{SimdLevel, SimdTask, check_finite, dense_mul, run_at};
 use crate::node::{Evaluate, Node, Prediction, check_params, check_point, check_rows};
 use crate::scalar::Scalar;
 use nalgebra::{DMatrix, DVector};
@@ -368,7 +368,7 @@ impl Evaluate for Pnn {
         let last = d.layers.len().saturating_sub(1);
         let simd = SimdLevel::detected();
         for (l, layer) in d.layers.iter().enumerate() {
-            let mut z = &h * &layer.weights;
+            let mut z = dense_mul(&h, &layer.weights)?;
             for (o, mut column) in z.column_iter_mut().enumerate() {
                 let b = layer.bias[o];
                 if l < last {

@@ -38,6 +38,12 @@ pub struct MinimizeOptions {
     /// iteration budget (default 0).
     #[serde(default)]
     pub retries: usize,
+    /// The length of a retry's first step (default `None`: as `initial_step`). A
+    /// retry starts from the best point with L-BFGS's memory cleared, so its first
+    /// step is −∇f again: where the failed line search left the region in which f is
+    /// defined, a short first step keeps the retry from failing the same way.
+    #[serde(default)]
+    pub retry_step: Option<f64>,
     /// The most evaluations of f and ∇f one run may spend (default `None`: 25 per
     /// iteration of `max_iterations`, at least 100). A line search can otherwise
     /// evaluate without end inside one iteration: on an objective unbounded below
@@ -66,6 +72,7 @@ impl Default for MinimizeOptions {
             tolerance_cost: 0.0,
             initial_step: None,
             retries: 0,
+            retry_step: None,
             max_evaluations: None,
         }
     }
@@ -121,6 +128,9 @@ struct Memo<'a, O> {
     budget: usize,
 }
 
+/// How a run whose line search proposed a non-finite trial point says so.
+const NON_FINITE_STEP: &str = "the line search proposed a non-finite trial point";
+
 /// How a run that ran out of evaluations says so.
 const EVALUATIONS_EXHAUSTED: &str = "evaluation budget exhausted";
 
@@ -130,6 +140,17 @@ impl<O: Objective> Memo<'_, O> {
             && lx.as_slice() == x
         {
             return Ok((*f, g.clone()));
+        }
+        // A trial point with a non-finite entry comes from a search direction or step
+        // that is itself non-finite: no shorter step can mend it, so the run ends
+        // here instead of spending its whole evaluation budget on such points (the
+        // latent-task training of meta-RL seed 7 spent 24 957 evaluations so and
+        // stopped after 24 of its 1 000 iterations).
+        if let Some(i) = x.iter().position(|v| !v.is_finite()) {
+            return Err(argmin::core::Error::msg(format!(
+                "{NON_FINITE_STEP} (entry {i} is {})",
+                x[i]
+            )));
         }
         if *self.seen.evaluations.borrow() >= self.budget {
             *self.seen.exhausted.borrow_mut() = true;
@@ -220,6 +241,10 @@ pub fn minimize<O: Objective>(
     let mut best = scaled_run(objective, x0, options, options.max_iterations)?;
     let (mut iterations, mut evaluations) = (best.iterations, best.evaluations);
     let mut notes = vec![best.termination.clone()];
+    let retry = MinimizeOptions {
+        initial_step: options.retry_step.or(options.initial_step),
+        ..options.clone()
+    };
     for _ in 0..options.retries {
         let left = options.max_iterations.saturating_sub(iterations);
         let failed = best.termination.starts_with("Line search")
@@ -228,7 +253,7 @@ pub fn minimize<O: Objective>(
         if !failed || left == 0 || best.budget_exhausted {
             break;
         }
-        let next = scaled_run(objective, best.x.clone(), options, left)?;
+        let next = scaled_run(objective, best.x.clone(), &retry, left)?;
         iterations += next.iterations.max(1);
         evaluations += next.evaluations;
         notes.push(format!(
@@ -407,6 +432,26 @@ mod tests {
                 m.termination
             );
         }
+    }
+
+    /// A non-finite trial point ends the evaluations at once: it is neither counted
+    /// nor handed to the objective, and the best point stays.
+    #[test]
+    fn a_non_finite_trial_point_stops_the_run() {
+        let seen = Tracker::default();
+        let memo = Memo {
+            objective: &Walled { nan: false },
+            seen: &seen,
+            budget: 10,
+        };
+        memo.eval(&[0.5, 0.5]).expect("a valid point");
+        for bad in [f64::NAN, f64::INFINITY] {
+            let e = memo.eval(&[0.5, bad]).expect_err("a non-finite point");
+            assert!(e.to_string().contains(NON_FINITE_STEP), "{e}");
+        }
+        assert_eq!(*seen.evaluations.borrow(), 1);
+        let best = seen.best.borrow().as_ref().map(|b| b.1);
+        assert!(best.is_some_and(|f| (f - 32.0).abs() < 1e-12), "{best:?}");
     }
 
     #[test]
