@@ -418,11 +418,12 @@ fn a_saturated_warm_start_is_replanned_from_zero_actions() {
     let saturated = vec![std::f64::consts::FRAC_PI_2; h];
     let at_warm = planner.predict(&saturated, &x0).expect("rollout").value;
     let found = planner.replan(&x0, saturated).expect("re-plan");
-    assert!(
-        found.termination.ends_with(RESTARTED),
-        "{}",
-        found.termination
-    );
+    assert_replanned(&found, RESTARTED, at_warm);
+}
+
+/// A re-plan that says it came from the start `how` and lowered J below `at_warm`.
+fn assert_replanned(found: &propel::optim::Minimum, how: &str, at_warm: f64) {
+    assert!(found.termination.ends_with(how), "{}", found.termination);
     assert!(
         found.value < at_warm - 1e-3,
         "{} against {at_warm}",
@@ -460,14 +461,5 @@ fn a_replan_flat_from_every_start_tries_random_starts() {
         stuck.termination
     );
     let found = planner(4).replan(&x0, saturated).expect("re-plan");
-    assert!(
-        found.termination.ends_with(RANDOM_RESTARTED),
-        "{}",
-        found.termination
-    );
-    assert!(
-        found.value < at_warm - 1e-3,
-        "{} against {at_warm}",
-        found.value
-    );
+    assert_replanned(&found, RANDOM_RESTARTED, at_warm);
 }

@@ -91,7 +91,7 @@ impl<O: BeliefObjective + ?Sized> RecedingHorizon<'_, O> {
         let objective = PlanObjective { planner: self, x };
         let stuck = |m: &Minimum| m.iterations <= 1;
         let found = minimize(&objective, warm.clone(), self.options);
-        let best = match found {
+        let mut best = match found {
             Ok(m) if !stuck(&m) || warm.as_slice() == own => m,
             first => {
                 let fresh = minimize(&objective, own.to_vec(), self.options);
@@ -109,13 +109,10 @@ impl<O: BeliefObjective + ?Sized> RecedingHorizon<'_, O> {
             return Ok(best);
         }
         let mut rng = StdRng::seed_from_u64(RANDOM_START_SEED);
-        let mut best = best;
         for _ in 0..self.random_starts {
-            let start: Vec<f64> = (0..own.len())
-                .map(|_| {
-                    let z: f64 = StandardNormal.sample(&mut rng);
-                    z
-                })
+            let start: Vec<f64> = StandardNormal
+                .sample_iter(&mut rng)
+                .take(own.len())
                 .collect();
             if let Ok(mut m) = minimize(&objective, start, self.options)
                 && m.value < best.value
