@@ -128,8 +128,8 @@ struct Memo<'a, O> {
     budget: usize,
 }
 
-/// How a run whose line search proposed a non-finite trial point says so.
-const NON_FINITE_STEP: &str = "the line search proposed a non-finite trial point";
+/// How a run handed a non-finite trial point says so.
+const NON_FINITE_STEP: &str = "a non-finite trial point";
 
 /// How a run that ran out of evaluations says so.
 const EVALUATIONS_EXHAUSTED: &str = "evaluation budget exhausted";
@@ -238,6 +238,19 @@ pub fn minimize<O: Objective>(
     x0: Vec<f64>,
     options: &MinimizeOptions,
 ) -> Result<Minimum> {
+    for (name, step) in [
+        ("initial_step", options.initial_step),
+        ("retry_step", options.retry_step),
+    ] {
+        if let Some(step) = step
+            && !(step > 0.0 && step.is_finite())
+        {
+            return Err(Error::invalid(
+                name,
+                format!("a first step's length must be positive and finite, not {step}"),
+            ));
+        }
+    }
     let mut best = scaled_run(objective, x0, options, options.max_iterations)?;
     let (mut iterations, mut evaluations) = (best.iterations, best.evaluations);
     let mut notes = vec![best.termination.clone()];
@@ -452,6 +465,28 @@ mod tests {
         assert_eq!(*seen.evaluations.borrow(), 1);
         let best = seen.best.borrow().as_ref().map(|b| b.1);
         assert!(best.is_some_and(|f| (f - 32.0).abs() < 1e-12), "{best:?}");
+    }
+
+    #[test]
+    fn a_first_step_that_is_not_a_positive_length_is_an_error() {
+        for bad in [0.0, -1.0, f64::NAN, f64::INFINITY] {
+            for options in [
+                MinimizeOptions {
+                    initial_step: Some(bad),
+                    ..MinimizeOptions::default()
+                },
+                MinimizeOptions {
+                    retry_step: Some(bad),
+                    ..MinimizeOptions::default()
+                },
+            ] {
+                let r = minimize(&Walled { nan: false }, vec![0.0], &options);
+                assert!(
+                    matches!(r, Err(Error::InvalidArgument { .. })),
+                    "{bad}: {r:?}"
+                );
+            }
+        }
     }
 
     #[test]
