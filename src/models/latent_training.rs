@@ -32,7 +32,7 @@
 //! # Ok::<(), propel::Error>(())
 //! ```
 
-use super::posterior::{FITC_RIDGE, inducing_factor};
+use super::posterior::{FITC_RIDGE, svgp_inducing_factor};
 use super::svgp::Svgp;
 use super::svgp_bound::{DataStats, b_factor};
 use super::task_statistics::{
@@ -185,7 +185,8 @@ fn head_reverse(t: &DataStats<f64>, a: usize) -> Result<HeadAdjoint> {
     })
 }
 
-/// Adds the reverse pass of K_mm = k(Z, Z) + ridge·I (adjoint `kmm_bar`) to `grad`.
+/// Adds the reverse pass of K_mm = k(Z, Z) + rσ_f²I (r = [`FITC_RIDGE`], adjoint
+/// `kmm_bar`) to `grad`.
 fn kernel_reverse(
     kmm_bar: &DMatrix<f64>,
     z: &DMatrix<f64>,
@@ -193,6 +194,7 @@ fn kernel_reverse(
     grad: &mut TaskGradient,
 ) {
     let (m, dh) = z.shape();
+    grad.log_hyp[dh] += 2.0 * FITC_RIDGE * kernel.sf2 * kmm_bar.trace();
     for j in 0..m {
         for i in 0..m {
             let mut r = 0.0;
@@ -223,7 +225,7 @@ fn output_stats(
     let known = KnownPart::new(rows, &kernel, z, a);
     let latent = LatentPart::new(q, &kernel, z, rows.known_dim());
     let (psi1y, psi2) = psi_statistics(&known, &latent, &kernel);
-    let l = inducing_factor(z, log_hyp, a, FITC_RIDGE)?;
+    let l = svgp_inducing_factor(z, log_hyp, a, FITC_RIDGE)?;
     let n = rows.len();
     let sn2 = (2.0 * log_hyp[(log_hyp.nrows() - 1, a)]).exp();
     let stats = DataStats::from_psi(l, &psi2, &psi1y, kernel.sf2 * n as f64, rows.yy(a), sn2, n)?;

@@ -9,7 +9,8 @@ use crate::linalg::{GenericCholesky, cholesky_generic};
 use crate::scalar::Scalar;
 use nalgebra::{DMatrix, DVector};
 
-/// pilco-matlab's ridge on K_mm for FITC (and the SVGP's default).
+/// pilco-matlab's ridge on K_mm for FITC (absolute), and the SVGP's default (relative
+/// to each output's signal variance σ_f²).
 pub const FITC_RIDGE: f64 = 1e-6;
 
 /// A posterior summary plus the largest jitter its factorisations needed.
@@ -245,28 +246,61 @@ impl GpSummary<f64> {
 }
 
 /// The Cholesky factor of K_mm = k_a(Z, Z) + ridge·I for inducing inputs `z` (M×D)
-/// and output a; a negative or non-finite ridge is a typed error.
+/// and output a (FITC's absolute ridge, as pilco-matlab's); a negative or non-finite
+/// ridge is a typed error.
 pub(crate) fn inducing_factor<T: Scalar>(
     z: &DMatrix<T>,
     log_hyp: &DMatrix<T>,
     a: usize,
     ridge: f64,
 ) -> Result<GenericCholesky<T>> {
+    check_ridge(ridge)?;
+    factor_with_ridge(z, log_hyp, a, T::cst(ridge))
+}
+
+/// The Cholesky factor of the SVGP's K_mm = k_a(Z, Z) + r·σ_f,a²·I: the ridge r is
+/// relative to the output's signal variance, so that cond(K_mm) ≤ 1 + M/r whatever
+/// σ_f² is. An absolute ridge does not bound it: meta-RL seed 7's latent-task
+/// training reached an output with length-scales of 35–300 input standard deviations
+/// and σ_f² = 70, where K_mm with 1e-6·I had condition number 1e11 and the rounding
+/// of Ψ₂ (1e-16 of its 4.8e8), amplified by K_mm⁻¹, gave G = L⁻¹Ψ₂L⁻ᵀ an eigenvalue
+/// of −3e-3, below −σ² (1.4e-3): σ²I + G could not be factorised there.
+pub(crate) fn svgp_inducing_factor<T: Scalar>(
+    z: &DMatrix<T>,
+    log_hyp: &DMatrix<T>,
+    a: usize,
+    ridge: f64,
+) -> Result<GenericCholesky<T>> {
+    check_ridge(ridge)?;
+    let sf2 = (log_hyp[(z.ncols(), a)] * T::cst(2.0)).exp();
+    factor_with_ridge(z, log_hyp, a, sf2 * T::cst(ridge))
+}
+
+fn check_ridge(ridge: f64) -> Result<()> {
     if !(ridge >= 0.0 && ridge.is_finite()) {
         return Err(Error::invalid(
             "inducing ridge on K_mm",
             format!("must be finite and non-negative, got {ridge}"),
         ));
     }
+    Ok(())
+}
+
+fn factor_with_ridge<T: Scalar>(
+    z: &DMatrix<T>,
+    log_hyp: &DMatrix<T>,
+    a: usize,
+    ridge: T,
+) -> Result<GenericCholesky<T>> {
     let mut kmm = se_ard_cross(z, z, log_hyp.column(a));
     for i in 0..z.nrows() {
-        kmm[(i, i)] += T::cst(ridge);
+        kmm[(i, i)] += ridge;
     }
     cholesky_generic(&format!("inducing K_mm of output {a}"), kmm)
 }
 
 /// The sparse variational GP with inducing inputs `induce` (M×D, shared), the ridge
-/// r on K_mm = k(Z, Z) + rI = LLᵀ, and q(u_a) in the whitened form u_a = L v_a,
+/// r on K_mm = k(Z, Z) + rσ_f²I = LLᵀ (relative to each output's signal variance), and q(u_a) in the whitened form u_a = L v_a,
 /// q(v_a) = N(m_a, S_a), S_a = R_a R_aᵀ (`v_mean` M×E, column a = m_a; `v_sqrt[a]` =
 /// R_a, of which only the lower triangle is read): β_a = L⁻ᵀ m_a and
 /// W_a = L⁻ᵀ(I − S_a)L⁻¹, so that the prediction at x is k(x)ᵀβ_a with latent
@@ -292,7 +326,7 @@ pub fn svgp_posterior<T: Scalar>(
     let mut jitter = 0.0f64;
     let singular = || Error::invalid("SVGP posterior", "chol(K_mm) has a zero on its diagonal");
     for (a, r) in v_sqrt.iter().enumerate() {
-        let chol = inducing_factor(induce, log_hyp, a, ridge)?;
+        let chol = svgp_inducing_factor(induce, log_hyp, a, ridge)?;
         jitter = jitter.max(chol.jitter);
         let lt = chol.factor.l().transpose();
         beta.push(

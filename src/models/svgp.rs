@@ -1,6 +1,6 @@
 //! The sparse variational GP (Titsias 2009; Hensman, Fusi & Lawrence 2013): E SE-ARD
 //! GPs summarised by M shared inducing inputs Z and an explicit Gaussian over each
-//! output's inducing values, whitened: u_a = L v_a with K_mm = k(Z, Z) + rI = LLᵀ and
+//! output's inducing values, whitened: u_a = L v_a with K_mm = k(Z, Z) + rσ_f²I = LLᵀ and
 //! q(v_a) = N(m_a, R_a R_aᵀ) (Hensman et al. 2015; the whitened form keeps the
 //! posterior's numbers well conditioned when K_mm is not, e.g. with inducing inputs
 //! at the data). Its prediction is a posterior summary of the same form as the full
@@ -56,8 +56,9 @@ pub struct SvgpData {
     /// Per output, the M×M lower-triangular factor R_a of q(v_a)'s covariance
     /// (entries above the diagonal are ignored).
     pub v_sqrt: Vec<DMatrix<f64>>,
-    /// The ridge r of K_mm = k(Z, Z) + rI: [`FITC_RIDGE`] unless set (0 gives the
-    /// exact identities, with a jitter only where K_mm is numerically singular).
+    /// The ridge r of K_mm = k(Z, Z) + rσ_f²I, relative to each output's signal
+    /// variance: [`FITC_RIDGE`] unless set (0 gives the exact identities, with a
+    /// jitter only where K_mm is numerically singular).
     #[serde(default = "default_ridge")]
     pub ridge: f64,
 }

@@ -2,7 +2,7 @@
 //! generic over the scalar (dual numbers give their gradients), and the q(u) that
 //! maximises them, for exact training inputs or Gaussian ones ([`Inputs`]).
 //!
-//! For output a with targets y (n), inducing inputs Z (M×D), K = k(Z, Z) + rI = LLᵀ
+//! For output a with targets y (n), inducing inputs Z (M×D), K = k(Z, Z) + rσ_f²I = LLᵀ
 //! (the ridge r: [`FITC_RIDGE`](super::posterior::FITC_RIDGE) or 0 for the exact
 //! identities) and noise σ², every
 //! bound needs of the data only Ψ₁ᵀy, Ψ₂ and ψ₀, with
@@ -45,7 +45,7 @@
 //! ```
 
 use super::kernel::se_ard_cross;
-use super::posterior::{check_shapes, check_variational, inducing_factor};
+use super::posterior::{check_shapes, check_variational, svgp_inducing_factor};
 use super::se_expectations::{se_first, se_second};
 use crate::error::{Error, Result};
 use crate::linalg::{GenericCholesky, cholesky_generic};
@@ -165,7 +165,7 @@ fn data_stats<T: Scalar>(
 ) -> Result<DataStats<T>> {
     let (n, d) = inputs.mean().shape();
     let m = induce.nrows();
-    let l = inducing_factor(induce, log_hyp, a, ridge)?;
+    let l = svgp_inducing_factor(induce, log_hyp, a, ridge)?;
     let lf = l.factor.l_dirty();
     let y = targets.column(a).into_owned();
     let psi0 = (log_hyp[(d, a)] * T::cst(2.0)).exp() * T::cst(n as f64);
@@ -266,7 +266,7 @@ const LOG_2PI: f64 = 1.837_877_066_409_345_5;
 /// the log marginal likelihood that FITC and the full GP maximise. For Gaussian
 /// inputs it is Titsias & Lawrence's (2010) bound with the Ψ-statistics in place of
 /// the kernel matrices (without the inputs' own KL term, which the caller adds for
-/// the latent inputs it infers). `ridge` is the r of K_mm = k(Z, Z) + rI.
+/// the latent inputs it infers). `ridge` is the r of K_mm = k(Z, Z) + rσ_f²I.
 pub fn collapsed_bound<T: Scalar>(
     inputs: Inputs<'_, T>,
     targets: &DMatrix<T>,
@@ -309,7 +309,7 @@ pub fn optimal_q<T: Scalar>(
 /// KL(q(v_a) ‖ N(0, I)) for the whitened q(v_a) = N(m_a, R_a R_aᵀ), u_a = L v_a
 /// (`v_mean` column a, the lower triangle of `v_sqrt[a]`): the objective of
 /// stochastic variational training, exact here over all n points (and over q(x) for
-/// Gaussian inputs). `ridge` is the r of K_mm = k(Z, Z) + rI = LLᵀ.
+/// Gaussian inputs). `ridge` is the r of K_mm = k(Z, Z) + rσ_f²I = LLᵀ.
 pub fn svgp_elbo<T: Scalar>(
     inputs: Inputs<'_, T>,
     targets: &DMatrix<T>,
@@ -515,6 +515,51 @@ mod tests {
                 svgp_elbo(g, &y, &hyp, &z, &m, &lp, FITC_RIDGE).expect("elbo"),
             );
             assert!(close(ep, eg), "case {case}: {ep} vs {eg}");
+        }
+    }
+
+    /// An output in the near-linear regime (length-scales hundreds of times the
+    /// inputs' spread, σ_f² = 70, σ_n² = 1.4e-3: meta-RL seed 7's training went
+    /// there), where k(Z, Z) is numerically of low rank: the Ψ-statistics path, whose
+    /// G = L⁻¹Ψ₂L⁻ᵀ carries Ψ₂'s rounding amplified by K_mm⁻¹, still factorises
+    /// σ²I + G and agrees with the exact-input path (G = AAᵀ, positive semi-definite
+    /// by construction) at zero input variance to 5 %. With an absolute ridge of 1e-6
+    /// on K_mm the Ψ path failed here (σ²I + G not positive definite even with
+    /// jitter). The 5 % is what the relative ridge leaves: the Ψ path's G still
+    /// carries Ψ₂'s rounding, amplified by K_mm⁻¹ (0.07, 1.1 and 2.6 % in the three
+    /// cases, growing with σ_f²); forming Ψ₂ − Ψ₁ᵀΨ₁ directly would remove it.
+    #[test]
+    fn a_near_linear_output_with_a_large_signal_variance_keeps_its_bound() {
+        let mut rng = StdRng::seed_from_u64(17);
+        for case in 0..3 {
+            let (n, d, m) = (600, 4, 80);
+            let x = DMatrix::from_fn(n, d, |_, _| rng.random_range(-2.0..2.0));
+            let y = DMatrix::from_fn(n, 1, |i, _| {
+                (0..d).map(|k| (k as f64 - 1.5) * x[(i, k)]).sum::<f64>()
+                    + 0.03 * rng.random_range(-1.0..1.0)
+            });
+            let mut hyp = DMatrix::from_fn(d + 2, 1, |k, _| {
+                if k < d {
+                    rng.random_range(5.0..6.0)
+                } else {
+                    0.0
+                }
+            });
+            hyp[(d, 0)] = 2.13 + 0.3 * case as f64;
+            hyp[(d + 1, 0)] = -3.29;
+            let z = DMatrix::from_fn(m, d, |i, k| x[(3 * i, k)]);
+            let zero = DMatrix::zeros(n, d);
+            let gaussian = Inputs::Gaussian {
+                mean: &x,
+                var: &zero,
+            };
+            let exact = collapsed_bound(Inputs::Points(&x), &y, &hyp, &z, FITC_RIDGE)
+                .expect("exact-input bound");
+            let psi = collapsed_bound(gaussian, &y, &hyp, &z, FITC_RIDGE).expect("Ψ bound");
+            assert!(
+                (psi - exact).abs() <= 5e-2 * exact.abs(),
+                "case {case}: Ψ path {psi} against exact inputs {exact}"
+            );
         }
     }
 
