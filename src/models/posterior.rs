@@ -272,7 +272,14 @@ pub(crate) fn svgp_inducing_factor<T: Scalar>(
     ridge: f64,
 ) -> Result<GenericCholesky<T>> {
     check_ridge(ridge)?;
-    let sf2 = (log_hyp[(z.ncols(), a)] * T::cst(2.0)).exp();
+    let log_sf = *log_hyp.get((z.ncols(), a)).ok_or_else(|| {
+        Error::dims(
+            format!("SVGP log hyper-parameters of output {a} (rows = D + 2)"),
+            z.ncols() + 2,
+            log_hyp.nrows(),
+        )
+    })?;
+    let sf2 = (log_sf * T::cst(2.0)).exp();
     factor_with_ridge(z, log_hyp, a, sf2 * T::cst(ridge))
 }
 
@@ -300,7 +307,8 @@ fn factor_with_ridge<T: Scalar>(
 }
 
 /// The sparse variational GP with inducing inputs `induce` (M×D, shared), the ridge
-/// r on K_mm = k(Z, Z) + rσ_f²I = LLᵀ (relative to each output's signal variance), and q(u_a) in the whitened form u_a = L v_a,
+/// r on K_mm = k(Z, Z) + rσ_f²I = LLᵀ (relative to each output's signal variance),
+/// and q(u_a) in the whitened form u_a = L v_a,
 /// q(v_a) = N(m_a, S_a), S_a = R_a R_aᵀ (`v_mean` M×E, column a = m_a; `v_sqrt[a]` =
 /// R_a, of which only the lower triangle is read): β_a = L⁻ᵀ m_a and
 /// W_a = L⁻ᵀ(I − S_a)L⁻¹, so that the prediction at x is k(x)ᵀβ_a with latent
