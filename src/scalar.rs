@@ -4,7 +4,9 @@
 //! give values; evaluated with the dual numbers of [`num_dual`] they give exact
 //! derivatives in the same pass. [`Scalar`] is deliberately small: it is nalgebra's
 //! `RealField` (so nalgebra's matrices, products and factorisations work on it) plus
-//! a constructor from `f64` and access to the real part.
+//! a constructor from `f64` and access to the real part, and a few hot operations
+//! with a generic default that `f64` runs faster (dot products with constants, the
+//! sparse GPs' Gram matrices and triangular solves).
 //!
 //! ```
 //! use propel::scalar::Scalar;
@@ -18,7 +20,7 @@
 //! assert!((y.eps + (-0.5f64).exp()).abs() < 1e-15); // d/dx = -x exp(-x^2/2)
 //! ```
 
-use nalgebra::RealField;
+use nalgebra::{DMatrix, RealField};
 use num_dual::{Dual64, DualSVec64, HyperDualSVec64};
 
 /// A real number type that kernels are written over: `f64` or a dual number.
@@ -45,6 +47,22 @@ pub trait Scalar: RealField + Copy + From<f64> {
             .zip(b)
             .fold(Self::zero(), |acc, (x, y)| acc + *x * Self::cst(*y))
     }
+
+    /// L⁻¹B for the lower triangle of `l` (the upper is not read), or `None` when L
+    /// has a zero on its diagonal or the shapes do not conform: the triangular solves
+    /// with many right sides of the sparse GPs' statistics. `f64` runs them on faer
+    /// ([`solve_lower`](crate::linalg::solve_lower)).
+    fn solve_lower(l: &DMatrix<Self>, b: &DMatrix<Self>) -> Option<DMatrix<Self>> {
+        (l.is_square() && l.nrows() == b.nrows())
+            .then(|| l.solve_lower_triangular(b))
+            .flatten()
+    }
+
+    /// V Vᵀ, the Gram matrix of the rows of `v`. `f64` runs it on faer
+    /// ([`gram_rows`](crate::linalg::gram_rows)).
+    fn gram_rows(v: &DMatrix<Self>) -> DMatrix<Self> {
+        v * v.transpose()
+    }
 }
 
 impl Scalar for f64 {
@@ -63,6 +81,14 @@ impl Scalar for f64 {
     #[inline]
     fn dot_real(a: &[Self], b: &[f64]) -> Self {
         crate::linalg::vexp::dot::<crate::linalg::vexp::Unfused>(a, b)
+    }
+
+    fn solve_lower(l: &DMatrix<Self>, b: &DMatrix<Self>) -> Option<DMatrix<Self>> {
+        crate::linalg::solve_lower(l, b).ok().flatten()
+    }
+
+    fn gram_rows(v: &DMatrix<Self>) -> DMatrix<Self> {
+        crate::linalg::gram_rows(v)
     }
 }
 

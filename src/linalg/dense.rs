@@ -1,5 +1,5 @@
-//! Products of large dense matrices (hundreds of rows and columns), on faer's matrix
-//! multiplication.
+//! Products of large dense matrices (hundreds of rows and columns), Gram matrices and
+//! triangular solves with many right sides, on faer.
 //!
 //! nalgebra's product of dynamic matrices runs on matrixmultiply, whose kernels reach
 //! about two thirds of faer's at the networks' sizes: a 205×200 by 200×200 product took
@@ -18,6 +18,7 @@
 //! ```
 
 use crate::error::{Error, Result};
+use faer::linalg::matmul::triangular::BlockStructure;
 use faer::{Accum, MatMut, MatRef, Par};
 use nalgebra::DMatrix;
 
@@ -42,9 +43,75 @@ pub fn dense_mul(a: &DMatrix<f64>, b: &DMatrix<f64>) -> Result<DMatrix<f64>> {
     Ok(c)
 }
 
+/// V Vᵀ, the Gram matrix of the rows of `v`.
+pub fn gram_rows(v: &DMatrix<f64>) -> DMatrix<f64> {
+    let (m, n) = v.shape();
+    gram(MatRef::from_column_major_slice(v.as_slice(), m, n))
+}
+
+/// AᵀA, the Gram matrix of the columns of `a`.
+pub fn gram_cols(a: &DMatrix<f64>) -> DMatrix<f64> {
+    let (n, m) = a.shape();
+    gram(MatRef::from_column_major_slice(a.as_slice(), n, m).transpose())
+}
+
+/// X Xᵀ: its lower triangle formed, then mirrored.
+fn gram(x: MatRef<'_, f64>) -> DMatrix<f64> {
+    let (m, n) = (x.nrows(), x.ncols());
+    let mut c = DMatrix::zeros(m, m);
+    if m == 0 || n == 0 {
+        return c;
+    }
+    let out = MatMut::from_column_major_slice_mut(c.as_mut_slice(), m, m);
+    faer::linalg::matmul::triangular::matmul(
+        out,
+        BlockStructure::TriangularLower,
+        Accum::Replace,
+        x,
+        BlockStructure::Rectangular,
+        x.transpose(),
+        BlockStructure::Rectangular,
+        1.0,
+        Par::Seq,
+    );
+    for j in 0..m {
+        for i in 0..j {
+            c[(i, j)] = c[(j, i)];
+        }
+    }
+    c
+}
+
+/// L⁻¹B for the lower triangle of a square `l` (its upper triangle is not read), or
+/// `None` when L has a zero on its diagonal.
+pub fn solve_lower(l: &DMatrix<f64>, b: &DMatrix<f64>) -> Result<Option<DMatrix<f64>>> {
+    let m = l.nrows();
+    if l.ncols() != m {
+        return Err(Error::dims("columns of a triangular factor", m, l.ncols()));
+    }
+    if b.nrows() != m {
+        return Err(Error::dims(
+            "rows of a triangular solve's right side",
+            m,
+            b.nrows(),
+        ));
+    }
+    if (0..m).any(|i| l[(i, i)] == 0.0) {
+        return Ok(None);
+    }
+    let mut x = b.clone();
+    if m == 0 || b.ncols() == 0 {
+        return Ok(Some(x));
+    }
+    let tri = MatRef::from_column_major_slice(l.as_slice(), m, m);
+    let rhs = MatMut::from_column_major_slice_mut(x.as_mut_slice(), m, b.ncols());
+    faer::linalg::triangular_solve::solve_lower_triangular_in_place(tri, rhs, Par::Seq);
+    Ok(Some(x))
+}
+
 #[cfg(test)]
 mod tests {
-    use super::dense_mul;
+    use super::{dense_mul, gram_cols, gram_rows, solve_lower};
     use nalgebra::DMatrix;
 
     /// nalgebra's product to rounding, over empty, thin and blocked shapes, and a
@@ -71,5 +138,39 @@ mod tests {
             );
         }
         assert!(dense_mul(&DMatrix::zeros(2, 3), &DMatrix::zeros(2, 3)).is_err());
+    }
+
+    /// The Gram matrix and the triangular solve against nalgebra's, over empty, thin
+    /// and blocked shapes; a zero pivot is `None`, a non-square factor an error.
+    #[test]
+    fn gram_and_triangular_solve_equal_nalgebras() {
+        for (m, n) in [(0, 3), (3, 0), (1, 1), (7, 9), (100, 1440)] {
+            let v = DMatrix::from_fn(m, n, |i, j| ((3 * i + 7 * j) as f64 * 0.37).sin());
+            let want = &v * v.transpose();
+            let scale = want.amax().max(1.0);
+            let tol = 1e-13 * scale * (n.max(1) as f64);
+            assert!((gram_rows(&v) - &want).amax() <= tol, "{m}×{n}");
+            assert!((gram_cols(&v.transpose()) - want).amax() <= tol, "{n}×{m}");
+            let l = DMatrix::from_fn(m, m, |i, j| match i.cmp(&j) {
+                std::cmp::Ordering::Less => 99.0, // not read
+                std::cmp::Ordering::Equal => 1.0 + (i as f64 * 0.3).cos().abs(),
+                std::cmp::Ordering::Greater => 0.1 * ((i + 2 * j) as f64).sin(),
+            });
+            let got = solve_lower(&l, &v).expect("shapes").expect("non-singular");
+            let want = l.solve_lower_triangular(&v).expect("non-singular");
+            assert!(
+                (got - &want).amax() <= 1e-12 * want.amax().max(1.0),
+                "{m}×{n}"
+            );
+        }
+        let mut l = DMatrix::<f64>::identity(3, 3);
+        l[(1, 1)] = 0.0;
+        assert!(
+            solve_lower(&l, &DMatrix::zeros(3, 2))
+                .expect("shapes")
+                .is_none()
+        );
+        assert!(solve_lower(&DMatrix::zeros(3, 2), &DMatrix::zeros(3, 2)).is_err());
+        assert!(solve_lower(&l, &DMatrix::zeros(2, 2)).is_err());
     }
 }

@@ -9,8 +9,9 @@
 //! * Small D×D belief blocks use nalgebra directly, except their products in the hot
 //!   moment-matching paths ([`small_mul`]); [`check_psd`] and friends validate
 //!   covariances.
-//! * Large dense products (a network layer over a batch of rows) run on faer
-//!   ([`dense_mul`]).
+//! * Large dense products (a network layer over a batch of rows, the SVGP's
+//!   M×n statistics) run on faer ([`dense_mul`], [`gram_rows`], [`gram_cols`],
+//!   [`solve_lower`]).
 //! * The n×n exponentials of moment matching run in hand-vectorised kernels
 //!   ([`vexp`]) at the widest instruction set the processor has ([`SimdLevel`]); their
 //!   inner loop, one row of weighted exponentials ([`exp_row`]), has an intrinsics
@@ -30,7 +31,7 @@ pub mod vexp;
 
 pub use checks::{check_finite, check_psd, check_symmetric, symmetrise};
 pub use cholesky::JitteredCholesky;
-pub use dense::dense_mul;
+pub use dense::{dense_mul, gram_cols, gram_rows, solve_lower};
 pub use generic::{GenericCholesky, cholesky_generic};
 pub use simd::{SimdLevel, SimdTask, run_at};
 pub use small::small_mul;

@@ -37,7 +37,7 @@ use super::svgp::Svgp;
 use super::svgp_bound::{DataStats, b_factor};
 use super::task_statistics::{
     Beliefs, KnownPart, LatentPart, OutputKernel, PsiAdjoint, TaskGradient, TaskRows, psi_reverse,
-    psi_statistics,
+    psi_split,
 };
 use super::training::{TrainingOptions, curb_penalty, initial_log_hyp, input_std};
 use crate::error::{Error, Result};
@@ -224,11 +224,12 @@ fn output_stats(
     let kernel = OutputKernel::new(log_hyp, a);
     let known = KnownPart::new(rows, &kernel, z, a);
     let latent = LatentPart::new(q, &kernel, z, rows.known_dim());
-    let (psi1y, psi2) = psi_statistics(&known, &latent, &kernel);
+    let (psi1t, excess) = psi_split(&known, &latent, &kernel, q, z, rows.known_dim());
     let l = svgp_inducing_factor(z, log_hyp, a, FITC_RIDGE)?;
     let n = rows.len();
     let sn2 = (2.0 * log_hyp[(log_hyp.nrows() - 1, a)]).exp();
-    let stats = DataStats::from_psi(l, &psi2, &psi1y, kernel.sf2 * n as f64, rows.yy(a), sn2, n)?;
+    let (psi0, y) = (kernel.sf2 * n as f64, rows.targets(a));
+    let stats = DataStats::from_split(l, &psi1t, &excess, &y, psi0, rows.yy(a), sn2)?;
     Ok((stats, kernel, known, latent))
 }
 
@@ -300,7 +301,7 @@ pub fn task_bound_and_gradient(
             };
             psi_reverse(
                 rows, &known, &latent, &kernel, q, induce, bar, true, &mut grad,
-            );
+            )?;
             kernel_reverse(&head.kmm, induce, &kernel, &mut grad);
             grad.log_hyp[dh] += 2.0 * head.psi0 * stats.psi0;
             grad.log_hyp[dh + 1] += 2.0 * stats.sn2 * head.sn2;
@@ -629,6 +630,57 @@ mod tests {
             check("var", &var, &grad.var, &|v| {
                 b(&dual(&hyp), &dual(&z), &dual(&mu), &v)
             });
+        }
+    }
+
+    /// Latent tasks in the near-linear regime (the known coordinates' length-scales
+    /// hundreds of times their spread, σ_f² = 70 and 230, σ_n² = 1.4e-3: where
+    /// meta-RL seed 7's training went) with beliefs of variance 1e-16: the bound is
+    /// the exact-input bound at the inputs [x, μ_p] minus the KL terms, to 1e-9, in
+    /// the closed-form path and the generic one. (The variance moves it linearly,
+    /// by 4e-7 at 1e-14 and 4e-5 at 1e-12, here: far less.)
+    #[test]
+    fn near_linear_tasks_of_tiny_variance_have_the_exact_input_bound() {
+        let mut rng = StdRng::seed_from_u64(23);
+        let (n, d, e, m, p, h) = (600, 4, 2, 80, 3, 2);
+        let x = DMatrix::from_fn(n, d, |_, _| rng.random_range(-2.0..2.0));
+        let task: Vec<usize> = (0..n).map(|i| i % p).collect();
+        let y = DMatrix::from_fn(n, e, |i, a| {
+            (0..d)
+                .map(|k| (k as f64 - 1.5 + a as f64) * x[(i, k)])
+                .sum::<f64>()
+                + 0.5 * task[i] as f64
+                + 0.03 * rng.random_range(-1.0..1.0)
+        });
+        let hyp = DMatrix::from_fn(d + h + 2, e, |k, a| match k {
+            k if k < d => rng.random_range(5.0..6.0),
+            k if k < d + h => rng.random_range(0.0..0.5),
+            k if k == d + h => 2.13 + 0.6 * a as f64,
+            _ => -3.29,
+        });
+        let mu = DMatrix::from_fn(p, h, |_, _| rng.random_range(-1.0..1.0));
+        let var = DMatrix::from_element(p, h, 1e-16);
+        let (mean, _) =
+            crate::models::latent_tasks::task_inputs(&x, &task, &mu, &var).expect("task inputs");
+        let z = DMatrix::from_fn(m, d + h, |i, k| mean[(7 * i, k)]);
+        let rows = TaskRows::new(&x, &task, &y, p).expect("rows");
+        let kl = crate::models::latent_tasks::kl_to_standard_normal(&mu, &var).expect("kl");
+        let exact = crate::models::svgp_bound::collapsed_bound(
+            crate::models::svgp_bound::Inputs::Points(&mean),
+            &y,
+            &hyp,
+            &z,
+            FITC_RIDGE,
+        )
+        .expect("exact-input bound")
+            - kl;
+        let (fast, _) = task_bound_and_gradient(&rows, &hyp, &z, &mu, &var).expect("fast");
+        let generic = task_bound(&x, &task, &y, &hyp, &z, &mu, &var).expect("generic");
+        for (what, got) in [("closed form", fast), ("generic", generic)] {
+            assert!(
+                (got - exact).abs() <= 1e-9 * exact.abs(),
+                "{what}: {got} against the exact inputs' {exact}"
+            );
         }
     }
 

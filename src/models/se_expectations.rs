@@ -12,7 +12,14 @@
 //!   k_a(c_i, m) k_b(c'_j, m) |R|^{-½} exp(½ zᵀ R⁻¹ s z), R = s(Λ_a⁻¹ + Λ_b⁻¹) + I,
 //!   z = Λ_a⁻¹ν_i + Λ_b⁻¹ν'_j, evaluated as an exponent that is bounded above by
 //!   log σ_fa² + log σ_fb² (Q/(σ_fa² σ_fb²) is the expectation of a product of two
-//!   kernels ≤ 1), so that rounding never overflows exp for extreme length-scales.
+//!   kernels ≤ 1), so that rounding never overflows exp for extreme length-scales;
+//! * for one kernel and a diagonal s = diag v, the covariance Q_ij − q_i q_j =
+//!   Cov\[k(x, c_i), k(x, c_j)\] = q_i q_j expm1(Σ_k ρ_ijk) ([`se_excess`]), with, per
+//!   coordinate (a = m_k − c_ik, b = m_k − c_jk, l = ℓ_k²),
+//!   ρ = −(a − b)²v/(4l(l + v)) + (a + b)²v/(4(l + v)(l + 2v)) + ½ log1p(v²/(l(l + 2v))):
+//!   every term vanishes with v, so the covariance keeps its relative accuracy when
+//!   it is a small part of Q (inputs of small variance, or length-scales much larger
+//!   than the spread of the inputs), where Q − qqᵀ would cancel.
 
 use crate::error::{Error, Result};
 use crate::scalar::Scalar;
@@ -126,6 +133,56 @@ pub fn se_second<T: Scalar>(
     Ok(())
 }
 
+/// Cov\[k(x, c_i), k(x, c_j)\] = Q_ij − q_i q_j for one SE-ARD kernel and x ~ N(m,
+/// diag v), without the cancellation of Q − qqᵀ (see the module docs): `centres`
+/// holds the centres from column `first` on (one column per coordinate of `m`),
+/// `ell2` the squared length-scales of those coordinates and `q` (one per centre)
+/// the first moments q_i = E\[k(x, c_i)\]. Coordinates of zero variance contribute
+/// nothing, so a kernel that factors into a known and an uncertain part passes the
+/// uncertain coordinates only, with q the uncertain part's first moments.
+pub fn se_excess<T: Scalar>(
+    centres: &DMatrix<T>,
+    first: usize,
+    ell2: &[T],
+    m: &[T],
+    v: &[T],
+    q: &[T],
+) -> DMatrix<T> {
+    let n = q.len();
+    let (two, quarter, half) = (T::cst(2.0), T::cst(0.25), T::cst(0.5));
+    // Per coordinate: the weights of (a − b)² and (a + b)², and the log-determinant
+    // term.
+    let terms: Vec<(T, T, T)> = (0..m.len())
+        .map(|k| {
+            let (l, v) = (ell2[k], v[k]);
+            let (lv, l2v) = (l + v, l + v * two);
+            (
+                -v * quarter / (l * lv),
+                v * quarter / (lv * l2v),
+                (v * v / (l * l2v)).ln_1p() * half,
+            )
+        })
+        .collect();
+    let mut out = DMatrix::zeros(n, n);
+    for j in 0..n {
+        for i in j..n {
+            let mut rho = T::zero();
+            for (k, &(minus, plus, det)) in terms.iter().enumerate() {
+                let (a, b) = (
+                    m[k] - centres[(i, first + k)],
+                    m[k] - centres[(j, first + k)],
+                );
+                let (diff, sum) = (a - b, a + b);
+                rho += minus * diff * diff + plus * sum * sum + det;
+            }
+            let c = q[i] * q[j] * rho.exp_m1();
+            out[(i, j)] = c;
+            out[(j, i)] = c;
+        }
+    }
+    out
+}
+
 /// log |A| from A's LU factors, or `None` when the determinant is not positive (or
 /// not finite). Summing log |u_ii| never overflows, unlike the determinant itself,
 /// which reaches ∞ for length-scales of e⁻⁹⁰ and turns ∞·0 into NaN.
@@ -155,6 +212,42 @@ mod tests {
     use super::*;
     use rand::{RngExt, SeedableRng};
     use rand_distr::StandardNormal;
+
+    /// The covariance of two kernel values: Q − qqᵀ itself where that is accurate
+    /// (moderate variances), and the linearisation Σ_k v_k q_i q_j a_ik a_jk / ℓ_k⁴
+    /// where Q − qqᵀ cancels (variances 10⁻⁷ of ℓ², where it is 10⁻⁷ of Q).
+    #[test]
+    fn the_excess_is_q_minus_qq_without_its_cancellation() {
+        let mut rng = rand::rngs::StdRng::seed_from_u64(11);
+        let (d, n) = (3, 5);
+        let centres = DMatrix::from_fn(n, d, |_, _| rng.random_range(-1.5..1.5));
+        let log_ell = [0.2f64, -0.4, 0.5];
+        let ell2: Vec<f64> = log_ell.iter().map(|l| (2.0 * l).exp()).collect();
+        let m = DVector::from_vec(vec![0.3, -0.2, 0.1]);
+        let first = |v: &[f64]| {
+            let s = DMatrix::from_diagonal(&DVector::from_column_slice(v));
+            (se_first(&centres, &log_ell, 0.3, &m, &s).expect("first"), s)
+        };
+        let v = [0.4, 0.1, 0.7];
+        let (f, s) = first(&v);
+        let mut qq = DMatrix::<f64>::zeros(n, n);
+        se_second(&f, &f, &s, |i, j, q| qq[(i, j)] = q).expect("second");
+        let cov = &qq - &f.q * f.q.transpose();
+        let ex = se_excess(&centres, 0, &ell2, m.as_slice(), &v, f.q.as_slice());
+        assert!((&ex - &cov).amax() <= 1e-12 * qq.amax(), "{ex} vs {cov}");
+        let v: Vec<f64> = ell2.iter().map(|l| 1e-7 * l).collect();
+        let (f, _) = first(&v);
+        let ex = se_excess(&centres, 0, &ell2, m.as_slice(), &v, f.q.as_slice());
+        let lin = DMatrix::from_fn(n, n, |i, j| {
+            (0..d)
+                .map(|k| {
+                    let (a, b) = (m[k] - centres[(i, k)], m[k] - centres[(j, k)]);
+                    v[k] * f.q[i] * f.q[j] * a * b / (ell2[k] * ell2[k])
+                })
+                .sum::<f64>()
+        });
+        assert!((&ex - &lin).amax() <= 1e-5 * lin.amax(), "{ex} vs {lin}");
+    }
 
     /// q, the directions and Q against 4·10⁵ samples of x (3 standard errors).
     #[test]

@@ -22,7 +22,10 @@
 //!
 //! The n×n matrix Ψ₁K⁻¹Ψ₁ᵀ + σ²I is never formed: its inverse and determinant go
 //! through the M×M matrix B (Woodbury), so a bound costs O(nM²) (O(nM²D) with
-//! Gaussian inputs).
+//! Gaussian inputs). G is formed as VVᵀ + L⁻¹ΔL⁻ᵀ with V = L⁻¹Ψ₁ᵀ and
+//! Δ = Ψ₂ − Ψ₁ᵀΨ₁ = Σ_i Cov[k(Z, x_i)] taken in closed form ([`se_excess`]), never as
+//! L⁻¹Ψ₂L⁻ᵀ: with long length-scales K is of low numerical rank, and Ψ₂'s rounding
+//! amplified by K⁻¹ made that G indefinite.
 //!
 //! ```
 //! use nalgebra::DMatrix;
@@ -46,7 +49,7 @@
 
 use super::kernel::se_ard_cross;
 use super::posterior::{check_shapes, check_variational, svgp_inducing_factor};
-use super::se_expectations::{se_first, se_second};
+use super::se_expectations::{se_excess, se_first};
 use crate::error::{Error, Result};
 use crate::linalg::{GenericCholesky, cholesky_generic};
 use crate::scalar::Scalar;
@@ -93,26 +96,28 @@ pub(crate) struct DataStats<T: Scalar> {
 }
 
 impl<T: Scalar> DataStats<T> {
-    /// The statistics from Ψ₂ and Ψ₁ᵀy (and L = chol(K_mm)).
-    pub(crate) fn from_psi(
+    /// The statistics from Ψ₁ᵀ (M×n), Δ = Ψ₂ − Ψ₁ᵀΨ₁ (the inputs' share of Ψ₂, a sum
+    /// of covariances of kernel values) and y (and L = chol(K_mm)):
+    /// G = VVᵀ + L⁻¹ΔL⁻ᵀ, V = L⁻¹Ψ₁ᵀ, g = Vy. VVᵀ is positive semi-definite by
+    /// construction, as G = AAᵀ is for exact inputs, and the rounding of Δ, which
+    /// K_mm⁻¹ amplifies, is of Δ's size, not Ψ₂'s: with length-scales much longer
+    /// than the inputs' spread k(Z, Z) is of low numerical rank, and L⁻¹Ψ₂L⁻ᵀ
+    /// formed from Ψ₂ itself loses definiteness (and the bound its digits).
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn from_split(
         l: GenericCholesky<T>,
-        psi2: &DMatrix<T>,
-        psi1y: &DVector<T>,
+        psi1t: &DMatrix<T>,
+        excess: &DMatrix<T>,
+        y: &DVector<T>,
         psi0: T,
         yy: T,
         sn2: T,
-        n: usize,
     ) -> Result<Self> {
         let lf = l.factor.l_dirty();
-        let half = lf
-            .solve_lower_triangular(psi2)
-            .ok_or_else(|| singular("K_mm"))?;
-        let g = lf
-            .solve_lower_triangular(&half.transpose())
-            .ok_or_else(|| singular("K_mm"))?;
-        let gy = lf
-            .solve_lower_triangular(psi1y)
-            .ok_or_else(|| singular("K_mm"))?;
+        let solve = |b: &DMatrix<T>| T::solve_lower(lf, b).ok_or_else(|| singular("K_mm"));
+        let v = solve(psi1t)?;
+        let g = solve(&solve(excess)?.transpose())? + T::gram_rows(&v);
+        let gy = &v * y;
         Ok(DataStats {
             l,
             g,
@@ -120,7 +125,7 @@ impl<T: Scalar> DataStats<T> {
             psi0,
             yy,
             sn2,
-            n,
+            n: psi1t.ncols(),
         })
     }
 
@@ -174,28 +179,29 @@ fn data_stats<T: Scalar>(
     let (g, gy) = match inputs {
         Inputs::Points(x) => {
             let kmn = se_ard_cross(induce, x, log_hyp.column(a));
-            let am = lf
-                .solve_lower_triangular(&kmn)
-                .ok_or_else(|| singular("K_mm"))?;
-            (&am * am.transpose(), &am * &y)
+            let am = T::solve_lower(lf, &kmn).ok_or_else(|| singular("K_mm"))?;
+            (T::gram_rows(&am), &am * &y)
         }
         Inputs::Gaussian { mean, var } => {
             let log_ell: Vec<T> = (0..d).map(|k| log_hyp[(k, a)]).collect();
-            let mut psi1y = DVector::zeros(m);
-            let mut psi2 = DMatrix::zeros(m, m);
+            let ell2: Vec<T> = log_ell.iter().map(|l| (*l * T::cst(2.0)).exp()).collect();
+            let mut psi1t = DMatrix::zeros(m, n);
+            let mut excess = DMatrix::zeros(m, m);
             for i in 0..n {
-                let s = DMatrix::from_diagonal(&var.row(i).transpose());
-                let f = se_first(
+                let (mu, v) = (mean.row(i).transpose(), var.row(i).transpose());
+                let s = DMatrix::from_diagonal(&v);
+                let f = se_first(induce, &log_ell, log_hyp[(d, a)], &mu, &s)?;
+                psi1t.set_column(i, &f.q);
+                excess += se_excess(
                     induce,
-                    &log_ell,
-                    log_hyp[(d, a)],
-                    &mean.row(i).transpose(),
-                    &s,
-                )?;
-                psi1y += &f.q * y[i];
-                se_second(&f, &f, &s, |j, k, q| psi2[(j, k)] += q)?;
+                    0,
+                    &ell2,
+                    mu.as_slice(),
+                    v.as_slice(),
+                    f.q.as_slice(),
+                );
             }
-            return DataStats::from_psi(l, &psi2, &psi1y, psi0, yy, sn2, n);
+            return DataStats::from_split(l, &psi1t, &excess, &y, psi0, yy, sn2);
         }
     };
     Ok(DataStats {
@@ -519,15 +525,14 @@ mod tests {
     }
 
     /// An output in the near-linear regime (length-scales hundreds of times the
-    /// inputs' spread, σ_f² = 70, σ_n² = 1.4e-3: meta-RL seed 7's training went
-    /// there), where k(Z, Z) is numerically of low rank: the Ψ-statistics path, whose
-    /// G = L⁻¹Ψ₂L⁻ᵀ carries Ψ₂'s rounding amplified by K_mm⁻¹, still factorises
-    /// σ²I + G and agrees with the exact-input path (G = AAᵀ, positive semi-definite
-    /// by construction) at zero input variance to 5 %. With an absolute ridge of 1e-6
-    /// on K_mm the Ψ path failed here (σ²I + G not positive definite even with
-    /// jitter). The 5 % is what the relative ridge leaves: the Ψ path's G still
-    /// carries Ψ₂'s rounding, amplified by K_mm⁻¹ (0.07, 1.1 and 2.6 % in the three
-    /// cases, growing with σ_f²); forming Ψ₂ − Ψ₁ᵀΨ₁ directly would remove it.
+    /// inputs' spread, σ_f² = 70–230, σ_n² = 1.4e-3: meta-RL seed 7's training went
+    /// there), where k(Z, Z) is numerically of low rank. The Ψ-statistics path agrees
+    /// with the exact-input path (G = AAᵀ) at zero input variance to 1e-9, and stays
+    /// there at variances of 1e-14 (which move the bound, linearly, by 1e-8; at 1e-6
+    /// by 1.1, 0.07 %: σ_n² is small and the slopes are not). When G was
+    /// formed as L⁻¹Ψ₂L⁻ᵀ, Ψ₂'s rounding amplified by K_mm⁻¹ put the Ψ path 0.07, 1.1
+    /// and 2.6 % away in these three cases (and, with an absolute ridge of 1e-6 on
+    /// K_mm, σ²I + G was not positive definite at all).
     #[test]
     fn a_near_linear_output_with_a_large_signal_variance_keeps_its_bound() {
         let mut rng = StdRng::seed_from_u64(17);
@@ -548,18 +553,20 @@ mod tests {
             hyp[(d, 0)] = 2.13 + 0.3 * case as f64;
             hyp[(d + 1, 0)] = -3.29;
             let z = DMatrix::from_fn(m, d, |i, k| x[(3 * i, k)]);
-            let zero = DMatrix::zeros(n, d);
-            let gaussian = Inputs::Gaussian {
-                mean: &x,
-                var: &zero,
-            };
             let exact = collapsed_bound(Inputs::Points(&x), &y, &hyp, &z, FITC_RIDGE)
                 .expect("exact-input bound");
-            let psi = collapsed_bound(gaussian, &y, &hyp, &z, FITC_RIDGE).expect("Ψ bound");
-            assert!(
-                (psi - exact).abs() <= 5e-2 * exact.abs(),
-                "case {case}: Ψ path {psi} against exact inputs {exact}"
-            );
+            for v in [0.0, 1e-14] {
+                let var = DMatrix::from_element(n, d, v);
+                let gaussian = Inputs::Gaussian {
+                    mean: &x,
+                    var: &var,
+                };
+                let psi = collapsed_bound(gaussian, &y, &hyp, &z, FITC_RIDGE).expect("Ψ bound");
+                assert!(
+                    (psi - exact).abs() <= 1e-9 * exact.abs(),
+                    "case {case}, variance {v}: Ψ path {psi} against exact inputs {exact}"
+                );
+            }
         }
     }
 

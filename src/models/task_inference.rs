@@ -131,7 +131,7 @@ impl TaskObjective<'_> {
             };
             psi_reverse(
                 self.rows, &t.known, &latent, &t.kernel, q, self.z, bar, false, &mut grad,
-            );
+            )?;
         }
         Ok((value, grad.mu, grad.var))
     }

@@ -14,8 +14,10 @@
 //!   z̄_j)²/(ℓ_j² + 2v_pj)), z̄ = ½(z_m + z_m′),
 //!
 //! so Ψ₂ = σ_f⁴ Σ_p c_p ∘ (A_pᵀA_p) is one matrix product per task instead of n·M²
-//! Gaussian integrals, and Ψ₁ᵀy = σ_f² Σ_p b_p ∘ (A_pᵀy_p). These are Titsias &
-//! Lawrence's Ψ-statistics for inputs whose variance is zero on the known coordinates:
+//! Gaussian integrals, and Ψ₁ᵀy = σ_f² Σ_p b_p ∘ (A_pᵀy_p). The training bound takes
+//! Ψ₂ apart as Ψ₁ᵀΨ₁ + σ_f⁴ Σ_p (A_pᵀA_p) ∘ (c_p − b_p b_pᵀ) (`psi_split`; see
+//! [`svgp_bound`](super::svgp_bound) for why). These are Titsias & Lawrence's
+//! Ψ-statistics for inputs whose variance is zero on the known coordinates:
 //! the generic, dual-number path ([`svgp_bound`](super::svgp_bound) over
 //! [`task_inputs`](super::latent_tasks::task_inputs)) computes the same numbers, and the
 //! tests hold this path to it.
@@ -24,6 +26,7 @@
 //! inducing inputs and the task beliefs: through A_p with two more matrix products,
 //! through b and c entry by entry (P·M²·H).
 
+use super::se_expectations::se_excess;
 use crate::error::{Error, Result};
 use nalgebra::{DMatrix, DVector};
 
@@ -93,6 +96,16 @@ impl TaskRows {
         self.e
     }
 
+    /// The targets of output `a`, the tasks' rows in order.
+    pub(crate) fn targets(&self, a: usize) -> DVector<f64> {
+        DVector::from_iterator(
+            self.len(),
+            self.y
+                .iter()
+                .flat_map(|y| y.column(a).iter().copied().collect::<Vec<_>>()),
+        )
+    }
+
     /// Σ y² of output `a`.
     pub(crate) fn yy(&self, a: usize) -> f64 {
         self.y.iter().map(|y| y.column(a).norm_squared()).sum()
@@ -146,7 +159,7 @@ impl KnownPart {
                 }
                 (-r).exp()
             });
-            part.s.push(am.tr_mul(&am));
+            part.s.push(crate::linalg::gram_cols(&am));
             part.w.push(am.tr_mul(&y.column(a)));
             part.a.push(am);
         }
@@ -231,6 +244,43 @@ pub(crate) fn psi_statistics(
     (psi1y * kernel.sf2, psi2 * (kernel.sf2 * kernel.sf2))
 }
 
+/// Ψ₁ᵀ (M×n, the tasks' rows in order) and Δ = Ψ₂ − Ψ₁ᵀΨ₁ (M×M) of one output, what
+/// the training bound forms G from ([`DataStats::from_split`]): task p's rows of Ψ₁
+/// are σ_f² A_p diag(b_p), and Δ = σ_f⁴ Σ_p (A_pᵀA_p) ∘ D_p with D_p = c_p − b_p b_pᵀ,
+/// the covariance of the latent factor under q(h_p), taken without cancellation
+/// ([`se_excess`]).
+///
+/// [`DataStats::from_split`]: super::svgp_bound::DataStats::from_split
+pub(crate) fn psi_split(
+    known: &KnownPart,
+    latent: &LatentPart,
+    kernel: &OutputKernel,
+    q: Beliefs<'_>,
+    z: &DMatrix<f64>,
+    d: usize,
+) -> (DMatrix<f64>, DMatrix<f64>) {
+    let m = latent.b.ncols();
+    let n: usize = known.a.iter().map(|a| a.nrows()).sum();
+    let ell2 = &kernel.ell2[d..];
+    let mut psi1t = DMatrix::zeros(m, n);
+    let mut excess = DMatrix::zeros(m, m);
+    let mut at = 0;
+    for (t, (am, s)) in known.a.iter().zip(&known.s).enumerate() {
+        let b: Vec<f64> = latent.b.row(t).iter().copied().collect();
+        for i in 0..am.nrows() {
+            for j in 0..m {
+                psi1t[(j, at + i)] = kernel.sf2 * b[j] * am[(i, j)];
+            }
+        }
+        at += am.nrows();
+        let mu: Vec<f64> = q.mu.row(t).iter().copied().collect();
+        let var: Vec<f64> = q.var.row(t).iter().copied().collect();
+        let dp = se_excess(z, d, ell2, &mu, &var, &b);
+        excess += s.component_mul(&dp);
+    }
+    (psi1t, excess * (kernel.sf2 * kernel.sf2))
+}
+
 /// Gradients of a scalar with respect to one output's log hyper-parameters (D+H+2:
 /// length-scales, σ_f, σ_n), the inducing inputs (M×(D+H)) and the task beliefs'
 /// means and variances (P×H each).
@@ -274,7 +324,7 @@ pub(crate) fn psi_reverse(
     bar: PsiAdjoint<'_>,
     with_known: bool,
     grad: &mut TaskGradient,
-) {
+) -> Result<()> {
     let d = rows.d;
     let (p, h) = q.mu.shape();
     let (m, dh) = z.shape();
@@ -333,7 +383,7 @@ pub(crate) fn psi_reverse(
         // Ā_p = σ_f² y_p (c̄ ∘ b_p)ᵀ + 2 A_p R_p with R_p = σ_f⁴ Ψ̄₂ ∘ c_p; T_p = Ā_p ∘ A_p.
         let a_t = &known.a[t];
         let r = bar.psi2.component_mul(c) * sf4;
-        let mut a_bar = a_t * r * 2.0;
+        let mut a_bar = crate::linalg::dense_mul(a_t, &(r * 2.0))?;
         let cb = DVector::from_fn(m, |j, _| sf2 * bar.psi1y[j] * latent.b[(t, j)]);
         a_bar.ger(1.0, &rows.y[t].column(known.output), &cb, 1.0);
         let tt = a_bar.component_mul(a_t);
@@ -343,7 +393,7 @@ pub(crate) fn psi_reverse(
         known_col += tt.row_sum().transpose();
     }
     if !with_known {
-        return;
+        return Ok(());
     }
     // a_im = exp(−½ Σ_k (x_ik − z_mk)²/ℓ_k²): ∂/∂z_mk = a (x − z)/ℓ², ∂/∂log ℓ_k =
     // a (x − z)²/ℓ².
@@ -356,4 +406,5 @@ pub(crate) fn psi_reverse(
                 / ell2[k];
         }
     }
+    Ok(())
 }
