@@ -28,8 +28,8 @@ use propel::costs::TrigSaturatingCost;
 use propel::env::CartPole;
 use propel::graph::{PilcoLayout, Strategy, latent_task_graph};
 use propel::learning::{
-    Algorithm, GpMpc, GpMpcConfig, RecedingHorizon, Runner, Scenario, Silent, StateConstraints,
-    Transitions, first_action, shift_blocks,
+    Algorithm, GpMpc, GpMpcConfig, Runner, Scenario, Silent, StateConstraints, Transitions,
+    first_action, shift_blocks,
 };
 use propel::models::Svgp;
 use propel::models::latent_training::{LatentTaskFit, LatentTaskOptions, train_latent_tasks};
@@ -206,14 +206,7 @@ fn meta_task(model: &Svgp, scenario: &Task, s: &Settings, rng: &mut StdRng) -> R
             let x = scenario
                 .measured_belief(obs)?
                 .with_independent(&belief.gaussian()?);
-            let (horizon, objective) = (s.meta_mpc.horizon, &StateConstraints::None);
-            let planner = RecedingHorizon {
-                plan: &plan,
-                horizon,
-                objective,
-                options,
-                random_starts: s.meta_mpc.random_starts,
-            };
+            let planner = s.meta_mpc.planner(&plan, &StateConstraints::None, options);
             let clock = Instant::now();
             // A re-plan that fails (a belief the model cannot propagate) keeps the
             // shifted plan, as GP-MPC does.

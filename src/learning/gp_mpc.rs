@@ -133,6 +133,24 @@ impl GpMpcConfig {
         }
     }
 
+    /// The receding-horizon planner of these settings (horizon, random starts) on
+    /// `plan` with the belief objective `objective` and the L-BFGS settings
+    /// `options` ([`replan`](Self::replan) or [`first_options`](Self::first_options)).
+    pub fn planner<'a, O: BeliefObjective + ?Sized>(
+        &self,
+        plan: &'a Plan,
+        objective: &'a O,
+        options: &'a MinimizeOptions,
+    ) -> RecedingHorizon<'a, O> {
+        RecedingHorizon {
+            plan,
+            horizon: self.horizon,
+            objective,
+            options,
+            random_starts: self.random_starts,
+        }
+    }
+
     fn model_choice(&self) -> ModelChoice<'_> {
         ModelChoice {
             family: super::ModelFamily::Gp,
@@ -283,13 +301,9 @@ where
                 None => &first_options,
                 Some(_) => &this.config.replan,
             };
-            let planner = RecedingHorizon {
-                plan: conditioned.as_ref().unwrap_or(&plan),
-                horizon: this.config.horizon,
-                objective: &objective,
-                options,
-                random_starts: this.config.random_starts,
-            };
+            let planner =
+                this.config
+                    .planner(conditioned.as_ref().unwrap_or(&plan), &objective, options);
             let theta = controller.step(&planner, &x, observer, clock)?;
             // The open-loop action reads no state: any point of its input size.
             let u = first_action(&actions, &theta)?;
@@ -315,13 +329,7 @@ where
         let (theta, x0) = controller.first.take().ok_or_else(|| Error::Optimisation {
             reason: "the trial had no control step".into(),
         })?;
-        let planner = RecedingHorizon {
-            plan: &plan,
-            horizon: self.config.horizon,
-            objective: &objective,
-            options: &first_options,
-            random_starts: self.config.random_starts,
-        };
+        let planner = self.config.planner(&plan, &objective, &first_options);
         let predicted = planner.predict(&theta.x, &x0)?;
         self.state.first_plan = theta.x.clone();
         let solved = self.scenario.solved(&episode.costs);
