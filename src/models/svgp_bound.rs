@@ -179,8 +179,13 @@ fn data_stats<T: Scalar>(
     let (g, gy) = match inputs {
         Inputs::Points(x) => {
             let kmn = se_ard_cross(induce, x, log_hyp.column(a));
-            let am = T::solve_lower(lf, &kmn).ok_or_else(|| singular("K_mm"))?;
-            (T::gram_rows(&am), &am * &y)
+            // nalgebra's solve and product for every scalar: at K_mm's condition
+            // numbers of 1e12 (no ridge, inducing inputs at the data) faer's rounding
+            // moved the full-GP identity of tests/properties.rs past its 1e-8.
+            let am = lf
+                .solve_lower_triangular(&kmn)
+                .ok_or_else(|| singular("K_mm"))?;
+            (&am * am.transpose(), &am * &y)
         }
         Inputs::Gaussian { mean, var } => {
             let log_ell: Vec<T> = (0..d).map(|k| log_hyp[(k, a)]).collect();
