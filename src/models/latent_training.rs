@@ -224,7 +224,7 @@ fn output_stats(
     let kernel = OutputKernel::new(log_hyp, a);
     let known = KnownPart::new(rows, &kernel, z, a);
     let latent = LatentPart::new(q, &kernel, z, rows.known_dim());
-    let (psi1t, excess) = psi_split(&known, &latent, &kernel, q, z, rows.known_dim());
+    let (psi1t, excess) = psi_split(&known, &latent, &kernel, q, z, rows.known_dim())?;
     let l = svgp_inducing_factor(z, log_hyp, a, FITC_RIDGE)?;
     let n = rows.len();
     let sn2 = (2.0 * log_hyp[(log_hyp.nrows() - 1, a)]).exp();

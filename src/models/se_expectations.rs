@@ -139,7 +139,8 @@ pub fn se_second<T: Scalar>(
 /// `ell2` the squared length-scales of those coordinates and `q` (one per centre)
 /// the first moments q_i = E\[k(x, c_i)\]. Coordinates of zero variance contribute
 /// nothing, so a kernel that factors into a known and an uncertain part passes the
-/// uncertain coordinates only, with q the uncertain part's first moments.
+/// uncertain coordinates only, with q the uncertain part's first moments. Shapes
+/// that do not conform are a `DimensionMismatch`.
 pub fn se_excess<T: Scalar>(
     centres: &DMatrix<T>,
     first: usize,
@@ -147,8 +148,30 @@ pub fn se_excess<T: Scalar>(
     m: &[T],
     v: &[T],
     q: &[T],
-) -> DMatrix<T> {
+) -> Result<DMatrix<T>> {
     let n = q.len();
+    let h = m.len();
+    if centres.nrows() != n {
+        return Err(Error::dims(
+            "centres of se_excess (one per q)",
+            n,
+            centres.nrows(),
+        ));
+    }
+    if centres.ncols() < first + h {
+        return Err(Error::dims(
+            "columns of se_excess's centres (first + coordinates)",
+            first + h,
+            centres.ncols(),
+        ));
+    }
+    if ell2.len() != h || v.len() != h {
+        return Err(Error::dims(
+            "squared length-scales and variances of se_excess (one per coordinate)",
+            h,
+            if ell2.len() != h { ell2.len() } else { v.len() },
+        ));
+    }
     let (two, quarter, half) = (T::cst(2.0), T::cst(0.25), T::cst(0.5));
     // Per coordinate: the weights of (a − b)² and (a + b)², and the log-determinant
     // term.
@@ -180,7 +203,7 @@ pub fn se_excess<T: Scalar>(
             out[(j, i)] = c;
         }
     }
-    out
+    Ok(out)
 }
 
 /// log |A| from A's LU factors, or `None` when the determinant is not positive (or
@@ -233,11 +256,11 @@ mod tests {
         let mut qq = DMatrix::<f64>::zeros(n, n);
         se_second(&f, &f, &s, |i, j, q| qq[(i, j)] = q).expect("second");
         let cov = &qq - &f.q * f.q.transpose();
-        let ex = se_excess(&centres, 0, &ell2, m.as_slice(), &v, f.q.as_slice());
+        let ex = se_excess(&centres, 0, &ell2, m.as_slice(), &v, f.q.as_slice()).expect("excess");
         assert!((&ex - &cov).amax() <= 1e-12 * qq.amax(), "{ex} vs {cov}");
         let v: Vec<f64> = ell2.iter().map(|l| 1e-7 * l).collect();
         let (f, _) = first(&v);
-        let ex = se_excess(&centres, 0, &ell2, m.as_slice(), &v, f.q.as_slice());
+        let ex = se_excess(&centres, 0, &ell2, m.as_slice(), &v, f.q.as_slice()).expect("excess");
         let lin = DMatrix::from_fn(n, n, |i, j| {
             (0..d)
                 .map(|k| {
@@ -247,6 +270,11 @@ mod tests {
                 .sum::<f64>()
         });
         assert!((&ex - &lin).amax() <= 1e-5 * lin.amax(), "{ex} vs {lin}");
+        // Shapes that do not conform are typed errors.
+        let q = f.q.as_slice();
+        assert!(se_excess(&centres, 1, &ell2, m.as_slice(), &v, q).is_err());
+        assert!(se_excess(&centres, 0, &ell2[..2], m.as_slice(), &v, q).is_err());
+        assert!(se_excess(&centres, 0, &ell2, m.as_slice(), &v, &q[..4]).is_err());
     }
 
     /// q, the directions and Q against 4·10⁵ samples of x (3 standard errors).

@@ -204,7 +204,7 @@ fn data_stats<T: Scalar>(
                     mu.as_slice(),
                     v.as_slice(),
                     f.q.as_slice(),
-                );
+                )?;
             }
             return DataStats::from_split(l, &psi1t, &excess, &y, psi0, yy, sn2);
         }

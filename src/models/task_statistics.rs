@@ -258,7 +258,7 @@ pub(crate) fn psi_split(
     q: Beliefs<'_>,
     z: &DMatrix<f64>,
     d: usize,
-) -> (DMatrix<f64>, DMatrix<f64>) {
+) -> Result<(DMatrix<f64>, DMatrix<f64>)> {
     let m = latent.b.ncols();
     let n: usize = known.a.iter().map(|a| a.nrows()).sum();
     let ell2 = &kernel.ell2[d..];
@@ -275,10 +275,10 @@ pub(crate) fn psi_split(
         at += am.nrows();
         let mu: Vec<f64> = q.mu.row(t).iter().copied().collect();
         let var: Vec<f64> = q.var.row(t).iter().copied().collect();
-        let dp = se_excess(z, d, ell2, &mu, &var, &b);
+        let dp = se_excess(z, d, ell2, &mu, &var, &b)?;
         excess += s.component_mul(&dp);
     }
-    (psi1t, excess * (kernel.sf2 * kernel.sf2))
+    Ok((psi1t, excess * (kernel.sf2 * kernel.sf2)))
 }
 
 /// Gradients of a scalar with respect to one output's log hyper-parameters (D+H+2:
