@@ -5,7 +5,9 @@
 //!
 //! * `pnn-ensemble`: 5 probabilistic networks of 3 × 200 swish units (random
 //!   weights: the cost does not depend on them) with TS∞ particles, 240 000 network
-//!   evaluations an iteration, the workload of `../shared/anchors/jax_cem_timing.py`.
+//!   evaluations an iteration, the workload of `../shared/anchors/jax_cem_timing.py`;
+//!   the networks' batch pass in f32 as PETS runs it (and as JAX's is), and
+//!   `pnn-ensemble-f64` the same in f64.
 //! * `gp`: the cart-pole GP at n = 250, particles drawn with fantasy data.
 
 #[path = "support/mod.rs"]
@@ -16,7 +18,7 @@ use nalgebra::{DMatrix, DVector};
 use propel::belief::Gaussian;
 use propel::costs::TrigSaturatingCost;
 use propel::graph::{GraphBuilder, Plan, Strategy};
-use propel::models::{Dense, Ensemble, Gp, Pnn, PnnData, TrajectorySampling};
+use propel::models::{Dense, Ensemble, Gp, Pnn, PnnData, Precision, TrajectorySampling};
 use propel::policies::OpenLoop;
 use propel::transforms::{Affine, Trig};
 use rand::rngs::StdRng;
@@ -107,11 +109,19 @@ fn bench(c: &mut Criterion) {
         .collect();
     let x0 = Gaussian::new(DVector::zeros(4), DMatrix::identity(4, 4) * 0.01).expect("x0");
     let members: Vec<Pnn> = (0..5).map(|_| random_pnn(6, 4, 200, 3, &mut rng)).collect();
-    let ensemble = Ensemble::new(members)
-        .expect("ensemble")
-        .with_sampling(TrajectorySampling::TsInf);
+    let ensemble = |precision| {
+        let members = members
+            .iter()
+            .map(|m| m.clone().with_batch_precision(precision))
+            .collect();
+        let ensemble = Ensemble::new(members)
+            .expect("ensemble")
+            .with_sampling(TrajectorySampling::TsInf);
+        plan(Model::Ensemble(ensemble))
+    };
     let plans = [
-        ("pnn-ensemble", plan(Model::Ensemble(ensemble))),
+        ("pnn-ensemble", ensemble(Precision::Single)),
+        ("pnn-ensemble-f64", ensemble(Precision::Double)),
         (
             "gp",
             plan(Model::Gp(Box::new(support::cart_pole_gp(250, &mut rng)))),

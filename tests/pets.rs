@@ -21,6 +21,7 @@ fn tiny(planner: PlannerChoice) -> PetsConfig {
         network,
         min_gradient_steps,
         sampling,
+        ..
     } = &mut model
     {
         (*members, *min_gradient_steps, *sampling) = (2, 60, TrajectorySampling::Ts1);

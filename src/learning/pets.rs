@@ -20,7 +20,7 @@ use crate::belief::Gaussian;
 use crate::env::Dynamics;
 use crate::error::{Error, Result};
 use crate::graph::{Plan, Rollout, Strategy, pilco_graph, pilco_graph_with};
-use crate::models::{Ensemble, Pnn, PnnOptions, TrainingOptions, TrajectorySampling};
+use crate::models::{Ensemble, Pnn, PnnOptions, Precision, TrainingOptions, TrajectorySampling};
 use crate::node::{Evaluate, ExactMoments};
 use crate::optim::Minimum;
 use crate::planners::{
@@ -50,6 +50,10 @@ pub enum PetsModel {
         min_gradient_steps: usize,
         /// TS∞ (a member per particle for the whole rollout) or TS1.
         sampling: TrajectorySampling,
+        /// The arithmetic of the networks' batch forward pass in the planner's
+        /// rollouts (f32 is PETS's own; absent in a stored configuration: f64).
+        #[serde(default)]
+        precision: Precision,
     },
     /// The full GP of PILCO, FITC past `sparse_above` transitions; particles drawn
     /// with fantasy data.
@@ -66,7 +70,7 @@ pub enum PetsModel {
 impl PetsModel {
     /// PETS's model: 5 networks, TS∞, at least 2000 Adam steps per fit, each network
     /// `hidden` swish layers wide (PETS's cart-pole used 3 × 500; 3 × 200 is the
-    /// benchmark's).
+    /// benchmark's), rolled out in f32 as PETS's code does (training stays f64).
     pub fn pnn_ensemble(hidden: Vec<usize>) -> Self {
         PetsModel::PnnEnsemble {
             members: 5,
@@ -76,6 +80,7 @@ impl PetsModel {
             },
             min_gradient_steps: 2000,
             sampling: TrajectorySampling::TsInf,
+            precision: Precision::Single,
         }
     }
 
@@ -194,6 +199,7 @@ where
                 network,
                 min_gradient_steps,
                 sampling,
+                precision,
             } => {
                 let (inputs, targets) = st.data.model_data(layout)?;
                 let per_epoch = inputs.nrows().div_ceil(network.batch_size.max(1));
@@ -209,7 +215,10 @@ where
                     &inputs,
                     &targets,
                     &mut seeded,
-                    |x, y, r| Pnn::fit(x, y, &options, r).map(|(net, _)| net),
+                    |x, y, r| {
+                        Pnn::fit(x, y, &options, r)
+                            .map(|(net, _)| net.with_batch_precision(*precision))
+                    },
                 )?
                 .with_sampling(*sampling);
                 pilco_graph_with(layout, actions, cost, |g, input| {

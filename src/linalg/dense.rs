@@ -19,11 +19,16 @@
 
 use crate::error::{Error, Result};
 use faer::linalg::matmul::triangular::BlockStructure;
+use faer::traits::ComplexField;
 use faer::{Accum, MatMut, MatRef, Par};
-use nalgebra::DMatrix;
+use nalgebra::{DMatrix, RealField};
 
-/// a·b for conforming dense matrices.
-pub fn dense_mul(a: &DMatrix<f64>, b: &DMatrix<f64>) -> Result<DMatrix<f64>> {
+/// a·b for conforming dense matrices, in f64 or f32 (the networks' single-precision
+/// batch forward pass, [`Precision::Single`](crate::models::Precision)).
+pub fn dense_mul<T>(a: &DMatrix<T>, b: &DMatrix<T>) -> Result<DMatrix<T>>
+where
+    T: RealField + ComplexField + Copy,
+{
     if a.ncols() != b.nrows() {
         return Err(Error::dims(
             "rows of the right factor of a product",
@@ -39,7 +44,14 @@ pub fn dense_mul(a: &DMatrix<f64>, b: &DMatrix<f64>) -> Result<DMatrix<f64>> {
     let lhs = MatRef::from_column_major_slice(a.as_slice(), n, inner);
     let rhs = MatRef::from_column_major_slice(b.as_slice(), inner, m);
     let out = MatMut::from_column_major_slice_mut(c.as_mut_slice(), n, m);
-    faer::linalg::matmul::matmul(out, Accum::Replace, lhs, rhs, 1.0, Par::Seq);
+    faer::linalg::matmul::matmul(
+        out,
+        Accum::Replace,
+        lhs,
+        rhs,
+        nalgebra::one::<T>(),
+        Par::Seq,
+    );
     Ok(c)
 }
 
@@ -137,7 +149,22 @@ mod tests {
                 "{n}×{k}×{m}"
             );
         }
-        assert!(dense_mul(&DMatrix::zeros(2, 3), &DMatrix::zeros(2, 3)).is_err());
+        assert!(dense_mul(&DMatrix::<f64>::zeros(2, 3), &DMatrix::zeros(2, 3)).is_err());
+    }
+
+    /// In f32 the product is the f64 product's to float32 rounding (a few ulp of
+    /// the inner dimension's sum), at the networks' sizes.
+    #[test]
+    fn single_precision_product_is_the_double_products_rounded() {
+        for (n, k, m) in [(0, 3, 2), (1, 1, 1), (7, 9, 8), (205, 200, 200)] {
+            let a = DMatrix::from_fn(n, k, |i, j| ((3 * i + 7 * j) as f64 * 0.37).sin());
+            let b = DMatrix::from_fn(k, m, |i, j| ((5 * i + j) as f64 * 0.11).cos());
+            let want = &a * &b;
+            let got = dense_mul(&a.map(|v| v as f32), &b.map(|v| v as f32)).expect("product");
+            assert_eq!(got.shape(), want.shape());
+            let tol = 1e-6 * (k.max(1) as f64) * (a.amax() * b.amax()).max(1.0);
+            assert!((got.map(f64::from) - want).amax() <= tol, "{n}×{k}×{m}");
+        }
     }
 
     /// The Gram matrix and the triangular solve against nalgebra's, over empty, thin

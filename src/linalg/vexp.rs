@@ -42,6 +42,8 @@ pub trait Arith: Copy {
     const LEVEL: SimdLevel;
     /// a·b + c.
     fn mul_add(a: f64, b: f64, c: f64) -> f64;
+    /// a·b + c in f32.
+    fn mul_add_f32(a: f32, b: f32, c: f32) -> f32;
 }
 
 /// Fused multiply-add (only for code compiled with the `fma` target feature).
@@ -63,6 +65,10 @@ impl Arith for Fused {
     fn mul_add(a: f64, b: f64, c: f64) -> f64 {
         a.mul_add(b, c)
     }
+    #[inline(always)]
+    fn mul_add_f32(a: f32, b: f32, c: f32) -> f32 {
+        a.mul_add(b, c)
+    }
 }
 
 impl Arith for Fused512 {
@@ -71,12 +77,20 @@ impl Arith for Fused512 {
     fn mul_add(a: f64, b: f64, c: f64) -> f64 {
         a.mul_add(b, c)
     }
+    #[inline(always)]
+    fn mul_add_f32(a: f32, b: f32, c: f32) -> f32 {
+        a.mul_add(b, c)
+    }
 }
 
 impl Arith for Unfused {
     const LEVEL: SimdLevel = SimdLevel::Scalar;
     #[inline(always)]
     fn mul_add(a: f64, b: f64, c: f64) -> f64 {
+        a * b + c
+    }
+    #[inline(always)]
+    fn mul_add_f32(a: f32, b: f32, c: f32) -> f32 {
         a * b + c
     }
 }
@@ -107,6 +121,40 @@ pub fn exp_approx<A: Arith>(x: f64) -> f64 {
     let scale = f64::from_bits(t.to_bits().wrapping_add(1023) << 52);
     let y = p * scale;
     if x < -708.0 { 0.0 } else { y }
+}
+
+/// 1.5·2²³: adding it to an f32 rounds to an integer held in the low mantissa bits.
+const SHIFTER_F32: f32 = 12_582_912.0;
+
+/// exp(x) in f32 for one value, written to vectorise when inlined into a loop: the
+/// same range reduction as [`exp_approx`] in f32 (ln 2 split as 0.693359375 −
+/// 2.12194440e-4, exact products with r), then the degree-7 Taylor polynomial on
+/// |f| ≤ ln 2/2 (truncation error 7e-9 relative, below float32's half ulp). Agrees
+/// with `f32::exp` to a few ulp on [−87.3, 88.3]; below −87.3 it is 0, above 88.3 it
+/// is e^88.3 (x is clamped there, as [`exp_approx`] clamps at 709).
+#[inline(always)]
+pub fn exp_approx_f32<A: Arith>(x: f32) -> f32 {
+    const LN2_HI_F32: f32 = 0.693_359_4;
+    const LN2_LO_F32: f32 = -2.121_944_4e-4;
+    let xc = x.clamp(-87.3, 88.3);
+    let t = A::mul_add_f32(xc, std::f32::consts::LOG2_E, SHIFTER_F32);
+    let r = t - SHIFTER_F32;
+    let f = A::mul_add_f32(-r, LN2_LO_F32, A::mul_add_f32(-r, LN2_HI_F32, xc));
+    let mut p = 1.0 / 5040.0;
+    for c in [
+        1.0 / 720.0,
+        1.0 / 120.0,
+        1.0 / 24.0,
+        1.0 / 6.0,
+        0.5,
+        1.0,
+        1.0,
+    ] {
+        p = A::mul_add_f32(p, f, c);
+    }
+    let scale = f32::from_bits(t.to_bits().wrapping_add(127) << 23);
+    let y = p * scale;
+    if x < -87.3 { 0.0 } else { y }
 }
 
 /// Replaces every entry of `xs` by its exponential.
@@ -187,6 +235,25 @@ pub fn dot<A: Arith>(xs: &[f64], ys: &[f64]) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Within 3 float32 ulp (4e-7 relative) of the exponential computed in f64, on
+    /// the whole range and on both arithmetics; 0 below the range.
+    #[test]
+    fn single_precision_exp_matches_the_double_exp() {
+        let mut worst = 0.0f64;
+        let mut x = -87.29f32;
+        while x < 88.3 {
+            let want = f64::from(x).exp();
+            for got in [exp_approx_f32::<Unfused>(x), exp_approx_f32::<Fused>(x)] {
+                worst = worst.max((f64::from(got) - want).abs() / want);
+            }
+            x += 0.0137;
+        }
+        assert!(worst < 4e-7, "worst relative error {worst}");
+        assert_eq!(exp_approx_f32::<Unfused>(-90.0), 0.0);
+        assert_eq!(exp_approx_f32::<Unfused>(0.0), 1.0);
+        assert!(exp_approx_f32::<Unfused>(1e6).is_finite());
+    }
 
     #[test]
     fn matches_std_exp() {

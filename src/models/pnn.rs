@@ -33,8 +33,8 @@
 
 use crate::derivatives::Chunk;
 use crate::error::{Error, Result};
-use crate::linalg::vexp::{Arith, exp_approx};
-use crate::linalg::{SimdLevel, SimdTask, check_finite, dense_mul, run_at};
+use crate::linalg::check_finite;
+use crate::models::pnn_batch::{BatchLayer, Precision, bounded_variances, forward_rows};
 use crate::node::{Evaluate, Node, Prediction, check_params, check_point, check_rows};
 use crate::scalar::Scalar;
 use nalgebra::{DMatrix, DVector};
@@ -166,17 +166,24 @@ impl PnnData {
 /// A probabilistic neural network with E outputs (see the [module docs](self)).
 ///
 /// Parameters ([`Node::params`]): none; the network is fixed once trained.
+///
+/// Its batch forward pass ([`Evaluate::evaluate_rows`], what particle rollouts use)
+/// runs in f64 unless set to f32 by [`Pnn::with_batch_precision`]; the stored form
+/// ([`PnnData`], serde) holds the weights only, so a network read back runs in f64.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(try_from = "PnnData", into = "PnnData")]
 pub struct Pnn {
     data: PnnData,
+    /// The layers' weights rounded to f32 when the batch pass runs in single
+    /// precision.
+    single: Option<Vec<DMatrix<f32>>>,
 }
 
 impl TryFrom<PnnData> for Pnn {
     type Error = Error;
     fn try_from(data: PnnData) -> Result<Self> {
         data.validate()?;
-        Ok(Pnn { data })
+        Ok(Pnn { data, single: None })
     }
 }
 
@@ -195,6 +202,30 @@ impl Pnn {
     /// The stored form.
     pub fn data(&self) -> &PnnData {
         &self.data
+    }
+
+    /// This network with its batch forward pass in `precision` (the point pass,
+    /// [`Evaluate::evaluate`], and everything with dual numbers stay f64).
+    pub fn with_batch_precision(mut self, precision: Precision) -> Self {
+        self.single = match precision {
+            Precision::Double => None,
+            Precision::Single => Some(
+                self.data
+                    .layers
+                    .iter()
+                    .map(|l| l.weights.map(|w| w as f32))
+                    .collect(),
+            ),
+        };
+        self
+    }
+
+    /// The arithmetic of the batch forward pass.
+    pub fn batch_precision(&self) -> Precision {
+        match self.single {
+            None => Precision::Double,
+            Some(_) => Precision::Single,
+        }
     }
 
     /// The network as a view of its f64 weights.
@@ -267,26 +298,6 @@ pub(crate) fn swish<T: Scalar>(z: T) -> T {
     z / (T::one() + (-z).exp())
 }
 
-/// z ← swish(z + b) over a column of pre-activations, with the exponential that
-/// vectorises ([`exp_approx`]: a few ulp from `f64::exp`, so the same function as
-/// [`swish`] on f64): the activations of [`Pnn::evaluate_rows`], where libm's scalar
-/// exp took a third of a CEM iteration.
-struct SwishColumn<'a> {
-    z: &'a mut [f64],
-    bias: f64,
-}
-
-impl SimdTask for SwishColumn<'_> {
-    type Output = ();
-    #[inline(always)]
-    fn run<A: Arith>(self) {
-        for v in self.z.iter_mut() {
-            let x = *v + self.bias;
-            *v = x / (1.0 + exp_approx::<A>(-x));
-        }
-    }
-}
-
 /// A raw log-variance r between the soft bounds: l + softplus(u − softplus(u − r) − l).
 pub(crate) fn soft_bounded<T: Scalar>(raw: T, upper: T, lower: T) -> T {
     let v = upper - softplus(upper - raw);
@@ -354,45 +365,55 @@ impl Evaluate for Pnn {
         self.evaluate(x)
     }
 
-    /// The forward pass of all rows at once, each layer one matrix product: the
-    /// numbers of [`evaluate`](Evaluate::evaluate) row by row, up to rounding (a test
-    /// compares them).
+    /// The forward pass of all rows at once, each layer one matrix product
+    /// ([`pnn_batch`](super::pnn_batch)): the numbers of
+    /// [`evaluate`](Evaluate::evaluate) row by row, up to rounding, in f64; to
+    /// float32 rounding in [`Precision::Single`] (tests compare both).
     fn evaluate_rows(&self, xs: &DMatrix<f64>) -> Result<(DMatrix<f64>, Option<DMatrix<f64>>)> {
         let d = &self.data;
         check_rows(self, xs)?;
         check_finite("network inputs", xs.as_slice())?;
         let n = xs.nrows();
-        let mut h = DMatrix::from_fn(n, xs.ncols(), |i, k| {
+        let xn = DMatrix::from_fn(n, xs.ncols(), |i, k| {
             (xs[(i, k)] - d.input_mean[k]) / d.input_scale[k]
         });
-        let last = d.layers.len().saturating_sub(1);
-        let simd = SimdLevel::detected();
-        for (l, layer) in d.layers.iter().enumerate() {
-            let mut z = dense_mul(&h, &layer.weights)?;
-            for (o, mut column) in z.column_iter_mut().enumerate() {
-                let b = layer.bias[o];
-                if l < last {
-                    run_at(
-                        simd,
-                        SwishColumn {
-                            z: column.as_mut_slice(),
-                            bias: b,
-                        },
-                    );
-                } else {
-                    column.apply(|v| *v += b);
-                }
+        let h = match &self.single {
+            None => {
+                let layers: Vec<_> = d
+                    .layers
+                    .iter()
+                    .map(|l| BatchLayer {
+                        weights: &l.weights,
+                        bias: l.bias.as_slice(),
+                    })
+                    .collect();
+                forward_rows(&layers, xn)?
             }
-            h = z;
-        }
+            Some(single) => {
+                let layers: Vec<_> = single
+                    .iter()
+                    .zip(&d.layers)
+                    .map(|(w, l)| BatchLayer {
+                        weights: w,
+                        bias: l.bias.as_slice(),
+                    })
+                    .collect();
+                forward_rows(&layers, xn.map(|v| v as f32))?
+            }
+        };
         let e = self.output_dim();
         let mean = DMatrix::from_fn(n, e, |i, a| {
             h[(i, a)] * d.output_scale[a] + d.output_mean[a]
         });
-        let variance = DMatrix::from_fn(n, e, |i, a| {
-            let log_var = soft_bounded(h[(i, e + a)], d.max_log_var[a], d.min_log_var[a]);
-            log_var.exp() * d.output_scale[a].powi(2)
-        });
+        let mut variance = h.columns(e, e).into_owned();
+        for (a, mut column) in variance.column_iter_mut().enumerate() {
+            bounded_variances(
+                column.as_mut_slice(),
+                d.max_log_var[a],
+                d.min_log_var[a],
+                d.output_scale[a],
+            );
+        }
         Ok((mean, Some(variance)))
     }
 
@@ -451,6 +472,63 @@ mod tests {
             .and_then(|r| r.ensure())
             .expect("batch form");
         assert!(net.evaluate_rows(&DMatrix::zeros(3, 5)).is_err());
+    }
+
+    /// A network of 3×200 swish units with random weights of unit-variance
+    /// activations (the planners' benchmark size).
+    fn wide(seed: u64) -> PnnData {
+        use rand::{RngExt, SeedableRng, rngs::StdRng};
+        let mut rng = StdRng::seed_from_u64(seed);
+        let mut fan_in = 6;
+        let layers = [200, 200, 200, 8]
+            .iter()
+            .map(|&out| {
+                let scale = (3.0 / fan_in as f64).sqrt();
+                let layer = Dense {
+                    weights: DMatrix::from_fn(fan_in, out, |_, _| {
+                        scale * rng.random_range(-1.0..1.0)
+                    }),
+                    bias: DVector::from_fn(out, |_, _| rng.random_range(-0.5..0.5)),
+                };
+                fan_in = out;
+                layer
+            })
+            .collect();
+        PnnData {
+            layers,
+            max_log_var: DVector::from_element(4, 0.5),
+            min_log_var: DVector::from_element(4, -10.0),
+            input_mean: DVector::from_element(6, 0.3),
+            input_scale: DVector::from_element(6, 2.0),
+            output_mean: DVector::from_element(4, -1.0),
+            output_scale: DVector::from_element(4, 0.1),
+        }
+    }
+
+    /// The f32 batch pass is the point pass to float32 rounding (1e-5 of the
+    /// largest entry), on the tiny network and on 3×200 units; switching back to
+    /// f64 gives the f64 numbers exactly.
+    #[test]
+    fn single_precision_batch_forward_is_the_forward_pass_to_float32_rounding() {
+        for (data, rows) in [(tiny(), 7), (wide(3), 300), (wide(4), 1)] {
+            let net = Pnn::new(data).expect("net");
+            let d = net.input_dim();
+            let xs = DMatrix::from_fn(rows, d, |i, k| ((3 * i + k) as f64 * 0.7).sin() * 3.0);
+            let single = net.clone().with_batch_precision(Precision::Single);
+            assert_eq!(single.batch_precision(), Precision::Single);
+            crate::testing::check_batch_form("Pnn (f32)", &single, &xs, 1e-5)
+                .and_then(|r| r.ensure())
+                .expect("batch form in f32");
+            let (m32, _) = single.evaluate_rows(&xs).expect("f32 rows");
+            let (m64, _) = net.evaluate_rows(&xs).expect("f64 rows");
+            assert!(
+                (&m32 - &m64).amax() > 0.0 || rows == 1,
+                "f32 rounding shows"
+            );
+            let back = single.with_batch_precision(Precision::Double);
+            assert_eq!(back, net);
+            assert_eq!(back.evaluate_rows(&xs).expect("rows").0, m64);
+        }
     }
 
     #[test]
