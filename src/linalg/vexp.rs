@@ -129,7 +129,8 @@ const SHIFTER_F32: f32 = 12_582_912.0;
 /// exp(x) in f32 for one value, written to vectorise when inlined into a loop: the
 /// same range reduction as [`exp_approx`] in f32 (ln 2 split as 0.693359375 −
 /// 2.12194440e-4, exact products with r), then the degree-7 Taylor polynomial on
-/// |f| ≤ ln 2/2 (truncation error 7e-9 relative, below float32's half ulp). Agrees
+/// |f| ≤ ln 2/2 (truncation error 7e-9 relative, below float32's half ulp) by
+/// Estrin's scheme. Agrees
 /// with `f32::exp` to a few ulp on [−87.3, 88.3]; below −87.3 it is 0, above 88.3 it
 /// is e^88.3 (x is clamped there, as [`exp_approx`] clamps at 709).
 #[inline(always)]
@@ -140,18 +141,17 @@ pub fn exp_approx_f32<A: Arith>(x: f32) -> f32 {
     let t = A::mul_add_f32(xc, std::f32::consts::LOG2_E, SHIFTER_F32);
     let r = t - SHIFTER_F32;
     let f = A::mul_add_f32(-r, LN2_LO_F32, A::mul_add_f32(-r, LN2_HI_F32, xc));
-    let mut p = 1.0 / 5040.0;
-    for c in [
-        1.0 / 720.0,
-        1.0 / 120.0,
-        1.0 / 24.0,
-        1.0 / 6.0,
-        0.5,
-        1.0,
-        1.0,
-    ] {
-        p = A::mul_add_f32(p, f, c);
-    }
+    // Estrin in pairs (short dependency chains: the loops that call it are bound by
+    // its latency, not by its arithmetic).
+    let f2 = f * f;
+    let f4 = f2 * f2;
+    let p01 = f + 1.0;
+    let p23 = A::mul_add_f32(f, 1.0 / 6.0, 0.5);
+    let p45 = A::mul_add_f32(f, 1.0 / 120.0, 1.0 / 24.0);
+    let p67 = A::mul_add_f32(f, 1.0 / 5040.0, 1.0 / 720.0);
+    let p03 = A::mul_add_f32(f2, p23, p01);
+    let p47 = A::mul_add_f32(f2, p67, p45);
+    let p = A::mul_add_f32(f4, p47, p03);
     let scale = f32::from_bits(t.to_bits().wrapping_add(127) << 23);
     let y = p * scale;
     if x < -87.3 { 0.0 } else { y }
