@@ -149,6 +149,8 @@ pub mod guide {
         pub mod choosing_strategies {}
         #[doc = include_str!("../docs/tutorials/meta_rl.md")]
         pub mod meta_rl {}
+        #[doc = include_str!("../docs/tutorials/sampling_planners.md")]
+        pub mod sampling_planners {}
     }
 }
 
