@@ -18,7 +18,7 @@ use nalgebra::{DMatrix, DVector};
 use propel::belief::Gaussian;
 use propel::costs::TrigSaturatingCost;
 use propel::graph::{GraphBuilder, Plan, Strategy};
-use propel::models::{Dense, Ensemble, Gp, Pnn, PnnData, Precision, TrajectorySampling};
+use propel::models::{BatchPrecision, Dense, Ensemble, Gp, Pnn, PnnData, TrajectorySampling};
 use propel::policies::OpenLoop;
 use propel::transforms::{Affine, Trig};
 use rand::rngs::StdRng;
@@ -120,8 +120,8 @@ fn bench(c: &mut Criterion) {
         plan(Model::Ensemble(ensemble))
     };
     let plans = [
-        ("pnn-ensemble", ensemble(Precision::Single)),
-        ("pnn-ensemble-f64", ensemble(Precision::Double)),
+        ("pnn-ensemble", ensemble(BatchPrecision::Single)),
+        ("pnn-ensemble-f64", ensemble(BatchPrecision::Double)),
         (
             "gp",
             plan(Model::Gp(Box::new(support::cart_pole_gp(250, &mut rng)))),

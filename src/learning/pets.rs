@@ -20,7 +20,9 @@ use crate::belief::Gaussian;
 use crate::env::Dynamics;
 use crate::error::{Error, Result};
 use crate::graph::{Plan, Rollout, Strategy, pilco_graph, pilco_graph_with};
-use crate::models::{Ensemble, Pnn, PnnOptions, Precision, TrainingOptions, TrajectorySampling};
+use crate::models::{
+    BatchPrecision, Ensemble, Pnn, PnnOptions, TrainingOptions, TrajectorySampling,
+};
 use crate::node::{Evaluate, ExactMoments};
 use crate::optim::Minimum;
 use crate::planners::{
@@ -53,7 +55,7 @@ pub enum PetsModel {
         /// The arithmetic of the networks' batch forward pass in the planner's
         /// rollouts (f32 is PETS's own; absent in a stored configuration: f64).
         #[serde(default)]
-        precision: Precision,
+        precision: BatchPrecision,
     },
     /// The full GP of PILCO, FITC past `sparse_above` transitions; particles drawn
     /// with fantasy data.
@@ -80,7 +82,7 @@ impl PetsModel {
             },
             min_gradient_steps: 2000,
             sampling: TrajectorySampling::TsInf,
-            precision: Precision::Single,
+            precision: BatchPrecision::Single,
         }
     }
 

@@ -24,7 +24,7 @@ use faer::{Accum, MatMut, MatRef, Par};
 use nalgebra::{DMatrix, RealField};
 
 /// a·b for conforming dense matrices, in f64 or f32 (the networks' single-precision
-/// batch forward pass, [`Precision::Single`](crate::models::Precision)).
+/// batch forward pass, [`BatchPrecision::Single`](crate::models::BatchPrecision)).
 pub fn dense_mul<T>(a: &DMatrix<T>, b: &DMatrix<T>) -> Result<DMatrix<T>>
 where
     T: RealField + ComplexField + Copy,

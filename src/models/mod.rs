@@ -52,7 +52,7 @@ pub use features::{FeatureMoments, FeatureSpec, Features};
 pub use gp::{Gp, GpData};
 pub use gp_mean::{GpMean, MEAN_ONLY_JITTER};
 pub use pnn::{Dense, Pnn, PnnData};
-pub use pnn_batch::Precision;
+pub use pnn_batch::BatchPrecision;
 pub use pnn_training::{PnnFitReport, PnnOptions};
 pub use sparse_gp::{SparseGp, SparseGpData};
 pub use svgp::{Svgp, SvgpData};

@@ -34,7 +34,7 @@
 use crate::derivatives::Chunk;
 use crate::error::{Error, Result};
 use crate::linalg::check_finite;
-use crate::models::pnn_batch::{BatchLayer, Precision, bounded_variances, forward_rows};
+use crate::models::pnn_batch::{BatchLayer, BatchPrecision, bounded_variances, forward_rows};
 use crate::node::{Evaluate, Node, Prediction, check_params, check_point, check_rows};
 use crate::scalar::Scalar;
 use nalgebra::{DMatrix, DVector};
@@ -206,10 +206,10 @@ impl Pnn {
 
     /// This network with its batch forward pass in `precision` (the point pass,
     /// [`Evaluate::evaluate`], and everything with dual numbers stay f64).
-    pub fn with_batch_precision(mut self, precision: Precision) -> Self {
+    pub fn with_batch_precision(mut self, precision: BatchPrecision) -> Self {
         self.single = match precision {
-            Precision::Double => None,
-            Precision::Single => Some(
+            BatchPrecision::Double => None,
+            BatchPrecision::Single => Some(
                 self.data
                     .layers
                     .iter()
@@ -221,10 +221,10 @@ impl Pnn {
     }
 
     /// The arithmetic of the batch forward pass.
-    pub fn batch_precision(&self) -> Precision {
+    pub fn batch_precision(&self) -> BatchPrecision {
         match self.single {
-            None => Precision::Double,
-            Some(_) => Precision::Single,
+            None => BatchPrecision::Double,
+            Some(_) => BatchPrecision::Single,
         }
     }
 
@@ -368,7 +368,7 @@ impl Evaluate for Pnn {
     /// The forward pass of all rows at once, each layer one matrix product
     /// ([`pnn_batch`](super::pnn_batch)): the numbers of
     /// [`evaluate`](Evaluate::evaluate) row by row, up to rounding, in f64; to
-    /// float32 rounding in [`Precision::Single`] (tests compare both).
+    /// float32 rounding in [`BatchPrecision::Single`] (tests compare both).
     fn evaluate_rows(&self, xs: &DMatrix<f64>) -> Result<(DMatrix<f64>, Option<DMatrix<f64>>)> {
         let d = &self.data;
         check_rows(self, xs)?;
@@ -514,8 +514,8 @@ mod tests {
             let net = Pnn::new(data).expect("net");
             let d = net.input_dim();
             let xs = DMatrix::from_fn(rows, d, |i, k| ((3 * i + k) as f64 * 0.7).sin() * 3.0);
-            let single = net.clone().with_batch_precision(Precision::Single);
-            assert_eq!(single.batch_precision(), Precision::Single);
+            let single = net.clone().with_batch_precision(BatchPrecision::Single);
+            assert_eq!(single.batch_precision(), BatchPrecision::Single);
             crate::testing::check_batch_form("Pnn (f32)", &single, &xs, 1e-5)
                 .and_then(|r| r.ensure())
                 .expect("batch form in f32");
@@ -525,7 +525,7 @@ mod tests {
                 (&m32 - &m64).amax() > 0.0 || rows == 1,
                 "f32 rounding shows"
             );
-            let back = single.with_batch_precision(Precision::Double);
+            let back = single.with_batch_precision(BatchPrecision::Double);
             assert_eq!(back, net);
             assert_eq!(back.evaluate_rows(&xs).expect("rows").0, m64);
         }

@@ -6,14 +6,14 @@
 //! twice the lanes of f64 (a 205×200 by 200×200 product took 0.61–0.67 ms against
 //! 1.23–1.29 ms in f64 on a 2-core AMD EPYC with AVX2), and planning does not need
 //! more: PETS's own code, mbrl-lib and JAX run their networks in float32.
-//! [`Precision::Single`] runs the products and the swish activations in f32 (with an
+//! [`BatchPrecision::Single`] runs the products and the swish activations in f32 (with an
 //! f32 exponential that vectorises, eight lanes where f64 has four); the head's bias,
 //! its soft bounds and the output scaling stay f64. Its outputs are the double pass's to float32 rounding accumulated over
 //! the layers (about 1e-6 relative at 3×200 units; a test holds them to it).
 //!
 //! ```
 //! use nalgebra::{DMatrix, DVector};
-//! use propel::models::{Dense, Pnn, PnnData, Precision};
+//! use propel::models::{Dense, Pnn, PnnData, BatchPrecision};
 //! use propel::node::Evaluate;
 //! let layer = |i: usize, o: usize| Dense {
 //!     weights: DMatrix::from_fn(i, o, |r, c| ((r * o + c) as f64 * 0.7).sin()),
@@ -29,7 +29,7 @@
 //!     output_scale: DVector::from_element(1, 1.0),
 //! };
 //! let double = Pnn::new(data).unwrap();
-//! let single = double.clone().with_batch_precision(Precision::Single);
+//! let single = double.clone().with_batch_precision(BatchPrecision::Single);
 //! let xs = DMatrix::from_fn(50, 2, |i, k| (i as f64 * 0.1 - 2.5) * (k as f64 + 1.0));
 //! let (m64, _) = double.evaluate_rows(&xs).unwrap();
 //! let (m32, _) = single.evaluate_rows(&xs).unwrap();
@@ -46,12 +46,12 @@ use serde::{Deserialize, Serialize};
 /// The arithmetic of a network's batch forward pass
 /// ([`Pnn::with_batch_precision`](super::Pnn::with_batch_precision)).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-pub enum Precision {
+pub enum BatchPrecision {
     /// f64 products: the point forward pass's numbers, up to rounding.
     #[default]
     Double,
     /// f32 products and activations (see the [module docs](self)): about twice as
-    /// fast, outputs within about 1e-6 relative of [`Precision::Double`]'s.
+    /// fast, outputs within about 1e-6 relative of [`BatchPrecision::Double`]'s.
     Single,
 }
 
