@@ -34,7 +34,7 @@
 use crate::derivatives::Chunk;
 use crate::error::{Error, Result};
 use crate::linalg::check_finite;
-use crate::models::pnn_batch::{BatchLayer, BatchPrecision, bounded_variances, forward_rows};
+use crate::models::pnn_batch::{BatchPrecision, bounded_variances, forward_rows};
 use crate::node::{Evaluate, Node, Prediction, check_params, check_point, check_rows};
 use crate::scalar::Scalar;
 use nalgebra::{DMatrix, DVector};
@@ -378,28 +378,8 @@ impl Evaluate for Pnn {
             (xs[(i, k)] - d.input_mean[k]) / d.input_scale[k]
         });
         let h = match &self.single {
-            None => {
-                let layers: Vec<_> = d
-                    .layers
-                    .iter()
-                    .map(|l| BatchLayer {
-                        weights: &l.weights,
-                        bias: l.bias.as_slice(),
-                    })
-                    .collect();
-                forward_rows(&layers, xn)?
-            }
-            Some(single) => {
-                let layers: Vec<_> = single
-                    .iter()
-                    .zip(&d.layers)
-                    .map(|(w, l)| BatchLayer {
-                        weights: w,
-                        bias: l.bias.as_slice(),
-                    })
-                    .collect();
-                forward_rows(&layers, xn.map(|v| v as f32))?
-            }
+            None => forward_rows(d.layers.iter().map(|l| &l.weights), &d.layers, xn)?,
+            Some(single) => forward_rows(single.iter(), &d.layers, xn.map(|v| v as f32))?,
         };
         let e = self.output_dim();
         let mean = DMatrix::from_fn(n, e, |i, a| {

@@ -39,6 +39,7 @@
 use crate::error::Result;
 use crate::linalg::vexp::{Arith, exp_approx, exp_approx_f32};
 use crate::linalg::{SimdLevel, SimdTask, dense_mul, run_at};
+use crate::models::pnn::Dense;
 use faer::traits::ComplexField;
 use nalgebra::{DMatrix, RealField};
 use serde::{Deserialize, Serialize};
@@ -91,27 +92,28 @@ impl Activation for f32 {
     }
 }
 
-/// One layer of a batch pass: in×out weights in the activations' scalar, out f64
-/// biases.
-pub(crate) struct BatchLayer<'a, T> {
-    pub weights: &'a DMatrix<T>,
-    pub bias: &'a [f64],
-}
-
-/// The raw head outputs (rows × 2E, f64) of the network on standardised inputs `xn`
-/// (rows × D): swish after every layer but the last.
-pub(crate) fn forward_rows<T: Activation>(
-    layers: &[BatchLayer<'_, T>],
+/// The raw head outputs (rows × 2E, f64) of the network of `layers` on standardised
+/// inputs `xn` (rows × D), with each layer's weights taken from `weights` in the
+/// activations' scalar (the layers' own for f64, their f32 copies for f32) and its
+/// biases from `layers`: swish after every layer but the last.
+pub(crate) fn forward_rows<'w, T: Activation>(
+    weights: impl Iterator<Item = &'w DMatrix<T>>,
+    layers: &[Dense],
     xn: DMatrix<T>,
 ) -> Result<DMatrix<f64>> {
     let simd = SimdLevel::detected();
-    let Some((head, hidden)) = layers.split_last() else {
-        return Ok(xn.map(T::to_double));
-    };
+    let head = layers.len().saturating_sub(1);
     let mut h = xn;
-    for layer in hidden {
-        let mut z = dense_mul(&h, layer.weights)?;
-        for (mut column, &bias) in z.column_iter_mut().zip(layer.bias) {
+    for (l, (w, layer)) in weights.zip(layers).enumerate() {
+        let mut z = dense_mul(&h, w)?;
+        if l == head {
+            let mut out = z.map(T::to_double);
+            for (mut column, &bias) in out.column_iter_mut().zip(layer.bias.iter()) {
+                column.add_scalar_mut(bias);
+            }
+            return Ok(out);
+        }
+        for (mut column, &bias) in z.column_iter_mut().zip(layer.bias.iter()) {
             run_at(
                 simd,
                 SwishColumn {
@@ -122,11 +124,7 @@ pub(crate) fn forward_rows<T: Activation>(
         }
         h = z;
     }
-    let mut out = dense_mul(&h, head.weights)?.map(T::to_double);
-    for (mut column, &bias) in out.column_iter_mut().zip(head.bias) {
-        column.add_scalar_mut(bias);
-    }
-    Ok(out)
+    Ok(h.map(T::to_double))
 }
 
 /// The variances σ²_a of a column of raw head outputs r (in place): s²·exp(l +
